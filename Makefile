@@ -1,0 +1,31 @@
+# fpctl: set up, demo, test. Everything runs in .venv, created on first use.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+
+.PHONY: setup demo test bench clean
+
+# torch first, pinned: the CPU build on this machine's disk. A plain `torch`
+# requirement on a machine without torch would download a multi-GB CUDA build.
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet torch==2.13.0
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/fpctl model
+	$(VENV)/bin/fpctl episode --seed 1000
+
+test: $(STAMP)
+	$(PY) -m pytest
+
+bench: $(STAMP)
+	$(PY) benchmarks/env_step.py
+
+clean:
+	rm -rf $(VENV) .pytest_cache build dist *.egg-info

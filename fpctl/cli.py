@@ -1,0 +1,206 @@
+"""The ``fpctl`` command line.
+
+``fpctl model`` prints the arm's dynamics at a state; ``fpctl episode`` runs one
+episode of the environment. Every command takes ``--config FILE.toml`` and
+``--set section.field=value`` where it uses the task configuration; bad input is
+reported in one line naming the field, with exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from fpctl.config import Config, ConfigError
+
+__all__ = ["main"]
+
+_PAPER_START = (0.42, 0.64)  # the start of the paper's figures (SPEC §6), solved elbow up
+
+
+class CLIError(Exception):
+    """A user error: printed as one line, exit status 2."""
+
+
+def _floats(text: str, n: int, name: str) -> np.ndarray:
+    try:
+        vals = [float(t) for t in text.replace(",", " ").split()]
+    except ValueError:
+        raise CLIError(f"{name}: expected {n} numbers separated by commas, got {text!r}") from None
+    if len(vals) != n or not np.all(np.isfinite(vals)):
+        raise CLIError(f"{name}: expected {n} finite numbers, got {text!r}")
+    return np.array(vals)
+
+
+def _config(args: argparse.Namespace) -> Config:
+    cfg = Config.from_toml(args.config) if getattr(args, "config", None) else Config()
+    if getattr(args, "set", None):
+        cfg = cfg.with_overrides(args.set)
+    return cfg
+
+
+def _add_config_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="FILE", help="task configuration (TOML); default: SPEC's defaults")
+    p.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", default=[],
+                   help="override one config field, e.g. --set wall.stiffness=5000 (repeatable)")
+
+
+# -- fpctl model -------------------------------------------------------------------
+
+
+def model_report(cfg: Config, q: np.ndarray | None, v: np.ndarray | None, tau: np.ndarray | None,
+                 f_ext: np.ndarray | None) -> dict[str, Any]:
+    """The dynamics at a state, as plain numbers (what ``fpctl model --json`` prints)."""
+    from fpctl.contact import ContactLaw
+    from fpctl.env import arm_from_config
+
+    arm = arm_from_config(cfg)
+    q = arm.ik(*_PAPER_START, cfg.init.elbow) if q is None else q
+    v = np.zeros(arm.nq) if v is None else v
+    tau = np.zeros(arm.nq) if tau is None else tau
+    p, pdot = arm.fk(q), arm.ee_velocity(q, v)
+    if f_ext is None:
+        f_ext = np.array(ContactLaw(cfg.wall).force(p[0], p[1], pdot[0], pdot[1]))
+    return {
+        "urdf": arm.source,
+        "q": q.tolist(),
+        "v": v.tolist(),
+        "tau": tau.tolist(),
+        "f_ext": f_ext.tolist(),
+        "M": arm.M(q).tolist(),
+        "C": arm.C(q, v).tolist(),
+        "G": arm.G(q).tolist(),
+        "J": arm.J(q).tolist(),
+        "ee_position": p.tolist(),
+        "ee_velocity": pdot.tolist(),
+        "qdd": arm.forward_dynamics(q, v, tau, f_ext).tolist(),
+        "effort_limit": arm.effort_limit.tolist(),
+        "damping": arm.damping.tolist(),
+        "link_lengths": arm.link_lengths.tolist(),
+    }
+
+
+def _cmd_model(args: argparse.Namespace) -> int:
+    cfg = _config(args)
+    q = _floats(args.q, 2, "--q") if args.q else None
+    v = _floats(args.v, 2, "--v") if args.v else None
+    tau = _floats(args.tau, 2, "--tau") if args.tau else None
+    f = _floats(args.f_ext, 2, "--f-ext") if args.f_ext else None
+    try:
+        rep = model_report(cfg, q, v, tau, f)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    if args.json:
+        print(json.dumps(rep, indent=2))
+        return 0
+    from rich.console import Console
+    from rich.table import Table
+
+    con = Console()
+    con.print(f"[bold]Arm[/bold] {rep['urdf']}")
+    con.print(f"links {rep['link_lengths']} m, effort limits {rep['effort_limit']} N m, "
+              f"damping {rep['damping']} N m s/rad")
+    state = Table(title="State", show_header=True)
+    for col in ("", "value", "unit"):
+        state.add_column(col)
+    for key, unit in (("q", "rad"), ("v", "rad/s"), ("tau", "N m"), ("f_ext", "N (on the EE)"),
+                      ("ee_position", "m"), ("ee_velocity", "m/s")):
+        state.add_row(key, _fmt(rep[key]), unit)
+    con.print(state)
+    dyn = Table(title="Dynamics (Eq. 2: M qdd + C + G = tau + tau_d + J^T F)", show_header=True)
+    for col in ("term", "value", "unit"):
+        dyn.add_column(col)
+    dyn.add_row("M(q)", _fmt(rep["M"]), "kg m^2")
+    dyn.add_row("C(q, v)", _fmt(rep["C"]), "N m")
+    dyn.add_row("G(q)", _fmt(rep["G"]), "N m")
+    dyn.add_row("J(q)", _fmt(rep["J"]), "m/rad")
+    dyn.add_row("qdd", _fmt(rep["qdd"]), "rad/s^2")
+    con.print(dyn)
+    return 0
+
+
+def _fmt(x: Any) -> str:
+    a = np.asarray(x, dtype=float)
+    if a.ndim == 2:
+        return "\n".join("[" + "  ".join(f"{v: .6f}" for v in row) + "]" for row in a)
+    return "[" + "  ".join(f"{v: .6f}" for v in a) + "]"
+
+
+# -- fpctl episode -----------------------------------------------------------------
+
+
+def _cmd_episode(args: argparse.Namespace) -> int:
+    import gymnasium as gym
+
+    import fpctl  # noqa: F401 - registers the environment
+    from fpctl.metrics import Rollout, episode_metrics
+
+    cfg = _config(args)
+    env = gym.make(fpctl.ENV_ID, config=cfg)
+    obs, info = env.reset(seed=args.seed)
+    env.action_space.seed(args.seed)
+    rec: dict[str, list] = {k: [] for k in ("x", "y", "F_x", "reward", "tau")}
+    done = False
+    while not done:
+        action = env.action_space.sample() if args.policy == "random" else np.zeros(2, dtype=np.float32)
+        obs, reward, terminated, truncated, info = env.step(action)
+        for k in ("x", "y", "F_x", "tau"):
+            rec[k].append(info[k])
+        rec["reward"].append(reward)
+        done = terminated or truncated
+    ro = Rollout(**{k: np.array(v) for k, v in rec.items()}, dt=cfg.task.dt)
+    m = episode_metrics(ro, cfg, target_y=info["target_y"])
+    print(f"one episode, seed {args.seed}, {args.policy} actions, {len(ro.x)} steps:")
+    for k, val in m.as_dict().items():
+        print(f"  {k:20s} {val: .6g}")
+    return 0
+
+
+# -- entry point -------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (also used to generate the CLI reference)."""
+    from fpctl import __version__
+
+    parser = argparse.ArgumentParser(prog="fpctl", description="Force–position control of a 2-DOF arm: "
+                                     "the model, the environment and controllers compared on it.")
+    parser.add_argument("--version", action="version", version=f"fpctl {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("model", help="print M, C, G, J, the EE pose and the forward dynamics at a state",
+                       description="Print the arm's dynamics at a state (default: the paper's start pose "
+                                   "EE (0.42, 0.64) m, elbow up, at rest).")
+    p.add_argument("--q", help="joint angles q1,q2 (rad)")
+    p.add_argument("--v", help="joint velocities (rad/s); default 0")
+    p.add_argument("--tau", help="applied torque (N m); default 0")
+    p.add_argument("--f-ext", help="force on the EE Fx,Fy (N); default: the wall's force at the state")
+    p.add_argument("--json", action="store_true", help="print JSON instead of tables")
+    _add_config_args(p)
+    p.set_defaults(func=_cmd_model)
+
+    p = sub.add_parser("episode", help="run one episode of the environment and print its metrics")
+    p.add_argument("--seed", type=int, default=1000, help="reset seed (default 1000, the first evaluation start)")
+    p.add_argument("--policy", choices=("random", "zero"), default="random", help="actions (default random)")
+    _add_config_args(p)
+    p.set_defaults(func=_cmd_episode)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (CLIError, ConfigError) as exc:
+        print(f"fpctl {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

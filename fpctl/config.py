@@ -1,0 +1,382 @@
+"""The task's configuration: one typed, validated, frozen object.
+
+Every number of ``SPEC.md`` is a field here, with its unit, default and allowed
+range. The arm's own parameters (lengths, masses, inertias, damping, effort
+limits) are *not*: they live in the URDF, whose path is ``arm.urdf``.
+
+A :class:`Config` is built once, at the edge (TOML file, command line), and
+checked there:
+
+>>> from fpctl.config import Config
+>>> cfg = Config()                                   # SPEC defaults
+>>> cfg.wall.stiffness
+2000.0
+>>> cfg = cfg.with_overrides(["wall.stiffness=5000", "reward.w_p=0.7"])
+>>> cfg.wall.stiffness, cfg.reward.w_p, round(cfg.reward.w_F, 3)
+(5000.0, 0.7, 0.3)
+>>> Config.from_dict({"wall": {"stifness": 1}})
+Traceback (most recent call last):
+...
+fpctl.config.ConfigError: wall.stifness: unknown key; wall has: model, x, stiffness, damping, f_max, hc_stiffness, hc_exponent, hc_alpha, friction
+
+Unknown keys, wrong types and out-of-range values raise :class:`ConfigError`
+naming the field, its unit and the allowed range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, get_type_hints
+
+__all__ = [
+    "ArmConfig",
+    "Config",
+    "ConfigError",
+    "InitConfig",
+    "RewardConfig",
+    "TaskConfig",
+    "WallConfig",
+    "describe_fields",
+    "load_toml",
+]
+
+
+class ConfigError(ValueError):
+    """A configuration value is unknown, of the wrong type or out of range."""
+
+
+def _f(
+    default: Any,
+    unit: str,
+    doc: str,
+    *,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    choices: tuple[str, ...] | None = None,
+    spec: str = "",
+) -> Any:
+    """A config field with its unit, documentation and allowed range."""
+    meta = {
+        "unit": unit,
+        "doc": doc,
+        "lo": lo,
+        "hi": hi,
+        "lo_open": lo_open,
+        "hi_open": hi_open,
+        "choices": choices,
+        "spec": spec,
+    }
+    return field(default=default, metadata=meta)
+
+
+def _range_text(meta: dataclasses.Field.metadata) -> str:  # type: ignore[name-defined]
+    if meta["choices"]:
+        return "one of " + ", ".join(repr(c) for c in meta["choices"])
+    lo, hi = meta["lo"], meta["hi"]
+    parts = []
+    if lo is not None:
+        parts.append(f"{'>' if meta['lo_open'] else '>='} {lo:g}")
+    if hi is not None:
+        parts.append(f"{'<' if meta['hi_open'] else '<='} {hi:g}")
+    return " and ".join(parts) if parts else "any finite number"
+
+
+class _Section:
+    """Validation shared by all sections: types, ranges, choices, pairs."""
+
+    _name: str = ""
+
+    def __post_init__(self) -> None:
+        hints = get_type_hints(type(self))
+        for f in fields(self):
+            value = getattr(self, f.name)
+            object.__setattr__(self, f.name, _coerce(self._name, f, hints[f.name], value))
+        self._check()
+
+    def _check(self) -> None:
+        """Cross-field checks of a section (overridden where needed)."""
+
+    def _fail(self, name: str, message: str) -> None:
+        raise ConfigError(f"{self._name}.{name}: {message}")
+
+
+def _coerce(section: str, f: dataclasses.Field, hint: Any, value: Any) -> Any:
+    meta = f.metadata
+    where = f"{section}.{f.name}"
+    unit = f" ({meta['unit']})" if meta.get("unit") else ""
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: must be true or false, got {value!r}")
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: must be a string, got {value!r}")
+        if meta["choices"] and value not in meta["choices"]:
+            raise ConfigError(f"{where}: must be {_range_text(meta)}, got {value!r}")
+        return value
+    if hint is float:
+        return _number(where, meta, value, unit)
+    if hint == tuple[float, float]:
+        if not isinstance(value, (list, tuple)) or len(value) != 2:
+            raise ConfigError(f"{where}: must be a pair [low, high]{unit}, got {value!r}")
+        lo, hi = (_number(where, meta, v, unit) for v in value)
+        if not lo < hi:
+            raise ConfigError(f"{where}: low must be below high, got [{lo:g}, {hi:g}]{unit}")
+        return (lo, hi)
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: must be an integer, got {value!r}")
+        _in_range(where, meta, value, unit)
+        return value
+    raise TypeError(f"unsupported config type {hint!r} for {where}")  # pragma: no cover
+
+
+def _number(where: str, meta: Any, value: Any, unit: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{where}: must be a number{unit}, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ConfigError(f"{where}: must be finite{unit}, got {value!r}")
+    _in_range(where, meta, value, unit)
+    return value
+
+
+def _in_range(where: str, meta: Any, value: float, unit: str) -> None:
+    lo, hi = meta["lo"], meta["hi"]
+    bad = (lo is not None and (value < lo or (meta["lo_open"] and value == lo))) or (
+        hi is not None and (value > hi or (meta["hi_open"] and value == hi))
+    )
+    if bad:
+        raise ConfigError(f"{where}: must be {_range_text(meta)}{unit}, got {value:g}")
+
+
+@dataclass(frozen=True)
+class ArmConfig(_Section):
+    """The arm: which URDF, which frame, which gravity (SPEC §1)."""
+
+    _name = "arm"
+    urdf: str = _f("", "", "Path of the arm's URDF; empty: the shipped urdf/planar_2dof.urdf.")
+    ee_frame: str = _f("ee", "", "Name of the end-effector frame in the URDF.")
+    gravity: float = _f(-9.81, "m/s²", "Gravity along world y (the arm moves in a vertical plane).",
+                        lo=-100.0, hi=100.0, spec="§1 (choice: vertical plane)")
+
+
+@dataclass(frozen=True)
+class WallConfig(_Section):
+    """The wall at ``x = x_wall`` and its contact law (SPEC §2)."""
+
+    _name = "wall"
+    model: str = _f("paper", "", "Contact law: the paper's linear spring-damper, or Hunt–Crossley.",
+                    choices=("paper", "hunt_crossley"), spec="§2")
+    x: float = _f(0.72, "m", "Position of the wall plane x = x_wall.", lo=0.0, lo_open=True, hi=10.0, spec="§2")
+    stiffness: float = _f(2000.0, "N/m", "Wall stiffness k_c of the paper's law.", lo=0.0, lo_open=True, spec="§2")
+    damping: float = _f(50.0, "N·s/m", "Wall damping d_c of the paper's law (acts only while pressing in).",
+                        lo=0.0, spec="§2")
+    f_max: float = _f(60.0, "N", "Clip of the normal force magnitude F_max.", lo=0.0, lo_open=True, spec="§2")
+    hc_stiffness: float = _f(2000.0, "N/m^n", "Hunt–Crossley stiffness k (extension, off by default).",
+                             lo=0.0, lo_open=True, spec="§2 (extension)")
+    hc_exponent: float = _f(1.5, "", "Hunt–Crossley exponent n.", lo=1.0, hi=3.0, spec="§2 (extension)")
+    hc_alpha: float = _f(0.2, "s/m", "Hunt–Crossley restitution parameter α in k δ^n (1 + 3/2 α v_n).",
+                         lo=0.0, spec="§2 (choice of default)")
+    friction: float = _f(0.0, "", "Coulomb friction coefficient μ along the wall (F_y); 0: frictionless.",
+                         lo=0.0, hi=1.0, spec="§2 (extension)")
+
+
+@dataclass(frozen=True)
+class TaskConfig(_Section):
+    """Timing, target and contact threshold (SPEC §2, §3, §6)."""
+
+    _name = "task"
+    dt: float = _f(0.01, "s", "Control period.", lo=1e-4, hi=1.0, spec="§3")
+    substeps: int = _f(10, "", "Physics sub-steps per control step (semi-implicit Euler).", lo=1, hi=1000, spec="§3")
+    duration: float = _f(5.0, "s", "Episode length; then truncated (no early termination).", lo=0.0, lo_open=True,
+                         hi=3600.0, spec="§3")
+    target_force: float = _f(-15.0, "N", "Target normal force F_x* (negative: the wall pushes back).",
+                             lo=-1000.0, hi=0.0, hi_open=True, spec="§2")
+    contact_threshold: float = _f(0.5, "N", "Contact is |F_x| above this.", lo=0.0, spec="§2")
+    target_y: float = _f(0.26, "m", "Target height y* of the end effector.", lo=-10.0, hi=10.0,
+                         spec="§6 (choice: the paper's red star)")
+    randomize_target: bool = _f(False, "", "Draw y* uniformly from target_y_range at each reset.", spec="§6")
+    target_y_range: tuple[float, float] = _f((0.15, 0.40), "m", "Range of y* when randomize_target is on.",
+                                             lo=-10.0, hi=10.0, spec="§6")
+    velocity_scale: float = _f(10.0, "rad/s", "Joint velocities are divided by this in the observation.",
+                               lo=0.0, lo_open=True, spec="§4 (choice)")
+
+    @property
+    def n_steps(self) -> int:
+        """Control steps per episode (500 by default)."""
+        return int(round(self.duration / self.dt))
+
+    def _check(self) -> None:
+        if abs(self.n_steps * self.dt - self.duration) > 1e-9 * max(1.0, self.duration):
+            self._fail("duration", f"must be a whole number of control periods dt={self.dt:g} s, "
+                                   f"got {self.duration:g} s")
+
+
+@dataclass(frozen=True)
+class RewardConfig(_Section):
+    """The staged reward (SPEC §5, paper Eqs. 5–7). ``w_F = 1 - w_p``."""
+
+    _name = "reward"
+    w_p: float = _f(0.5, "", "Weight of the position term; w_F = 1 - w_p weights the force term.",
+                    lo=0.0, hi=1.0, spec="§5")
+    distance: float = _f(30.0, "1/m²", "Free space: coefficient of -d² (d = distance to the wall).", lo=0.0,
+                         spec="§5")
+    progress: float = _f(80.0, "1/m", "Free space: coefficient of the progress Δx towards the wall.", lo=0.0,
+                         spec="§5")
+    force: float = _f(0.05, "1/N²", "Contact: coefficient of -(F_x - F_x*)².", lo=0.0, spec="§5")
+    contact_bonus: float = _f(8.0, "", "Contact: bonus per step in contact.", spec="§5")
+    height: float = _f(15.0, "1/m²", "Always: coefficient of -y_err².", lo=0.0, spec="§5")
+    safety_penalty: float = _f(10.0, "", "Penalty when |F_x| exceeds safety_fraction · F_max.", lo=0.0, spec="§5")
+    safety_fraction: float = _f(0.92, "", "Safety limit as a fraction of F_max.", lo=0.0, lo_open=True, hi=1.0,
+                                spec="§5")
+    smooth: float = _f(0.005, "", "Coefficient of -‖a‖² (normalised action).", lo=0.0, spec="§5")
+
+    @property
+    def w_F(self) -> float:
+        """Weight of the force term, ``1 - w_p``."""
+        return 1.0 - self.w_p
+
+
+@dataclass(frozen=True)
+class InitConfig(_Section):
+    """Initial states and the training curriculum (SPEC §6)."""
+
+    _name = "init"
+    x_range: tuple[float, float] = _f((0.35, 0.50), "m", "Start EE x, uniform.", lo=-10.0, hi=10.0, spec="§6")
+    y_range: tuple[float, float] = _f((0.55, 0.70), "m", "Start EE y, uniform.", lo=-10.0, hi=10.0, spec="§6")
+    elbow: str = _f("up", "", "Elbow of the start pose: 'up' is q2 < 0.", choices=("up", "down"),
+                    spec="§6 (choice)")
+    curriculum_prob: float = _f(0.4, "", "Training only: probability of a near-wall start.", lo=0.0, hi=1.0,
+                                spec="§6")
+    near_wall_d_range: tuple[float, float] = _f((0.005, 0.03), "m", "Near-wall start: distance to the wall.",
+                                                lo=0.0, hi=10.0, spec="§6")
+    near_wall_y_range: tuple[float, float] = _f((0.20, 0.50), "m", "Near-wall start: EE y.", lo=-10.0, hi=10.0,
+                                                spec="§6")
+
+
+_SECTIONS: dict[str, type[_Section]] = {
+    "arm": ArmConfig,
+    "wall": WallConfig,
+    "task": TaskConfig,
+    "reward": RewardConfig,
+    "init": InitConfig,
+}
+
+
+@dataclass(frozen=True)
+class Config:
+    """The whole task configuration: arm, wall, task, reward and initial states.
+
+    Build it with :meth:`from_dict`, :meth:`from_toml` and :meth:`with_overrides`;
+    every value is checked once, here.
+    """
+
+    arm: ArmConfig = field(default_factory=ArmConfig)
+    wall: WallConfig = field(default_factory=WallConfig)
+    task: TaskConfig = field(default_factory=TaskConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    init: InitConfig = field(default_factory=InitConfig)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Config:
+        """Build from nested dicts ``{section: {field: value}}``; missing fields keep defaults."""
+        if not isinstance(data, dict):
+            raise ConfigError(f"config must be a table of sections, got {type(data).__name__}")
+        kwargs = {}
+        for name, values in data.items():
+            if name not in _SECTIONS:
+                raise ConfigError(f"{name}: unknown section; sections are: {', '.join(_SECTIONS)}")
+            if not isinstance(values, dict):
+                raise ConfigError(f"{name}: must be a table of fields, got {values!r}")
+            section = _SECTIONS[name]
+            known = [f.name for f in fields(section)]
+            for key in values:
+                if key not in known:
+                    raise ConfigError(f"{name}.{key}: unknown key; {name} has: {', '.join(known)}")
+            kwargs[name] = section(**values)
+        return cls(**kwargs)
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> Config:
+        """Load a TOML file of sections; see :meth:`from_dict`."""
+        return cls.from_dict(load_toml(path))
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """Plain nested dict (tuples as lists), suitable for TOML or JSON."""
+        out: dict[str, dict[str, Any]] = {}
+        for name in _SECTIONS:
+            sec = getattr(self, name)
+            out[name] = {f.name: list(v) if isinstance(v := getattr(sec, f.name), tuple) else v for f in fields(sec)}
+        return out
+
+    def with_overrides(self, overrides: list[str] | dict[str, Any]) -> Config:
+        """A copy with ``section.field=value`` overrides applied.
+
+        Values are parsed as TOML (``5000``, ``true``, ``[0.1, 0.2]``, ``"paper"``);
+        a bare word that is not TOML is taken as a string.
+        """
+        items = overrides.items() if isinstance(overrides, dict) else (_split_override(o) for o in overrides)
+        data = self.to_dict()
+        for key, value in items:
+            section, _, name = key.partition(".")
+            if not name or section not in data:
+                raise ConfigError(
+                    f"{key}: overrides are section.field=value with section one of {', '.join(_SECTIONS)}"
+                )
+            if name not in data[section]:
+                raise ConfigError(f"{key}: unknown key; {section} has: {', '.join(data[section])}")
+            data[section][name] = value
+        return Config.from_dict(data)
+
+
+def _split_override(text: str) -> tuple[str, Any]:
+    key, sep, raw = text.partition("=")
+    if not sep or not key.strip():
+        raise ConfigError(f"override {text!r}: expected section.field=value")
+    raw = raw.strip()
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key.strip(), value
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file, turning a missing file or a syntax error into :class:`ConfigError`."""
+    p = Path(path)
+    try:
+        with p.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"config file not found: {p}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+
+
+def describe_fields() -> list[dict[str, Any]]:
+    """Every field of :class:`Config` with section, name, type, default, unit, range and doc.
+
+    Used to generate the documentation's parameter tables, so they cannot drift.
+    """
+    rows = []
+    for name, section in _SECTIONS.items():
+        hints = get_type_hints(section)
+        for f in fields(section):
+            rows.append({
+                "section": name,
+                "name": f.name,
+                "type": getattr(hints[f.name], "__name__", str(hints[f.name])),
+                "default": f.default,
+                "unit": f.metadata["unit"],
+                "range": _range_text(f.metadata),
+                "doc": f.metadata["doc"],
+                "spec": f.metadata["spec"],
+            })
+    return rows

@@ -1,0 +1,318 @@
+"""The force–position task as a Gymnasium environment (SPEC §1–6)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from fpctl.config import Config, ConfigError
+from fpctl.contact import ContactLaw
+from fpctl.model import ArmModel
+from fpctl.physics import make_stepper
+
+__all__ = ["ENV_ID", "ForcePositionEnv", "ResetOptionError", "arm_from_config"]
+
+from fpctl import ENV_ID
+
+_OPTION_KEYS = ("q", "v", "target_y", "ee")
+
+
+class ResetOptionError(ValueError):
+    """A ``reset(options=...)`` entry is unknown or invalid."""
+
+
+def arm_from_config(config: Config) -> ArmModel:
+    """A fresh :class:`~fpctl.model.ArmModel` (own ``pin.Data``) for ``config.arm``."""
+    return ArmModel(config.arm.urdf or None, gravity=(0.0, config.arm.gravity, 0.0), ee_frame=config.arm.ee_frame)
+
+
+class ForcePositionEnv(gym.Env):
+    r"""A 2-DOF planar arm that must reach a wall, press it with 15 N and hold a height.
+
+    Reproduces the task of the paper (SAC for contact force regulation while
+    tracking a position) exactly as ``SPEC.md`` defines it. Every number below is
+    a default of a :class:`fpctl.config.Config` field.
+
+    **Description.** The arm (``urdf/planar_2dof.urdf``: ``l = (0.5, 0.4)`` m,
+    ``m = (2.0, 1.5)`` kg, joint damping 0.5 N m s/rad) moves in a vertical plane
+    under gravity. A rigid wall stands at ``x = 0.72`` m. The end effector must
+    reach it, press with ``F_x* = -15`` N (the wall's force on it) and bring its
+    height to ``y* = 0.26`` m.
+
+    **Action space.** ``Box(-1, 1, (2,), float32)``: the joint torques divided by
+    the URDF's effort limits ``(40, 20)`` N m, clipped to ``[-1, 1]``, held for
+    the control period of 0.01 s.
+
+    **Observation space.** ``Box((9,), float64)``:
+
+    ===  ==============================  =======================  ========
+    idx  observation                     unit                     range
+    ===  ==============================  =======================  ========
+    0    ``q1``                          rad                      R
+    1    ``q2``                          rad                      R
+    2    ``q̇1 / 10``                     rad/s / (10 rad/s)       R
+    3    ``q̇2 / 10``                     rad/s / (10 rad/s)       R
+    4    ``F_x / F_max``                 N / 60 N                 [-1, 1]
+    5    ``F_y / F_max``                 N / 60 N                 [-1, 1]
+    6    ``clip(y* - y_ee, -1, 1)``      m                        [-1, 1]
+    7    ``clip(x_wall - x_ee, 0, 1)``   m                        [0, 1]
+    8    contact (``|F_x| > 0.5`` N)     {0, 1}                   [0, 1]
+    ===  ==============================  =======================  ========
+
+    **Rewards** (once per control step, at the state reached):
+    free space ``r_x = -30 d² + 80 Δx`` with ``d = max(x_wall - x_ee, 0)`` and
+    ``Δx`` the progress towards the wall this step; in contact
+    ``r_x = w_F (-0.05 (F_x - F_x*)²) + 8``; always ``r_y = w_p (-15 y_err²)``,
+    ``r_safe = -10`` when ``|F_x| > 0.92 F_max``, ``r_smooth = -0.005 ‖a‖²``;
+    ``R = r_x + r_y + r_safe + r_smooth``, ``w_p = 0.5``, ``w_F = 1 - w_p``.
+
+    **Starting state.** ``q̇ = 0`` and the end effector uniform in
+    ``x ∈ [0.35, 0.50]``, ``y ∈ [0.55, 0.70]`` m, elbow up (``q2 < 0``). With
+    ``curriculum=True`` (training only), with probability 0.4 a start near the
+    wall: ``x_wall - x ∈ [0.005, 0.03]``, ``y ∈ [0.20, 0.50]``. The random
+    numbers are drawn in this order: the curriculum coin (only when the
+    curriculum is on), the target height (only with ``task.randomize_target``),
+    then ``x``, then ``y``.
+
+    **Episode end.** Truncated after 5 s (500 steps, ``max_episode_steps`` of
+    the registration); never terminated.
+
+    **Physics.** 10 semi-implicit Euler sub-steps of 1 ms per control step,
+    the wall force recomputed every sub-step (:mod:`fpctl.physics`).
+
+    Parameters
+    ----------
+    config : Config, optional
+        The task. Default: SPEC's.
+    curriculum : bool, default False
+        Use the near-wall curriculum at resets (training). Evaluation leaves it off.
+    render_mode : {None, "rgb_array"}
+        ``"rgb_array"`` draws the arm, the wall, the target and the force.
+    backend : {"auto", "compiled", "pinocchio"}
+        The physics backend (:func:`fpctl.physics.make_stepper`).
+
+    Notes
+    -----
+    ``reset(options=...)`` replays any scenario: ``q`` (rad) and ``v`` (rad/s)
+    give the start explicitly (``v`` defaults to zero), or ``ee`` gives a start
+    position ``(x, y)`` (m) solved with the configured elbow; ``target_y`` (m)
+    sets the target height. ``info`` holds every reward term (``r_x``, ``r_y``,
+    ``r_safe``, ``r_smooth``), the contact force ``F_x``, ``F_y`` (N), the end
+    effector's ``x``, ``y`` (m), the applied torque ``tau`` (N m), ``target_y``
+    and ``phase`` (``"free"`` or ``"contact"``).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
+
+    def __init__(
+        self,
+        config: Config | None = None,
+        *,
+        curriculum: bool = False,
+        render_mode: str | None = None,
+        backend: str = "auto",
+    ) -> None:
+        if config is None:
+            config = Config()
+        if not isinstance(config, Config):
+            raise ConfigError(f"config must be an fpctl.config.Config, got {type(config).__name__}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.config = config
+        self.curriculum = bool(curriculum)
+        self.render_mode = render_mode
+        self.backend = backend
+        self.arm = arm_from_config(config)
+        if self.arm.nq != 2 or self.arm.plane != (0, 1):
+            raise ConfigError("arm.urdf: the task needs a two-joint arm moving in the x-y plane")
+        self.law = ContactLaw(config.wall)
+        t = config.task
+        self._stepper = make_stepper(backend, self.arm, self.law, t.dt, t.substeps)
+        self.tau_max = self.arm.effort_limit.copy()
+        if not np.all(self.tau_max > 0):
+            raise ConfigError(f"arm.urdf: every joint needs a positive effort limit, got {self.tau_max}")
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        inf = np.inf
+        low = np.array([-inf, -inf, -inf, -inf, -1.0, -1.0, -1.0, 0.0, 0.0])
+        high = np.array([inf, inf, inf, inf, 1.0, 1.0, 1.0, 1.0, 1.0])
+        self.observation_space = spaces.Box(low, high, dtype=np.float64)
+        # Constants of the step, unpacked once.
+        r = config.reward
+        self._c = (
+            config.wall.x, config.wall.f_max, t.target_force, t.contact_threshold, 1.0 / t.velocity_scale,
+            r.distance, r.progress, r.w_F * r.force, r.contact_bonus, r.w_p * r.height,
+            r.safety_penalty, r.safety_fraction * config.wall.f_max, r.smooth,
+        )
+        self._obs = np.zeros(9)
+        self._tau = np.zeros(2)
+        self._target_y = t.target_y
+        self._d_prev = 0.0
+        self._t = 0
+        self._n_steps = t.n_steps
+
+    # -- Gymnasium API -----------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        q, v, target = self._start(options or {})
+        self._target_y = target
+        self._stepper.set_state(q, v)
+        self._t = 0
+        self._d_prev = max(self.config.wall.x - float(self._stepper.p[0]), 0.0)
+        self._tau[:] = 0.0
+        self._write_obs()
+        return self._obs.copy(), self._info(0.0, 0.0, 0.0, 0.0)
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
+        if not (math.isfinite(a[0]) and math.isfinite(a[1])):
+            raise ValueError(f"action must be finite, got {action!r}")
+        np.multiply(a, self.tau_max, out=self._tau)
+        st = self._stepper
+        st.step(self._tau)
+        self._t += 1
+        (x_wall, _, f_star, f_thr, _, k_d, k_prog, k_f, bonus, k_y, pen, f_safe, k_s) = self._c
+        fx = float(st.force[0])
+        x, y = float(st.p[0]), float(st.p[1])
+        d = x_wall - x
+        if d < 0.0:
+            d = 0.0
+        if abs(fx) > f_thr:
+            e = fx - f_star
+            r_x = -k_f * e * e + bonus
+        else:
+            r_x = -k_d * d * d + k_prog * (self._d_prev - d)
+        self._d_prev = d
+        ey = self._target_y - y
+        r_y = -k_y * ey * ey
+        r_safe = -pen if abs(fx) > f_safe else 0.0
+        a0, a1 = float(a[0]), float(a[1])
+        r_smooth = -k_s * (a0 * a0 + a1 * a1)
+        reward = r_x + r_y + r_safe + r_smooth
+        self._write_obs()
+        truncated = self._t >= self._n_steps
+        return self._obs.copy(), reward, False, truncated, self._info(r_x, r_y, r_safe, r_smooth)
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        from fpctl.plots import render_arm
+
+        return render_arm(self.arm, np.array(self._stepper.q), float(self._stepper.force[0]), self.config,
+                          self._target_y)
+
+    # -- internals -------------------------------------------------------------
+
+    def _write_obs(self) -> None:
+        st, o = self._stepper, self._obs
+        x_wall, f_max, _, f_thr, inv_vs = self._c[:5]
+        o[0], o[1] = st.q[0], st.q[1]
+        o[2], o[3] = st.v[0] * inv_vs, st.v[1] * inv_vs
+        fx, fy = float(st.force[0]), float(st.force[1])
+        o[4], o[5] = fx / f_max, fy / f_max
+        ey = self._target_y - float(st.p[1])
+        o[6] = -1.0 if ey < -1.0 else (1.0 if ey > 1.0 else ey)
+        dw = x_wall - float(st.p[0])
+        o[7] = 0.0 if dw < 0.0 else (1.0 if dw > 1.0 else dw)
+        o[8] = 1.0 if abs(fx) > f_thr else 0.0
+
+    def _info(self, r_x: float, r_y: float, r_safe: float, r_smooth: float) -> dict[str, Any]:
+        st = self._stepper
+        return {
+            "r_x": r_x,
+            "r_y": r_y,
+            "r_safe": r_safe,
+            "r_smooth": r_smooth,
+            "F_x": float(st.force[0]),
+            "F_y": float(st.force[1]),
+            "x": float(st.p[0]),
+            "y": float(st.p[1]),
+            "tau": self._tau.copy(),
+            "target_y": self._target_y,
+            "phase": "contact" if self._obs[8] else "free",
+            "t": self._t * self.config.task.dt,
+        }
+
+    def _start(self, options: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, float]:
+        """The start state and target: from ``options`` where given, else drawn."""
+        if not isinstance(options, dict):
+            raise ResetOptionError(f"options must be a dict, got {type(options).__name__}")
+        unknown = set(options) - set(_OPTION_KEYS)
+        if unknown:
+            raise ResetOptionError(f"unknown reset option(s) {sorted(unknown)}; known: {', '.join(_OPTION_KEYS)}")
+        if "q" in options and "ee" in options:
+            raise ResetOptionError("give either q or ee in reset options, not both")
+        rng = self.np_random
+        t, init = self.config.task, self.config.init
+        near = self.curriculum and rng.random() < init.curriculum_prob
+        target = t.target_y
+        if t.randomize_target:
+            target = float(rng.uniform(*t.target_y_range))
+        if "target_y" in options:
+            target = _finite_scalar(options["target_y"], "target_y", "m")
+        if "q" in options:
+            q = _finite_vector(options["q"], "q", "rad")
+        else:
+            if "ee" in options:
+                x, y = _finite_vector(options["ee"], "ee", "m")
+            elif near:
+                x = self.config.wall.x - float(rng.uniform(*init.near_wall_d_range))
+                y = float(rng.uniform(*init.near_wall_y_range))
+            else:
+                x = float(rng.uniform(*init.x_range))
+                y = float(rng.uniform(*init.y_range))
+            try:
+                q = self.arm.ik(x, y, init.elbow)
+            except ValueError as exc:
+                raise ResetOptionError(f"start position ({x:g}, {y:g}) m: {exc}") from None
+        v = _finite_vector(options["v"], "v", "rad/s") if "v" in options else np.zeros(2)
+        return q, v, target
+
+    # -- pickling: rebuild the model and the compiled stepper ------------------
+
+    def __getstate__(self) -> dict[str, Any]:
+        st = self._stepper
+        return {
+            "config": self.config,
+            "curriculum": self.curriculum,
+            "render_mode": self.render_mode,
+            "backend": self.backend,
+            "q": np.array(st.q),
+            "v": np.array(st.v),
+            "target_y": self._target_y,
+            "d_prev": self._d_prev,
+            "t": self._t,
+            "tau": self._tau.copy(),
+            "np_random": self._np_random,
+        }
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(state["config"], curriculum=state["curriculum"], render_mode=state["render_mode"],
+                      backend=state["backend"])
+        self._stepper.set_state(state["q"], state["v"])
+        self._target_y, self._d_prev, self._t = state["target_y"], state["d_prev"], state["t"]
+        self._tau[:] = state["tau"]
+        self._np_random = state["np_random"]
+        self._write_obs()
+
+
+def _finite_vector(value: Any, name: str, unit: str) -> np.ndarray:
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ResetOptionError(f"{name} must be 2 numbers ({unit}), got {value!r}") from None
+    if a.shape != (2,) or not np.all(np.isfinite(a)):
+        raise ResetOptionError(f"{name} must be 2 finite numbers ({unit}), got {value!r}")
+    return a
+
+
+def _finite_scalar(value: Any, name: str, unit: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ResetOptionError(f"{name} must be a number ({unit}), got {value!r}")
+    if not math.isfinite(float(value)):
+        raise ResetOptionError(f"{name} must be finite ({unit}), got {value!r}")
+    return float(value)

@@ -1,0 +1,252 @@
+"""Per-episode metrics and their aggregates (SPEC §7).
+
+A :class:`Rollout` records, at the end of every control step, what the metrics
+need. :func:`episode_metrics` turns it into an :class:`EpisodeMetrics`;
+:func:`aggregate` summarises many episodes (mean, std, median, IQR) and
+:func:`aggregate_seeds` many training seeds (mean of per-seed means with a 95 %
+bootstrap interval, :func:`scipy.stats.bootstrap`).
+
+>>> import numpy as np
+>>> from fpctl.metrics import Rollout, episode_metrics
+>>> n = 4
+>>> ro = Rollout(x=np.full(n, 0.72), y=np.full(n, 0.26), F_x=np.array([0.0, -14.0, -15.0, -16.0]),
+...              reward=np.ones(n), tau=np.zeros((n, 2)), dt=0.01)
+>>> m = episode_metrics(ro)
+>>> m.pos_error, m.force_error, m.contact_ratio, m.ret
+(0.0, 0.6666666666666666, 0.75, 4.0)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import numpy as np
+
+from fpctl.config import Config
+
+__all__ = [
+    "Aggregate",
+    "EpisodeMetrics",
+    "Rollout",
+    "SeedAggregate",
+    "aggregate",
+    "aggregate_seeds",
+    "episode_metrics",
+    "METRIC_UNITS",
+]
+
+
+@dataclass
+class Rollout:
+    """One recorded episode, sampled at the end of each control step.
+
+    Attributes
+    ----------
+    x, y : numpy.ndarray, shape (T,)
+        End-effector position (m).
+    F_x : numpy.ndarray, shape (T,)
+        Wall force on the end effector along x (N), ``<= 0``.
+    reward : numpy.ndarray, shape (T,)
+        Reward of each step.
+    tau : numpy.ndarray, shape (T, 2)
+        Applied joint torque (N m).
+    dt : float
+        Control period (s).
+    solve_time : numpy.ndarray, optional
+        Controller's computation time per step (s), for controllers that optimise.
+    q, v : numpy.ndarray, optional, shape (T, 2)
+        Joint angles (rad) and velocities (rad/s), for plots.
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    F_x: np.ndarray
+    reward: np.ndarray
+    tau: np.ndarray
+    dt: float
+    solve_time: np.ndarray | None = None
+    q: np.ndarray | None = None
+    v: np.ndarray | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def t(self) -> np.ndarray:
+        """Time at the end of each step (s)."""
+        return (np.arange(len(self.x)) + 1) * self.dt
+
+
+METRIC_UNITS = {
+    "pos_error": "m",
+    "force_error": "N",
+    "contact_ratio": "",
+    "ret": "",
+    "first_contact_time": "s",
+    "peak_force": "N",
+    "safety_steps": "steps",
+    "ss_y_error": "m",
+    "ss_force_rms": "N",
+    "mean_torque": "N m",
+    "solve_time_median": "s",
+    "solve_time_p99": "s",
+}
+
+
+@dataclass(frozen=True)
+class EpisodeMetrics:
+    """The SPEC §7 metrics of one episode.
+
+    Attributes
+    ----------
+    pos_error : float
+        Mean of ``‖p_ee - p*‖`` with ``p* = (x_wall, y*)`` (m).
+    force_error : float
+        Mean ``|F_x - F_x*|`` over contact steps (N); ``|F_x*|`` without contact.
+    contact_ratio : float
+        Fraction of steps in contact.
+    ret : float
+        Sum of rewards (the episode's return).
+    first_contact_time : float
+        Time of the first contact step (s); NaN without contact.
+    peak_force : float
+        Largest ``|F_x|`` (N).
+    safety_steps : int
+        Steps with ``|F_x|`` over the safety limit ``0.92 F_max``.
+    ss_y_error : float
+        Steady state (last 2 s): mean ``|y* - y_ee|`` (m).
+    ss_force_rms : float
+        Steady state (last 2 s): RMS of ``F_x - F_x*`` over all its steps (N);
+        a step out of contact counts with ``F_x = 0``.
+    mean_torque : float
+        Mean ``‖τ‖`` (N m).
+    solve_time_median, solve_time_p99 : float
+        Controller computation time per step (s); NaN when not recorded.
+    """
+
+    pos_error: float
+    force_error: float
+    contact_ratio: float
+    ret: float
+    first_contact_time: float
+    peak_force: float
+    safety_steps: int
+    ss_y_error: float
+    ss_force_rms: float
+    mean_torque: float
+    solve_time_median: float = math.nan
+    solve_time_p99: float = math.nan
+
+    def as_dict(self) -> dict[str, float]:
+        return dataclasses.asdict(self)
+
+
+def episode_metrics(rollout: Rollout, config: Config | None = None, target_y: float | None = None,
+                    steady_state: float = 2.0) -> EpisodeMetrics:
+    """The metrics of one recorded episode.
+
+    Parameters
+    ----------
+    rollout : Rollout
+        The episode.
+    config : Config, optional
+        The task (wall position, targets, contact threshold, safety limit). Default SPEC's.
+    target_y : float, optional
+        The episode's target height (m); default ``config.task.target_y``.
+    steady_state : float, default 2.0
+        Length of the final window for the steady-state metrics (s).
+    """
+    cfg = config or Config()
+    t, w, r = cfg.task, cfg.wall, cfg.reward
+    y_star = t.target_y if target_y is None else target_y
+    x, y, fx = (np.asarray(a, dtype=float) for a in (rollout.x, rollout.y, rollout.F_x))
+    n = len(x)
+    if n == 0:
+        raise ValueError("rollout is empty")
+    contact = np.abs(fx) > t.contact_threshold
+    pos = np.hypot(x - w.x, y - y_star)
+    ferr = float(np.mean(np.abs(fx[contact] - t.target_force))) if contact.any() else abs(t.target_force)
+    first = float(rollout.t[np.argmax(contact)]) if contact.any() else math.nan
+    k = max(1, int(round(steady_state / rollout.dt)))
+    tail = slice(max(0, n - k), n)
+    st = rollout.solve_time
+    return EpisodeMetrics(
+        pos_error=float(pos.mean()),
+        force_error=ferr,
+        contact_ratio=float(contact.mean()),
+        ret=float(np.sum(rollout.reward)),
+        first_contact_time=first,
+        peak_force=float(np.max(np.abs(fx))),
+        safety_steps=int(np.sum(np.abs(fx) > r.safety_fraction * w.f_max)),
+        ss_y_error=float(np.mean(np.abs(y_star - y[tail]))),
+        ss_force_rms=float(np.sqrt(np.mean((fx[tail] - t.target_force) ** 2))),
+        mean_torque=float(np.mean(np.linalg.norm(np.asarray(rollout.tau, dtype=float), axis=1))),
+        solve_time_median=float(np.median(st)) if st is not None and len(st) else math.nan,
+        solve_time_p99=float(np.percentile(st, 99)) if st is not None and len(st) else math.nan,
+    )
+
+
+@dataclass(frozen=True)
+class Aggregate:
+    """Summary of one metric over episodes: mean, std (ddof=0), median, IQR, count."""
+
+    mean: float
+    std: float
+    median: float
+    iqr: float
+    n: int
+
+    @classmethod
+    def of(cls, values: Any) -> Aggregate:
+        a = np.asarray(values, dtype=float)
+        a = a[np.isfinite(a)]
+        if a.size == 0:
+            return cls(math.nan, math.nan, math.nan, math.nan, 0)
+        q75, q25 = np.percentile(a, [75, 25])
+        return cls(float(a.mean()), float(a.std()), float(np.median(a)), float(q75 - q25), int(a.size))
+
+
+def aggregate(episodes: list[EpisodeMetrics]) -> dict[str, Aggregate]:
+    """Each metric's :class:`Aggregate` over ``episodes`` (NaNs, e.g. no contact, are left out)."""
+    if not episodes:
+        raise ValueError("no episodes to aggregate")
+    return {f.name: Aggregate.of([getattr(e, f.name) for e in episodes]) for f in fields(EpisodeMetrics)}
+
+
+@dataclass(frozen=True)
+class SeedAggregate:
+    """Over training seeds: the mean of per-seed means and its 95 % bootstrap interval."""
+
+    mean: float
+    low: float
+    high: float
+    per_seed: tuple[float, ...]
+
+
+def aggregate_seeds(per_seed: dict[Any, list[EpisodeMetrics]], confidence: float = 0.95,
+                    n_resamples: int = 9999, seed: int = 0) -> dict[str, SeedAggregate]:
+    """Aggregate over seeds (SPEC §7): mean of per-seed means, bootstrap CI of that mean.
+
+    With a single seed the interval collapses to the mean.
+    """
+    from scipy.stats import bootstrap
+
+    if not per_seed:
+        raise ValueError("no seeds to aggregate")
+    out = {}
+    for f in fields(EpisodeMetrics):
+        means = np.array([Aggregate.of([getattr(e, f.name) for e in eps]).mean for eps in per_seed.values()])
+        means = means[np.isfinite(means)]
+        if means.size == 0:
+            out[f.name] = SeedAggregate(math.nan, math.nan, math.nan, ())
+            continue
+        m = float(means.mean())
+        if means.size < 2 or np.all(means == means[0]):
+            lo = hi = m
+        else:
+            res = bootstrap((means,), np.mean, confidence_level=confidence, n_resamples=n_resamples,
+                            method="percentile", random_state=np.random.default_rng(seed))
+            lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
+        out[f.name] = SeedAggregate(m, lo, hi, tuple(float(v) for v in means))
+    return out

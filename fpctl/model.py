@@ -1,0 +1,552 @@
+r"""The arm's rigid-body model: Pinocchio for numbers, CasADi for symbols.
+
+Everything fpctl knows about the arm comes from its URDF, loaded into
+`Pinocchio <https://stack-of-tasks.github.io/pinocchio/>`_. :class:`ArmModel`
+wraps one ``pin.Model`` and its own ``pin.Data`` and answers the questions of
+the paper's equation of motion (Eq. 2),
+
+.. math::
+
+    M(q)\,\ddot q + C(q, \dot q) + G(q) = \tau + \tau_d + J(q)^\top F_{ext},
+    \qquad \tau_d = -D\,\dot q ,
+
+in SI units: angles in rad, lengths in m, torques in N m, forces in N.
+
+Tutorial
+--------
+Load the paper's arm (``urdf/planar_2dof.urdf``) and look at it in the start
+pose of the paper's figures:
+
+>>> import numpy as np
+>>> from fpctl.model import ArmModel
+>>> arm = ArmModel()                      # the shipped URDF, gravity along -y
+>>> q = arm.ik(0.42, 0.64)                # elbow up: q2 < 0
+>>> bool(q[1] < 0)
+True
+>>> np.allclose(arm.fk(q), [0.42, 0.64])
+True
+>>> arm.M(q).shape, arm.C(q, np.zeros(2)).shape, arm.G(q).shape, arm.J(q).shape
+((2, 2), (2,), (2,), (2, 2))
+>>> arm.effort_limit                      # read from the URDF (N m)
+array([40., 20.])
+
+``C`` is the *vector* of Coriolis and centrifugal torques of Eq. 2 (not the
+matrix), zero at rest. Forward dynamics takes the applied torque and an
+optional force on the end effector, given in world axes (the wall pushes with
+``F = (F_x, F_y)``); the URDF's joint damping is included:
+
+>>> a = arm.forward_dynamics(q, np.zeros(2), np.zeros(2), f_ext=[-15.0, 0.0])
+>>> a.shape
+(2,)
+
+The CasADi twin builds the same quantities as symbolic functions, generated
+from the Pinocchio model's own joint placements, inertias and gravity (the PyPI
+``pin`` wheel ships no ``pinocchio.casadi``); the MPC plans with it:
+
+>>> sym = arm.casadi()
+>>> np.allclose(np.array(sym.M(q)), arm.M(q), atol=1e-12)
+True
+
+Any serial chain of revolute joints with parallel axes works, including the
+``example-robot-data`` robots, e.g. ``ArmModel(robot="double_pendulum")``.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin
+
+if TYPE_CHECKING:  # pragma: no cover
+    import casadi
+
+__all__ = ["ArmModel", "CasadiArm", "ModelError", "default_urdf"]
+
+_AXES = "xyz"
+
+
+class ModelError(ValueError):
+    """The robot description cannot be used by fpctl (bad file, joints, frame or input)."""
+
+
+def default_urdf() -> Path:
+    """Path of the shipped URDF of the paper's arm, ``urdf/planar_2dof.urdf``.
+
+    Looks inside the installed package first (wheels carry a copy), then in the
+    source checkout.
+    """
+    here = Path(__file__).resolve().parent
+    for candidate in (here / "_urdf" / "planar_2dof.urdf", here.parent / "urdf" / "planar_2dof.urdf"):
+        if candidate.is_file():
+            return candidate
+    raise ModelError("cannot find planar_2dof.urdf: neither in the package (fpctl/_urdf) nor in the checkout (urdf/)")
+
+
+def _revolute_axis(joint: Any) -> np.ndarray:
+    """Unit rotation axis of a revolute joint, in the joint frame, or raise ModelError."""
+    short = joint.shortname()
+    if short in ("JointModelRX", "JointModelRY", "JointModelRZ"):
+        axis = np.zeros(3)
+        axis[_AXES.index(short[-1].lower())] = 1.0
+        return axis
+    if short == "JointModelRevoluteUnaligned":
+        return np.asarray(joint.axis, dtype=float) / np.linalg.norm(joint.axis)
+    raise ModelError(f"joint type {short} is not supported: fpctl handles serial chains of revolute joints")
+
+
+class ArmModel:
+    """A serial revolute arm loaded from URDF into Pinocchio, with its own ``pin.Data``.
+
+    Parameters
+    ----------
+    urdf : str or pathlib.Path, optional
+        Path of a URDF file. Default: the shipped paper arm (:func:`default_urdf`).
+    robot : str, optional
+        Instead of ``urdf``, the name of an ``example-robot-data`` robot (for example
+        ``"double_pendulum"``), loaded through ``example-robot-data-loaders``.
+    gravity : array_like of 3 floats, optional
+        Gravity in world axes (m/s²). Default ``(0, -9.81, 0)`` for a URDF, as the
+        paper's arm moves in a vertical x–y plane; Pinocchio's ``(0, 0, -9.81)``
+        for an ``example-robot-data`` robot.
+    ee_frame : str, optional
+        Name of the end-effector frame. Default ``"ee"`` for a URDF, the last frame
+        of the model for an ``example-robot-data`` robot.
+
+    Attributes
+    ----------
+    model : pinocchio.Model
+        The model; read it, do not change it.
+    data : pinocchio.Data
+        This instance's workspace. Every user of the model (the simulator, each
+        controller) builds its own :class:`ArmModel` and so its own data.
+    nq : int
+        Number of joints.
+    plane : tuple of int
+        Indices of the two world axes spanning the plane of motion (``(0, 1)`` for
+        x–y). :meth:`fk` and :meth:`J` report these two coordinates.
+    effort_limit : numpy.ndarray
+        Effort limits from the URDF (N m).
+    damping : numpy.ndarray
+        Viscous joint damping from the URDF (N m s/rad); ``tau_d = -damping * v``.
+
+    Raises
+    ------
+    ModelError
+        If the file is missing or unreadable, a joint is not revolute, the axes are
+        not parallel, or the end-effector frame does not exist.
+    """
+
+    def __init__(
+        self,
+        urdf: str | os.PathLike[str] | None = None,
+        *,
+        robot: str | None = None,
+        gravity: Any = None,
+        ee_frame: str | None = None,
+    ) -> None:
+        if urdf is not None and robot is not None:
+            raise ModelError("give either urdf= or robot=, not both")
+        if robot is not None:
+            self.source = f"example-robot-data:{robot}"
+            model = _load_example_robot(robot)
+            default_gravity = np.array(model.gravity.linear)
+            default_frame = model.frames[len(model.frames) - 1].name
+        else:
+            path = Path(urdf) if urdf is not None else default_urdf()
+            if not path.is_file():
+                raise ModelError(f"URDF file not found: {path}")
+            try:
+                model = pin.buildModelFromUrdf(str(path))
+            except (RuntimeError, ValueError) as exc:
+                raise ModelError(f"cannot parse URDF {path}: {exc}") from exc
+            self.source = str(path)
+            default_gravity = np.array([0.0, -9.81, 0.0])
+            default_frame = "ee"
+        g = np.asarray(default_gravity if gravity is None else gravity, dtype=float)
+        if g.shape != (3,) or not np.all(np.isfinite(g)):
+            raise ModelError(f"gravity must be 3 finite numbers (m/s^2), got {gravity!r}")
+        model.gravity.linear = g
+        self.model = model
+        self.data = model.createData()
+        self.nq = model.nq
+        if model.nq != model.nv or model.nq < 1:
+            raise ModelError(f"expected nq == nv >= 1 (revolute joints only), got nq={model.nq}, nv={model.nv}")
+        self._axes = [_revolute_axis(model.joints[i]) for i in range(1, model.njoints)]
+        for i in range(2, model.njoints):
+            if model.parents[i] != i - 1:
+                raise ModelError("fpctl handles serial chains only (each joint's parent is the previous joint)")
+        self.plane = self._plane_axes()
+        name = ee_frame if ee_frame is not None else default_frame
+        if not model.existFrame(name):
+            raise ModelError(f"frame {name!r} not found; frames are {[f.name for f in model.frames]}")
+        self.ee_frame = name
+        self.ee_id = model.getFrameId(name)
+        self.effort_limit = np.array(model.effortLimit, dtype=float)
+        self.damping = np.array(model.damping, dtype=float)
+        self._rows = list(self.plane)
+
+    def _plane_axes(self) -> tuple[int, int]:
+        """World axes of the plane of motion: the two orthogonal to the common joint axis."""
+        pin.forwardKinematics(self.model, self.data, pin.neutral(self.model))
+        world_axes = [self.data.oMi[i].rotation @ a for i, a in enumerate(self._axes, start=1)]
+        first = world_axes[0]
+        for w in world_axes[1:]:
+            if np.linalg.norm(np.cross(first, w)) > 1e-9:
+                raise ModelError("joint axes are not parallel: not a planar arm")
+        k = int(np.argmax(np.abs(first)))
+        if abs(abs(first[k]) - 1.0) > 1e-9:
+            raise ModelError("the joint axis must be a world axis (x, y or z)")
+        return ((k + 1) % 3, (k + 2) % 3)
+
+    # -- dynamics ---------------------------------------------------------------
+
+    def _check(self, x: Any, name: str) -> np.ndarray:
+        a = np.asarray(x, dtype=float)
+        if a.shape != (self.nq,):
+            raise ModelError(f"{name} must have shape ({self.nq},), got {a.shape}")
+        return a
+
+    def M(self, q: Any) -> np.ndarray:
+        """Joint-space inertia matrix ``M(q)`` (kg m²), symmetric positive definite.
+
+        Parameters
+        ----------
+        q : array_like, shape (nq,)
+            Joint angles (rad).
+
+        Returns
+        -------
+        numpy.ndarray, shape (nq, nq)
+        """
+        q = self._check(q, "q")
+        m = pin.crba(self.model, self.data, q)
+        return np.triu(m) + np.triu(m, 1).T
+
+    def G(self, q: Any) -> np.ndarray:
+        """Gravity torque ``G(q)`` (N m): the torque that holds the arm still at ``q``."""
+        return np.array(pin.computeGeneralizedGravity(self.model, self.data, self._check(q, "q")))
+
+    def C(self, q: Any, v: Any) -> np.ndarray:
+        """Coriolis and centrifugal torque *vector* ``C(q, v)`` of Eq. 2 (N m).
+
+        Parameters
+        ----------
+        q : array_like, shape (nq,)
+            Joint angles (rad).
+        v : array_like, shape (nq,)
+            Joint velocities (rad/s).
+
+        Returns
+        -------
+        numpy.ndarray, shape (nq,)
+            ``nle(q, v) - G(q)``, quadratic in ``v``.
+        """
+        q = self._check(q, "q")
+        nle = np.array(pin.nonLinearEffects(self.model, self.data, q, self._check(v, "v")))
+        return nle - self.G(q)
+
+    def J(self, q: Any) -> np.ndarray:
+        """Translational Jacobian of the end effector in world-aligned axes (m/rad).
+
+        Returns
+        -------
+        numpy.ndarray, shape (2, nq)
+            Rows: the two in-plane world axes (x and y for the paper's arm), so that
+            ``p_dot = J(q) @ v``.
+        """
+        q = self._check(q, "q")
+        j6 = pin.computeFrameJacobian(self.model, self.data, q, self.ee_id, pin.LOCAL_WORLD_ALIGNED)
+        return np.array(j6[self._rows, :])
+
+    def fk(self, q: Any) -> np.ndarray:
+        """End-effector position in the plane (m): ``(x, y)`` for the paper's arm."""
+        q = self._check(q, "q")
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return np.array(self.data.oMf[self.ee_id].translation[self._rows])
+
+    def ee_velocity(self, q: Any, v: Any) -> np.ndarray:
+        """End-effector linear velocity in the plane (m/s), ``J(q) v``."""
+        return self.J(q) @ self._check(v, "v")
+
+    def forward_dynamics(self, q: Any, v: Any, tau: Any, f_ext: Any = None) -> np.ndarray:
+        r"""Joint accelerations (rad/s²) under torque, joint damping and an EE force.
+
+        .. math:: \ddot q = M^{-1}\left(\tau - D\dot q + J^\top F - C - G\right)
+
+        computed with Pinocchio's ABA.
+
+        Parameters
+        ----------
+        q, v : array_like, shape (nq,)
+            Joint angles (rad) and velocities (rad/s).
+        tau : array_like, shape (nq,)
+            Applied joint torque (N m), not clipped here.
+        f_ext : array_like, shape (2,), optional
+            Force on the end effector in the plane's world axes (N). Default zero.
+        """
+        q, v = self._check(q, "q"), self._check(v, "v")
+        total = self._check(tau, "tau") - self.damping * v
+        if f_ext is not None:
+            f = np.asarray(f_ext, dtype=float)
+            if f.shape != (2,):
+                raise ModelError(f"f_ext must have shape (2,), got {f.shape}")
+            total = total + self.J(q).T @ f
+        return np.array(pin.aba(self.model, self.data, q, v, total))
+
+    def kinetic_energy(self, q: Any, v: Any) -> float:
+        """Kinetic energy ``v^T M(q) v / 2`` (J)."""
+        v = self._check(v, "v")
+        return 0.5 * float(v @ self.M(q) @ v)
+
+    def potential_energy(self, q: Any) -> float:
+        """Gravitational potential energy (J), zero with every centre of mass at the origin."""
+        return float(pin.computePotentialEnergy(self.model, self.data, self._check(q, "q")))
+
+    # -- kinematics helpers -----------------------------------------------------
+
+    @functools.cached_property
+    def link_lengths(self) -> np.ndarray:
+        """In-plane distances joint→joint→end effector (m), from the model's placements."""
+        q0 = pin.neutral(self.model)
+        pin.framesForwardKinematics(self.model, self.data, q0)
+        pts = [self.data.oMi[i].translation[self._rows] for i in range(1, self.model.njoints)]
+        pts.append(self.data.oMf[self.ee_id].translation[self._rows])
+        return np.array([np.linalg.norm(b - a) for a, b in zip(pts[:-1], pts[1:])])
+
+    def ik(self, x: float, y: float, elbow: str = "up") -> np.ndarray:
+        """Closed-form inverse kinematics of a two-link arm (rad).
+
+        Parameters
+        ----------
+        x, y : float
+            Wanted end-effector position in the plane (m).
+        elbow : {"up", "down"}
+            ``"up"`` gives ``q2 < 0`` (the elbow above the line base→EE for an arm
+            reaching along +x), ``"down"`` gives ``q2 > 0``.
+
+        Raises
+        ------
+        ModelError
+            If the arm does not have two joints with its links in the plane of the
+            joint origins, or the point is out of reach.
+        """
+        if self.nq != 2:
+            raise ModelError("closed-form IK is for two-joint arms")
+        if elbow not in ("up", "down"):
+            raise ModelError(f"elbow must be 'up' or 'down', got {elbow!r}")
+        l1, l2 = self.link_lengths
+        # Offsets of the arm's zero pose (angle of each link at q = 0).
+        q0 = pin.neutral(self.model)
+        pin.framesForwardKinematics(self.model, self.data, q0)
+        p0 = self.data.oMi[1].translation[self._rows]
+        p1 = self.data.oMi[2].translation[self._rows]
+        p2 = self.data.oMf[self.ee_id].translation[self._rows]
+        phi1 = np.arctan2(*(p1 - p0)[::-1])
+        phi2 = np.arctan2(*(p2 - p1)[::-1]) - phi1
+        dx, dy = x - p0[0], y - p0[1]
+        r2 = dx * dx + dy * dy
+        c2 = (r2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+        if not -1.0 <= c2 <= 1.0:
+            raise ModelError(f"point ({x}, {y}) is out of reach (link lengths {l1:.4g}, {l2:.4g} m)")
+        s2 = np.sqrt(1.0 - c2 * c2) * (-1.0 if elbow == "up" else 1.0)
+        t2 = np.arctan2(s2, c2)
+        t1 = np.arctan2(dy, dx) - np.arctan2(l2 * s2, l1 + l2 * c2)
+        return np.array([t1 - phi1, t2 - phi2])
+
+    # -- symbolic twin ----------------------------------------------------------
+
+    def casadi(self) -> CasadiArm:
+        """The CasADi twin of this model (built once, then cached).
+
+        Returns
+        -------
+        CasadiArm
+            Symbolic ``casadi.Function`` objects generated from this model's joint
+            placements, inertias, damping and gravity.
+        """
+        if not hasattr(self, "_casadi"):
+            self._casadi = CasadiArm.from_model(self)
+        return self._casadi
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {
+            "source": self.source,
+            "gravity": np.array(self.model.gravity.linear),
+            "ee_frame": self.ee_frame,
+        }
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        src = state["source"]
+        if src.startswith("example-robot-data:"):
+            kw: dict[str, Any] = {"robot": src.split(":", 1)[1]}
+        else:
+            kw = {"urdf": src}
+        self.__init__(**kw, gravity=state["gravity"], ee_frame=state["ee_frame"])  # type: ignore[misc]
+
+    def __repr__(self) -> str:
+        return f"ArmModel(source={self.source!r}, nq={self.nq}, ee_frame={self.ee_frame!r})"
+
+
+def _load_example_robot(name: str) -> Any:
+    try:
+        import example_robot_data as erd
+    except ImportError as exc:  # pragma: no cover - dependency of fpctl
+        raise ModelError("robot= needs the package example-robot-data-loaders") from exc
+    try:
+        return erd.load(name).model
+    except (ValueError, KeyError, RuntimeError, OSError) as exc:
+        raise ModelError(f"example-robot-data has no robot {name!r}: {exc}") from exc
+
+
+# -- CasADi twin ------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class CasadiArm:
+    """Symbolic twin of an :class:`ArmModel` as named ``casadi.Function`` objects.
+
+    All functions take and return column vectors/matrices in SI units, with the
+    same meaning as the :class:`ArmModel` methods of the same name.
+
+    Attributes
+    ----------
+    M : casadi.Function
+        ``M(q) -> (nq, nq)``.
+    C : casadi.Function
+        ``C(q, v) -> (nq,)``, the Coriolis/centrifugal vector.
+    G : casadi.Function
+        ``G(q) -> (nq,)``.
+    J : casadi.Function
+        ``J(q) -> (2, nq)``, in-plane world-aligned translational Jacobian.
+    fk : casadi.Function
+        ``fk(q) -> (2,)``, end-effector position in the plane.
+    fd : casadi.Function
+        ``fd(q, v, tau, f) -> (nq,)``, forward dynamics with damping and EE force ``f``.
+    rnea : casadi.Function
+        ``rnea(q, v, a) -> (nq,)``, inverse dynamics (no damping, no external force).
+    """
+
+    M: casadi.Function
+    C: casadi.Function
+    G: casadi.Function
+    J: casadi.Function
+    fk: casadi.Function
+    fd: casadi.Function
+    rnea: casadi.Function
+    nq: int
+
+    @classmethod
+    def from_model(cls, arm: ArmModel) -> CasadiArm:
+        """Generate the twin from the Pinocchio model's own parameters.
+
+        Implements the recursive Newton–Euler algorithm on spatial vectors with the
+        joint placements (``model.jointPlacements``), the spatial inertias
+        (``model.inertias``), the joint axes and ``model.gravity``; ``M`` is the
+        Jacobian of RNEA in the acceleration (exact, RNEA is linear in it).
+        """
+        import casadi as ca
+
+        model, n = arm.model, arm.nq
+        q, v, a = ca.SX.sym("q", n), ca.SX.sym("v", n), ca.SX.sym("a", n)
+        tau, f = ca.SX.sym("tau", n), ca.SX.sym("f", 2)
+        placements = [model.jointPlacements[i] for i in range(1, model.njoints)]
+        inertias = [model.inertias[i] for i in range(1, model.njoints)]
+        g = np.array(model.gravity.linear)
+        frame = model.frames[arm.ee_id]
+        ee_joint = int(frame.parentJoint)
+        ee_offset = np.array(frame.placement.translation)
+        axes = arm._axes
+        rows = list(arm.plane)
+
+        def rot(axis: np.ndarray, angle: Any) -> Any:
+            # Rodrigues' formula, symbolic in the angle.
+            k = ca.DM(axis)
+            kx = ca.skew(k)
+            return ca.DM.eye(3) + ca.sin(angle) * kx + (1 - ca.cos(angle)) * (kx @ kx)
+
+        def rnea(qs: Any, vs: Any, as_: Any, with_gravity: bool = True) -> tuple[Any, list]:
+            # Forward pass: body-frame velocity (lin, ang) and acceleration of each link.
+            v_lin, v_ang = ca.DM.zeros(3), ca.DM.zeros(3)
+            a_lin = ca.DM(-g) if with_gravity else ca.DM.zeros(3)
+            a_ang = ca.DM.zeros(3)
+            local, kin, world = [], [], []
+            for i in range(n):
+                Rp = ca.DM(np.array(placements[i].rotation))
+                pp = ca.DM(np.array(placements[i].translation))
+                R = Rp @ rot(axes[i], qs[i])  # parent -> child rotation
+                Rt = R.T
+                # Transform the parent's motion into the child frame.
+                cv_ang = Rt @ v_ang
+                cv_lin = Rt @ (v_lin + ca.cross(v_ang, pp))
+                ca_ang = Rt @ a_ang
+                ca_lin = Rt @ (a_lin + ca.cross(a_ang, pp))
+                s = ca.DM(axes[i])
+                w = cv_ang + s * vs[i]
+                vl = cv_lin
+                # a = X a_parent + S qdd + v x (S qd)
+                acc_ang = ca_ang + s * as_[i] + ca.cross(w, s * vs[i])
+                acc_lin = ca_lin + ca.cross(vl, s * vs[i])
+                v_lin, v_ang, a_lin, a_ang = vl, w, acc_lin, acc_ang
+                local.append((R, pp))
+                kin.append((vl, w, acc_lin, acc_ang))
+            # World placements (for kinematics).
+            Rw, pw = ca.DM.eye(3), ca.DM.zeros(3)
+            for R, pp in local:
+                pw = pw + Rw @ pp
+                Rw = Rw @ R
+                world.append((Rw, pw))
+            # Backward pass: spatial forces.
+            taus = [None] * n
+            f_lin_next, f_ang_next = None, None
+            for i in reversed(range(n)):
+                vl, w, al, aw = kin[i]
+                m = float(inertias[i].mass)
+                c = ca.DM(np.array(inertias[i].lever))
+                Ic = ca.DM(np.array(inertias[i].inertia))
+                # h = I v : linear m (v - c x w), angular Ic w + c x lin
+                h_lin = m * (vl - ca.cross(c, w))
+                h_ang = Ic @ w + ca.cross(c, h_lin)
+                fa_lin = m * (al - ca.cross(c, aw))
+                fa_ang = Ic @ aw + ca.cross(c, fa_lin)
+                # f = I a + v x* (I v)
+                fl = fa_lin + ca.cross(w, h_lin)
+                fw = fa_ang + ca.cross(w, h_ang) + ca.cross(vl, h_lin)
+                if f_lin_next is not None:
+                    fl = fl + f_lin_next
+                    fw = fw + f_ang_next
+                taus[i] = ca.dot(ca.DM(axes[i]), fw)
+                R, pp = local[i]
+                f_lin_next = R @ fl
+                f_ang_next = R @ fw + ca.cross(pp, R @ fl)
+            return ca.vertcat(*taus), world
+
+        tau_rnea, world = rnea(q, v, a)
+        Rw, pw = world[ee_joint - 1]
+        p_ee = pw + Rw @ ca.DM(ee_offset)
+        p_plane = ca.vertcat(p_ee[rows[0]], p_ee[rows[1]])
+        zero = ca.DM.zeros(n)
+        G_expr, _ = rnea(q, zero, zero)
+        nle_expr, _ = rnea(q, v, zero)
+        M_expr = ca.jacobian(tau_rnea, a)
+        J_expr = ca.jacobian(p_plane, q)
+        damping = ca.DM(arm.damping)
+        fd_expr = ca.solve(M_expr, tau - damping * v + J_expr.T @ f - nle_expr)
+        # M was taken with v and gravity present; it does not depend on them, but
+        # substitute zeros so the function's inputs are q only.
+        M_q = ca.substitute(M_expr, ca.vertcat(v, a), ca.DM.zeros(2 * n))
+        fd_expr = ca.substitute(fd_expr, a, ca.DM.zeros(n))
+        return cls(
+            M=ca.Function("M", [q], [M_q], ["q"], ["M"]),
+            C=ca.Function("C", [q, v], [nle_expr - G_expr], ["q", "v"], ["C"]),
+            G=ca.Function("G", [q], [G_expr], ["q"], ["G"]),
+            J=ca.Function("J", [q], [J_expr], ["q"], ["J"]),
+            fk=ca.Function("fk", [q], [p_plane], ["q"], ["p"]),
+            fd=ca.Function("fd", [q, v, tau, f], [fd_expr], ["q", "v", "tau", "f"], ["a"]),
+            rnea=ca.Function("rnea", [q, v, a], [tau_rnea], ["q", "v", "a"], ["tau"]),
+            nq=n,
+        )

@@ -1,0 +1,284 @@
+r"""The simulator's inner loop: one control step of sub-stepped physics.
+
+SPEC §3: the action (a joint torque) is held for the control period, split into
+``substeps`` semi-implicit Euler steps of ``h = dt / substeps``; in each, the
+wall force and the acceleration come from the sub-step's starting state:
+
+.. math::
+
+    F_k &= F_{wall}(p_{ee}(q_k), \dot p_{ee}(q_k, v_k)) \\
+    a_k &= M(q_k)^{-1}\left(\tau - D v_k + J(q_k)^\top F_k - C(q_k, v_k) - G(q_k)\right) \\
+    v_{k+1} &= v_k + h\,a_k, \qquad q_{k+1} = q_k + h\,v_{k+1}.
+
+After the last sub-step the stepper reports the end-effector position and
+velocity and the wall force *at the state reached* (what a 100 Hz force sensor
+reads, SPEC §3).
+
+Two interchangeable backends compute exactly this:
+
+``"pinocchio"``
+    Pinocchio's ABA and frame Jacobian on preallocated arrays, sub-step by
+    sub-step. The reference.
+``"compiled"``
+    The same sub-step loop written once as a CasADi expression from the CasADi
+    twin of the model (:class:`fpctl.model.CasadiArm`, generated from the same
+    Pinocchio model) and the same contact law (:meth:`ContactLaw.symbolic`),
+    compiled to C once and cached on disk, then called through ``ctypes`` with
+    no allocation per step. A test holds it to the reference (1e-9).
+
+``"auto"`` (the default) takes ``"compiled"`` when a C compiler is found and
+falls back to ``"pinocchio"`` otherwise.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from fpctl.contact import ContactLaw
+from fpctl.model import ArmModel
+
+__all__ = ["BACKENDS", "CompiledStepper", "PinocchioStepper", "make_stepper", "cache_dir"]
+
+BACKENDS = ("auto", "compiled", "pinocchio")
+
+
+class PinocchioStepper:
+    """Sub-stepped semi-implicit Euler with Pinocchio's ABA (reference backend).
+
+    Parameters
+    ----------
+    arm : ArmModel
+        The arm; this stepper uses its ``pin.Data`` (give it an arm of its own).
+    law : ContactLaw
+        The wall.
+    dt : float
+        Control period (s).
+    substeps : int
+        Sub-steps per control period.
+
+    Attributes
+    ----------
+    q, v : numpy.ndarray
+        The state (rad, rad/s), updated in place by :meth:`step`.
+    p, pdot, force : numpy.ndarray
+        End-effector position (m), velocity (m/s) and wall force (N) in the plane,
+        at the current state (after :meth:`set_state` or :meth:`step`).
+    """
+
+    name = "pinocchio"
+
+    def __init__(self, arm: ArmModel, law: ContactLaw, dt: float, substeps: int) -> None:
+        self.arm, self.law = arm, law
+        self.h = dt / substeps
+        self.substeps = substeps
+        n = arm.nq
+        self.q, self.v = np.zeros(n), np.zeros(n)
+        self.p, self.pdot, self.force = np.zeros(2), np.zeros(2), np.zeros(2)
+        self._tau = np.zeros(n)
+        self._tt, self._tmp = np.zeros(n), np.zeros(n)
+        self._x_view = arm.data.oMf[arm.ee_id].translation  # a view into data, refreshed by FK
+        self._r0, self._r1 = arm.plane
+
+    def set_state(self, q: np.ndarray, v: np.ndarray) -> None:
+        """Set ``q`` and ``v`` and refresh the end-effector quantities."""
+        self.q[:] = q
+        self.v[:] = v
+        self._measure()
+
+    def step(self, tau: np.ndarray) -> None:
+        """Advance one control period under the joint torque ``tau`` (N m), held constant."""
+        m, d, fid = self.arm.model, self.arm.data, self.arm.ee_id
+        q, v, tt, tmp, h = self.q, self.v, self._tt, self._tmp, self.h
+        damping, x_wall, view, r0, r1 = self.arm.damping, self.law.wall.x, self._x_view, self._r0, self._r1
+        lwa = pin.LOCAL_WORLD_ALIGNED
+        for _ in range(self.substeps):
+            np.multiply(damping, v, out=tmp)
+            np.subtract(tau, tmp, out=tt)
+            pin.framesForwardKinematics(m, d, q)
+            if view[r0] >= x_wall:  # touching: the force needs the velocity, J^T F the Jacobian
+                j = pin.computeFrameJacobian(m, d, q, fid, lwa)
+                fx, fy = self.law.force(view[r0], view[r1], float(j[r0] @ v), float(j[r1] @ v))
+                tt += j[r0] * fx
+                tt += j[r1] * fy
+            a = pin.aba(m, d, q, v, tt)
+            a *= h
+            v += a
+            np.multiply(v, h, out=tmp)
+            q += tmp
+        self._measure()
+
+    def _measure(self) -> None:
+        m, d = self.arm.model, self.arm.data
+        j = pin.computeFrameJacobian(m, d, self.q, self.arm.ee_id, pin.LOCAL_WORLD_ALIGNED)
+        r0, r1 = self._r0, self._r1
+        self.p[0], self.p[1] = self._x_view[r0], self._x_view[r1]
+        self.pdot[0], self.pdot[1] = j[r0] @ self.v, j[r1] @ self.v
+        self.force[:] = self.law.force(self.p[0], self.p[1], self.pdot[0], self.pdot[1])
+
+
+def cache_dir() -> Path:
+    """Where compiled code is cached: ``$FPCTL_CACHE``, else ``~/.cache/fpctl``."""
+    root = os.environ.get("FPCTL_CACHE")
+    return Path(root) if root else Path.home() / ".cache" / "fpctl"
+
+
+def _compiler() -> str | None:
+    return os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+
+
+def compile_function(fn: Any, name: str) -> Path:
+    """Generate C for a ``casadi.Function``, compile it to a shared library, cache it.
+
+    The cache key is the hash of the generated source, so a changed model, law or
+    step size compiles anew and an unchanged one loads at once.
+
+    Returns
+    -------
+    pathlib.Path
+        Path of the shared library.
+    """
+    import casadi as ca
+
+    with tempfile.TemporaryDirectory() as tmp:
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False, "casadi_real": "double", "casadi_int": "long long"})
+        gen.add(fn)
+        gen.generate(tmp + os.sep)
+        src = Path(tmp, f"{name}.c").read_text()
+    key = hashlib.sha256(src.encode()).hexdigest()[:16]
+    out_dir = cache_dir()
+    lib = out_dir / f"{name}_{key}.so"
+    if lib.is_file():
+        return lib
+    cc = _compiler()
+    if cc is None:
+        raise RuntimeError("no C compiler found (set CC)")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
+        c_path = Path(tmp, f"{name}.c")
+        c_path.write_text(src)
+        tmp_lib = Path(tmp, lib.name)
+        cmd = [cc, "-O2", "-fPIC", "-shared", "-o", str(tmp_lib), str(c_path), "-lm"]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"compiling {name} failed: {proc.stderr.strip()[:2000]}")
+        os.replace(tmp_lib, lib)  # atomic: concurrent builders never see half a file
+    return lib
+
+
+class CompiledStepper(PinocchioStepper):
+    """The same control step, compiled to C from the CasADi twin (fast backend).
+
+    Same interface and state as :class:`PinocchioStepper`. The library is built
+    on first use and cached (:func:`cache_dir`).
+    """
+
+    name = "compiled"
+
+    def __init__(self, arm: ArmModel, law: ContactLaw, dt: float, substeps: int) -> None:
+        super().__init__(arm, law, dt, substeps)
+        fn = self._symbolic_step(arm, law, self.h, substeps)
+        self._lib = ctypes.CDLL(str(compile_function(fn, "fpctl_step")))
+        self._fn = self._lib.fpctl_step
+        self._fn.restype = ctypes.c_int
+        n = arm.nq
+        sz = [ctypes.c_longlong() for _ in range(4)]
+        self._lib.fpctl_step_work(*(ctypes.byref(s) for s in sz))
+        self._iw = np.zeros(max(sz[2].value, 1), dtype=np.int64)
+        self._w = np.zeros(max(sz[3].value, 1))
+        # Ping-pong state buffers: inputs from one, outputs into the other, then swap.
+        self._bufs = [np.zeros(2 * n), np.zeros(2 * n)]
+        self._out = np.zeros(6)  # p (2), pdot (2), force (2) at the end state
+        self._tau_in = np.zeros(n)
+        dp = ctypes.POINTER(ctypes.c_double)
+
+        def ptr(a: np.ndarray) -> Any:
+            return a.ctypes.data_as(dp)
+
+        self._calls = []
+        for i in (0, 1):
+            args = (dp * 2)(ptr(self._bufs[i]), ptr(self._tau_in))
+            res = (dp * 2)(ptr(self._bufs[1 - i]), ptr(self._out))
+            self._calls.append((args, res))
+        self._iw_p = self._iw.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong))
+        self._w_p = ptr(self._w)
+        self._cur = 0
+        self._n = n
+        self._bind()
+
+    @staticmethod
+    def _symbolic_step(arm: ArmModel, law: ContactLaw, h: float, substeps: int) -> Any:
+        import casadi as ca
+
+        sym = arm.casadi()
+        n = arm.nq
+        s = ca.SX.sym("s", 2 * n)
+        tau = ca.SX.sym("tau", n)
+
+        def ee(q: Any, v: Any) -> tuple[Any, Any, Any]:
+            p = sym.fk(q)
+            pdot = sym.J(q) @ v
+            fx, fy = law.symbolic(p[0], pdot[0], pdot[1])
+            return p, pdot, ca.vertcat(fx, fy)
+
+        q, v = s[:n], s[n:]
+        for _ in range(substeps):
+            _, _, f = ee(q, v)
+            a = sym.fd(q, v, tau, f)
+            v = v + h * a
+            q = q + h * v
+        p, pdot, f = ee(q, v)
+        return ca.Function("fpctl_step", [s, tau], [ca.vertcat(q, v), ca.vertcat(p, pdot, f)], ["s", "tau"],
+                           ["s_next", "ee"])
+
+    def _bind(self) -> None:
+        """Point q, v, p, pdot, force at the current buffers (views, no copies)."""
+        n, buf = self._n, self._bufs[self._cur]
+        self.q, self.v = buf[:n], buf[n:]
+        self.p, self.pdot, self.force = self._out[0:2], self._out[2:4], self._out[4:6]
+
+    def set_state(self, q: np.ndarray, v: np.ndarray) -> None:
+        self._bufs[self._cur][: self._n] = q
+        self._bufs[self._cur][self._n :] = v
+        self._bind()
+        PinocchioStepper._measure(self)
+
+    def step(self, tau: np.ndarray) -> None:
+        self._tau_in[:] = tau
+        args, res = self._calls[self._cur]
+        self._fn(args, res, self._iw_p, self._w_p, 0)
+        self._cur = 1 - self._cur
+        n, buf = self._n, self._bufs[self._cur]
+        self.q, self.v = buf[:n], buf[n:]
+
+    def __getstate__(self) -> dict[str, Any]:  # pragma: no cover - the env pickles its config, not this
+        raise TypeError("CompiledStepper holds a loaded library; pickle the environment instead")
+
+
+def make_stepper(backend: str, arm: ArmModel, law: ContactLaw, dt: float, substeps: int) -> PinocchioStepper:
+    """Build the stepper for ``backend`` (one of :data:`BACKENDS`).
+
+    ``"auto"`` compiles when it can and otherwise warns once and uses Pinocchio.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if backend == "pinocchio":
+        return PinocchioStepper(arm, law, dt, substeps)
+    try:
+        return CompiledStepper(arm, law, dt, substeps)
+    except (RuntimeError, OSError) as exc:
+        if backend == "compiled":
+            raise
+        warnings.warn(f"fpctl: compiled physics unavailable ({exc}); using the Pinocchio backend", stacklevel=2)
+        return PinocchioStepper(arm, law, dt, substeps)
+
