@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from fpctl.config import Config, ConfigError
+from fpctl.model import ModelError
 
 __all__ = ["main"]
 
@@ -197,7 +198,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
-    except (CLIError, ConfigError) as exc:
+    except (CLIError, ConfigError, ModelError) as exc:
         print(f"fpctl {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

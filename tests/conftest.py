@@ -1,0 +1,18 @@
+"""Shared fixtures."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+SHARED = Path(__file__).resolve().parents[2] / "shared"
+GOLDEN = SHARED / "reference" / "golden_rollouts.json"
+
+
+@pytest.fixture(scope="session")
+def golden() -> dict:
+    if not GOLDEN.is_file():
+        pytest.skip(f"golden rollouts not found at {GOLDEN}")
+    return json.loads(GOLDEN.read_text())

@@ -1,0 +1,57 @@
+"""The command line, end to end."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from fpctl.cli import main
+from fpctl.model import ArmModel
+
+
+def test_model_json_matches_the_model(capsys):
+    assert main(["model", "--json", "--q", "0.3,-0.5", "--v", "1,2", "--tau", "1,1"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    arm = ArmModel()
+    q, v = np.array([0.3, -0.5]), np.array([1.0, 2.0])
+    np.testing.assert_allclose(rep["M"], arm.M(q))
+    np.testing.assert_allclose(rep["C"], arm.C(q, v))
+    np.testing.assert_allclose(rep["J"], arm.J(q))
+    np.testing.assert_allclose(rep["qdd"], arm.forward_dynamics(q, v, [1, 1], rep["f_ext"]))
+
+
+def test_model_default_pose_is_the_paper_start(capsys):
+    assert main(["model", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    np.testing.assert_allclose(rep["ee_position"], [0.42, 0.64], atol=1e-12)
+
+
+def test_model_tables(capsys):
+    assert main(["model"]) == 0
+    out = capsys.readouterr().out
+    for word in ("M(q)", "C(q, v)", "G(q)", "J(q)", "ee_position", "kg m^2"):
+        assert word in out
+
+
+def test_bad_input_is_one_line_and_exit_2(capsys):
+    assert main(["model", "--q", "1,x"]) == 2
+    err = capsys.readouterr().err
+    assert "--q" in err and "Traceback" not in err
+    assert main(["episode", "--set", "wall.stifness=3"]) == 2
+    assert "wall.stifness: unknown key" in capsys.readouterr().err
+    assert main(["model", "--set", "arm.urdf=/nope.urdf"]) == 2
+    assert "URDF file not found" in capsys.readouterr().err
+
+
+def test_episode(capsys):
+    assert main(["episode", "--seed", "1001", "--policy", "zero"]) == 0
+    out = capsys.readouterr().out
+    assert "contact_ratio" in out and "500 steps" in out
+
+
+def test_console_script_runs():
+    proc = subprocess.run([sys.executable, "-m", "fpctl.cli", "--version"], capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stdout.startswith("fpctl ")
