@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from fpctl.config import Config, ConfigError
+from fpctl.controllers.base import ControllerError
 from fpctl.model import ModelError
 
 __all__ = ["main"]
@@ -162,6 +163,105 @@ def _cmd_episode(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- fpctl controllers / compare / rollout / tune --------------------------------------
+
+
+def _names(text: str) -> list[str]:
+    from fpctl.controllers import get_spec
+
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise CLIError("--controllers: give at least one name")
+    for n in names:
+        get_spec(n)
+    return names
+
+
+def _cmd_controllers(args: argparse.Namespace) -> int:
+    from fpctl.controllers import get_spec, names
+
+    for n in names():
+        print(f"{n:12s} {get_spec(n).description}")
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from rich.console import Console
+    from rich.table import Table
+
+    from fpctl.compare import HEADERS, compare, table_rows
+
+    cfg = _config(args)
+    names = _names(args.controllers)
+    if args.episodes < 1:
+        raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
+    out = Path(args.out) if args.out else Path("results") / ("compare__" + "_".join(names) + f"__seed{args.seed}")
+    results = compare(names, cfg, episodes=args.episodes, seed=args.seed, out=out, show_progress=not args.quiet)
+    table = Table(title=f"{args.episodes} episodes, seeds {args.seed}..{args.seed + args.episodes - 1} "
+                        "(mean ± std; the paper's values in their own rows)")
+    for h in HEADERS:
+        table.add_column(h, justify="right")
+    for row in table_rows(results):
+        table.add_row(*row, style="dim" if row[0].endswith("(paper)") else None)
+    con = Console()
+    if not con.is_terminal:
+        con = Console(width=180)  # a pipe or a log: do not squeeze the table into 80 columns
+    con.print(table)
+    for n, r in results.items():
+        if r.aggregates["solve_time_median"].n:
+            con.print(f"{n}: solve time median {r.aggregates['solve_time_median'].mean * 1e3:.3f} ms, "
+                      f"p99 {r.aggregates['solve_time_p99'].mean * 1e3:.3f} ms per step")
+        for key, val in r.info.items():
+            if key.startswith("count_"):
+                con.print(f"{n}: {key[6:]} = {val}")
+    con.print(f"results in {out}/ (episodes.csv, summary.json, table1.md, fig8.png)")
+    return 0
+
+
+def _cmd_rollout(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from fpctl.compare import run_episode
+    from fpctl.controllers import make
+    from fpctl.env import ForcePositionEnv
+    from fpctl.metrics import episode_metrics
+    from fpctl.plots import fig6, fig7, gif
+
+    cfg = _config(args)
+    (name,) = _names(args.controller)
+    env = ForcePositionEnv(cfg)
+    ctrl = make(name, cfg)
+    ro = run_episode(env, ctrl, args.seed)
+    m = episode_metrics(ro, cfg, target_y=ro.extra["target_y"])
+    out = Path(args.out) if args.out else Path("results") / f"rollout__{name}__seed{args.seed}"
+    title = f"{name}, seed {args.seed}: pos err {m.pos_error:.4f} m, force err {m.force_error:.3f} N, " \
+            f"contact {m.contact_ratio:.3f}"
+    fig6(env.arm, ro, cfg, out / "fig6.png", title)
+    fig7(ro, cfg, out / "fig7.png", title)
+    files = ["fig6.png", "fig7.png"]
+    if args.gif:
+        gif(env.arm, ro, cfg, out / "rollout.gif")
+        files.append("rollout.gif")
+    print(title)
+    print(f"written to {out}/: {', '.join(files)}")
+    return 0
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from fpctl.tune import tune
+
+    cfg = _config(args)
+    settings, prov = tune(args.name, cfg, n_train=args.train_episodes, maxiter=args.maxiter,
+                          out=Path(args.out) if args.out else None)
+    print(settings)
+    print(json.dumps(prov.get("training_metrics", {}), indent=2))
+    return 0
+
+
 # -- entry point -------------------------------------------------------------------
 
 
@@ -190,6 +290,39 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", choices=("random", "zero"), default="random", help="actions (default random)")
     _add_config_args(p)
     p.set_defaults(func=_cmd_episode)
+
+    from fpctl.controllers import names
+
+    known = ", ".join(names())
+    p = sub.add_parser("controllers", help="list the registered controllers")
+    p.set_defaults(func=_cmd_controllers)
+
+    p = sub.add_parser("compare", help="run the evaluation protocol (SPEC §7) for several controllers",
+                       description="Every controller on the same starts; prints Table 1 and writes per-episode "
+                                   "CSV, summary JSON, table1.md and Fig. 8 to --out.")
+    p.add_argument("--controllers", default="pid,impedance,hybrid", help=f"comma-separated, from: {known}")
+    p.add_argument("--episodes", type=int, default=30, help="episodes (default 30)")
+    p.add_argument("--seed", type=int, default=1000, help="seed of episode 0; episode i uses seed+i (default 1000)")
+    p.add_argument("--out", help="output folder (default results/compare__NAMES__seedS)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_config_args(p)
+    p.set_defaults(func=_cmd_compare)
+
+    p = sub.add_parser("rollout", help="run one episode of a controller and draw Figs. 6 and 7")
+    p.add_argument("--controller", required=True, help=f"one of: {known}")
+    p.add_argument("--seed", type=int, default=1000, help="reset seed (default 1000)")
+    p.add_argument("--out", help="output folder (default results/rollout__NAME__seedS)")
+    p.add_argument("--gif", action="store_true", help="also write an animation of the arm")
+    _add_config_args(p)
+    p.set_defaults(func=_cmd_rollout)
+
+    p = sub.add_parser("tune", help="derive a classical controller's gains and write baselines/NAME.toml")
+    p.add_argument("name", help="pid, impedance or hybrid")
+    p.add_argument("--train-episodes", type=int, default=8, help="training starts (seeds 0..n-1) per evaluation")
+    p.add_argument("--maxiter", type=int, default=6, help="generations of the differential evolution")
+    p.add_argument("--out", help="where to write the TOML (default baselines/NAME.toml)")
+    _add_config_args(p)
+    p.set_defaults(func=_cmd_tune)
     return parser
 
 
@@ -198,7 +331,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
-    except (CLIError, ConfigError, ModelError) as exc:
+    except (CLIError, ConfigError, ModelError, ControllerError) as exc:
         print(f"fpctl {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

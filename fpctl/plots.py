@@ -15,7 +15,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from fpctl.config import Config
     from fpctl.model import ArmModel
 
-__all__ = ["render_arm"]
+__all__ = ["fig6", "fig7", "fig8", "gif", "render_arm"]
 
 _SIZE = 480
 _HALF = 1.0  # the frame shows [-1, 1] m in x and y
@@ -58,3 +58,107 @@ def render_arm(arm: ArmModel, q: np.ndarray, f_x: float, config: Config, target_
         draw.line([(ex, ey), (ex + length, ey)], fill=(0, 150, 60), width=4)
     draw.text((8, 8), f"F_x = {f_x:6.1f} N", fill=(0, 0, 0))
     return np.asarray(img, dtype=np.uint8)
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path) -> None:
+    from pathlib import Path
+
+    from fpctl.compare import write_atomic
+
+    buf = __import__("io").BytesIO()
+    fig.savefig(buf, format=Path(path).suffix.lstrip(".") or "png", dpi=120, bbox_inches="tight")
+    write_atomic(Path(path), buf.getvalue())
+    _plt().close(fig)
+
+
+def fig8(results, path) -> None:
+    """Fig. 8: box plots of position error, force error, contact ratio and return per controller."""
+    plt = _plt()
+    metrics = [("pos_error", "position error (m)"), ("force_error", "force error (N)"),
+               ("contact_ratio", "contact ratio"), ("ret", "return")]
+    fig, axes = plt.subplots(1, 4, figsize=(14, 3.6))
+    names = list(results)
+    for ax, (m, label) in zip(axes, metrics):
+        data = [[getattr(e, m) for e in results[n].episodes] for n in names]
+        ax.boxplot(data, showmeans=True)
+        ax.set_xticks(range(1, len(names) + 1), names, rotation=30)
+        ax.set_title(label)
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"Evaluation over {len(results[names[0]].episodes)} episodes (SPEC §7)")
+    _save(fig, path)
+
+
+def fig6(arm, rollout, config, path, title: str = "") -> None:
+    """Fig. 6: the EE path coloured by time with the arm drawn, and F_x(t)."""
+    plt = _plt()
+    fig, (ax, axf) = plt.subplots(1, 2, figsize=(11, 4.4), gridspec_kw={"width_ratios": [1.1, 1]})
+    sc = ax.scatter(rollout.x, rollout.y, c=rollout.t, s=6, cmap="viridis")
+    fig.colorbar(sc, ax=ax, label="t (s)")
+    r0, r1 = arm.plane
+    for k, alpha in ((0, 0.35), (len(rollout.x) // 10, 0.6), (len(rollout.x) - 1, 1.0)):
+        pin.framesForwardKinematics(arm.model, arm.data, rollout.q[k])
+        pts = [arm.data.oMi[i].translation for i in range(1, arm.model.njoints)] + [arm.data.oMf[arm.ee_id].translation]
+        ax.plot([p[r0] for p in pts], [p[r1] for p in pts], "-o", color="tab:blue", alpha=alpha, lw=3)
+    ax.axvline(config.wall.x, color="k", lw=2)
+    ax.axvspan(config.wall.x, config.wall.x + 0.1, color="0.85")
+    ax.plot([config.wall.x], [rollout.extra.get("target_y", config.task.target_y)], "r*", ms=14, label="target")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.legend(loc="lower left")
+    axf.plot(rollout.t, rollout.F_x, label="F_x")
+    axf.axhline(config.task.target_force, color="r", ls="--", label="F_x*")
+    axf.set_xlabel("t (s)")
+    axf.set_ylabel("F_x (N)")
+    axf.legend()
+    axf.grid(alpha=0.3)
+    fig.suptitle(title)
+    _save(fig, path)
+
+
+def fig7(rollout, config, path, title: str = "") -> None:
+    """Fig. 7: x(t), y(t), F_x(t) with the contact onset marked."""
+    plt = _plt()
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    contact = np.abs(rollout.F_x) > config.task.contact_threshold
+    onset = rollout.t[np.argmax(contact)] if contact.any() else None
+    ty = rollout.extra.get("target_y", config.task.target_y)
+    for ax, data, ref, label in ((axes[0], rollout.x, config.wall.x, "x (m)"), (axes[1], rollout.y, ty, "y (m)"),
+                                 (axes[2], rollout.F_x, config.task.target_force, "F_x (N)")):
+        ax.plot(rollout.t, data)
+        ax.axhline(ref, color="r", ls="--", lw=1)
+        if onset is not None:
+            ax.axvline(onset, color="k", ls=":", lw=1, label=f"contact onset {onset:.2f} s")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="lower right")
+    axes[-1].set_xlabel("t (s)")
+    fig.suptitle(title)
+    _save(fig, path)
+
+
+def gif(arm, rollout, config, path, fps: int = 25) -> None:
+    """An animation of the arm (every 4th control step at 25 fps = real time)."""
+    from PIL import Image
+
+    step = max(1, int(round(1.0 / (fps * rollout.dt))))
+    frames = [Image.fromarray(render_arm(arm, rollout.q[k], float(rollout.F_x[k]), config,
+                                         rollout.extra.get("target_y", config.task.target_y)))
+              for k in range(0, len(rollout.x), step)]
+    import io
+    from pathlib import Path
+
+    from fpctl.compare import write_atomic
+
+    buf = io.BytesIO()
+    frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0)
+    write_atomic(Path(path), buf.getvalue())

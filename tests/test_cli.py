@@ -55,3 +55,42 @@ def test_episode(capsys):
 def test_console_script_runs():
     proc = subprocess.run([sys.executable, "-m", "fpctl.cli", "--version"], capture_output=True, text=True)
     assert proc.returncode == 0 and proc.stdout.startswith("fpctl ")
+
+
+def test_compare_end_to_end(tmp_path, capsys):
+    import csv
+
+    out = tmp_path / "cmp"
+    assert main(["compare", "--controllers", "pid,hybrid", "--episodes", "2", "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "pid (paper)" in printed and "hybrid" in printed
+    rows = list(csv.DictReader((out / "episodes.csv").open()))
+    assert [(r["controller"], r["seed"]) for r in rows] == [("pid", "1000"), ("pid", "1001"), ("hybrid", "1000"),
+                                                            ("hybrid", "1001")]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["protocol"]["seeds"] == [1000, 1001] and summary["config"]["wall"]["x"] == 0.72
+    agg = summary["controllers"]["hybrid"]["aggregates"]["contact_ratio"]
+    mean = np.mean([float(r["contact_ratio"]) for r in rows if r["controller"] == "hybrid"])
+    assert agg["mean"] == mean
+    assert "| pid (paper) |" in (out / "table1.md").read_text()
+    assert (out / "fig8.png").stat().st_size > 10_000
+    # The same arguments give the same numbers.
+    out2 = tmp_path / "cmp2"
+    assert main(["compare", "--controllers", "pid,hybrid", "--episodes", "2", "--out", str(out2), "--quiet"]) == 0
+    assert (out / "episodes.csv").read_text() == (out2 / "episodes.csv").read_text()
+
+
+def test_compare_bad_input(capsys):
+    assert main(["compare", "--controllers", "pid,lqr", "--episodes", "1"]) == 2
+    assert "unknown controller 'lqr'; known:" in capsys.readouterr().err
+    assert main(["compare", "--episodes", "0"]) == 2
+    assert "--episodes must be >= 1" in capsys.readouterr().err
+    assert main(["compare", "--set", "reward.w_p=2", "--episodes", "1"]) == 2
+    assert "reward.w_p: must be >= 0 and <= 1" in capsys.readouterr().err
+
+
+def test_rollout_figures(tmp_path, capsys):
+    out = tmp_path / "ro"
+    assert main(["rollout", "--controller", "hybrid", "--seed", "1001", "--out", str(out), "--gif"]) == 0
+    for f in ("fig6.png", "fig7.png", "rollout.gif"):
+        assert (out / f).stat().st_size > 5_000, f

@@ -1,0 +1,236 @@
+"""The evaluation protocol (SPEC §7): every controller, the same starts, the same metrics.
+
+:func:`run_episode` records one episode; :func:`evaluate` runs the protocol
+(episode ``i`` reset with seed ``seed + i``, curriculum off) for one controller;
+:func:`compare` does it for several and writes the results:
+
+- ``episodes.csv`` — per-episode metrics of every controller;
+- ``summary.json`` — aggregates, the resolved config, the seeds, the package version;
+- ``table1.md`` — the comparison table beside the paper's values;
+- ``fig8.png`` — box plots of position error, force error, contact ratio, return.
+
+Files are written atomically (to a temporary name, then renamed).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fpctl.config import Config
+from fpctl.metrics import Aggregate, EpisodeMetrics, Rollout, aggregate, episode_metrics
+
+__all__ = ["PAPER", "ControllerResult", "compare", "evaluate", "run_episode", "write_atomic"]
+
+#: The paper's reported greedy results (SPEC §9).
+PAPER = {
+    "sac": {"pos_error": 0.0494, "force_error": 0.4689, "contact_ratio": 0.9657, "ret": 3845.1},
+    "pid": {"pos_error": 0.4473, "force_error": 17.3194, "contact_ratio": 0.0031, "ret": -7218.7},
+}
+
+TABLE_METRICS = ("pos_error", "force_error", "contact_ratio", "ret", "first_contact_time", "peak_force",
+                 "safety_steps", "ss_y_error", "ss_force_rms", "mean_torque")
+
+
+def run_episode(env: Any, controller: Any, seed: int, options: dict | None = None) -> Rollout:
+    """Run one episode of ``controller`` on ``env`` (an unwrapped :class:`ForcePositionEnv`)."""
+    obs, info = env.reset(seed=seed, options=options)
+    controller.reset()
+    n = env.config.task.n_steps
+    x, y, fx = np.empty(n), np.empty(n), np.empty(n)
+    rew, tau, q, v = np.empty(n), np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2))
+    vs = env.config.task.velocity_scale
+    for k in range(n):
+        obs, r, terminated, truncated, info = env.step(controller.act(obs))
+        x[k], y[k], fx[k], rew[k] = info["x"], info["y"], info["F_x"], r
+        tau[k] = info["tau"]
+        q[k], v[k] = obs[0:2], obs[2:4] * vs
+    st = np.array(controller.solve_times) if getattr(controller, "optimises", False) else None
+    ro = Rollout(x=x, y=y, F_x=fx, reward=rew, tau=tau, dt=env.config.task.dt, solve_time=st, q=q, v=v)
+    ro.extra["target_y"] = info["target_y"]
+    ro.extra["seed"] = seed
+    return ro
+
+
+@dataclass
+class ControllerResult:
+    """One controller's evaluation: per-episode metrics and their aggregates."""
+
+    name: str
+    episodes: list[EpisodeMetrics]
+    seeds: list[int]
+    aggregates: dict[str, Aggregate] = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not self.aggregates:
+            self.aggregates = aggregate(self.episodes)
+
+
+def evaluate(name: str, config: Config, episodes: int = 30, seed: int = 1000,
+             settings: Any = None, controller: Any = None,
+             progress: Callable[[], None] | None = None) -> ControllerResult:
+    """The SPEC §7 protocol for one controller: ``episodes`` resets with seeds ``seed + i``."""
+    from fpctl.controllers import make
+    from fpctl.env import ForcePositionEnv
+
+    env = ForcePositionEnv(config, curriculum=False)
+    ctrl = controller if controller is not None else make(name, config, settings=settings)
+    seeds = [seed + i for i in range(episodes)]
+    eps = []
+    for s in seeds:
+        ro = run_episode(env, ctrl, s)
+        eps.append(episode_metrics(ro, config, target_y=ro.extra["target_y"]))
+        if progress is not None:
+            progress()
+    info = {"settings": _plain(getattr(ctrl, "settings", None)), "provenance": getattr(ctrl, "provenance", {})}
+    if hasattr(ctrl, "report"):
+        info.update(ctrl.report())
+    return ControllerResult(name, eps, seeds, info=info)
+
+
+def _plain(settings: Any) -> Any:
+    if settings is None:
+        return None
+    from dataclasses import asdict, is_dataclass
+
+    return asdict(settings) if is_dataclass(settings) else dict(settings)
+
+
+def write_atomic(path: Path, data: bytes | str) -> None:
+    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    raw = data.encode() if isinstance(data, str) else data
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(raw)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int = 1000,
+            out: Path | None = None, show_progress: bool = True) -> dict[str, ControllerResult]:
+    """Evaluate each controller and (with ``out``) write CSV, JSON, Markdown and Fig. 8."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from fpctl.controllers import get_spec
+
+    for n in names:
+        get_spec(n)  # unknown names fail before any work
+    results: dict[str, ControllerResult] = {}
+    with Progress(TextColumn("{task.description:>12}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  disable=not show_progress, transient=False) as bar:
+        for n in names:
+            task = bar.add_task(n, total=episodes)
+            results[n] = evaluate(n, config, episodes, seed, progress=lambda t=task: bar.advance(t))
+    if out is not None:
+        write_results(results, config, out, seed)
+    return results
+
+
+def table_rows(results: dict[str, ControllerResult]) -> list[list[str]]:
+    """Rows of Table 1: each metric's mean ± std, and the paper's value where it reports one."""
+    rows = []
+    for name, res in results.items():
+        row = [name]
+        for m in TABLE_METRICS:
+            a = res.aggregates[m]
+            row.append(_pm(a))
+        rows.append(row)
+        if name in PAPER:
+            rows.append([f"{name} (paper)"] + [_num(PAPER[name].get(m, math.nan)) for m in TABLE_METRICS])
+    return rows
+
+
+def _num(v: float) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "–"
+    return f"{v:.4g}"
+
+
+def _pm(a: Aggregate) -> str:
+    if a.n == 0:
+        return "–"
+    return f"{a.mean:.4g} ± {a.std:.2g}"
+
+
+HEADERS = ["controller", "pos err (m)", "force err (N)", "contact", "return", "1st contact (s)", "peak |F| (N)",
+           "safety steps", "ss |y err| (m)", "ss F rms (N)", "mean |τ| (N m)"]
+
+
+def markdown_table(results: dict[str, ControllerResult]) -> str:
+    rows = table_rows(results)
+    lines = ["| " + " | ".join(HEADERS) + " |", "|" + "---|" * len(HEADERS)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    extra = [f"- `{n}`: solve time per step median {r.aggregates['solve_time_median'].mean * 1e3:.3f} ms, "
+             f"p99 {r.aggregates['solve_time_p99'].mean * 1e3:.3f} ms"
+             for n, r in results.items() if r.aggregates["solve_time_median"].n]
+    return "\n".join(lines + ([""] + extra if extra else [])) + "\n"
+
+
+def write_results(results: dict[str, ControllerResult], config: Config, out: Path, seed: int) -> None:
+    """Write episodes.csv, summary.json, table1.md and fig8.png under ``out``."""
+    from fpctl import __version__
+
+    out = Path(out)
+    buf = io.StringIO()
+    fields_ = list(EpisodeMetrics.__dataclass_fields__)
+    w = csv.writer(buf)
+    w.writerow(["controller", "seed", *fields_])
+    for name, res in results.items():
+        for s, e in zip(res.seeds, res.episodes):
+            w.writerow([name, s, *[repr(getattr(e, f)) for f in fields_]])
+    write_atomic(out / "episodes.csv", buf.getvalue())
+    summary = {
+        "fpctl_version": __version__,
+        "protocol": {"episodes": len(next(iter(results.values())).seeds), "seeds": next(iter(results.values())).seeds,
+                     "first_seed": seed, "curriculum": False},
+        "config": config.to_dict(),
+        "controllers": {
+            name: {
+                "aggregates": {m: a.__dict__ for m, a in res.aggregates.items()},
+                "info": res.info,
+            }
+            for name, res in results.items()
+        },
+        "paper": PAPER,
+    }
+    write_atomic(out / "summary.json", json.dumps(_no_nan(summary), indent=2, default=_json_default, allow_nan=False))
+    write_atomic(out / "table1.md", markdown_table(results))
+    from fpctl.plots import fig8
+
+    fig8(results, out / "fig8.png")
+
+
+def _no_nan(o: Any) -> Any:
+    """NaN (a metric with no value, e.g. no contact) as JSON null."""
+    if isinstance(o, dict):
+        return {k: _no_nan(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_no_nan(v) for v in o]
+    if isinstance(o, float) and math.isnan(o):
+        return None
+    return o
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")

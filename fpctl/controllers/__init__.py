@@ -1,0 +1,104 @@
+"""Controllers behind one interface, and the registry the CLI lists them from.
+
+Every controller sees the environment's 9-number observation (SPEC §4) and
+returns an action in ``[-1, 1]²`` (torque over the URDF's effort limits):
+
+>>> import numpy as np
+>>> from fpctl.controllers import make, names
+>>> names()[:3]
+['hybrid', 'impedance', 'pid']
+>>> ctrl = make("pid")
+>>> ctrl.reset()
+>>> a = ctrl.act(np.zeros(9))
+>>> a.shape
+(2,)
+
+A new controller subclasses :class:`Controller`, writes ``_act`` (and ``_reset``
+if it keeps state), and registers itself with :func:`register`; see the worked
+example in the documentation.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from fpctl.controllers.base import Controller, ControllerError, load_settings
+
+__all__ = ["Controller", "ControllerError", "load_settings", "make", "names", "register", "get_spec"]
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A registry entry: where the class lives, imported only when used."""
+
+    name: str
+    entry_point: str
+    description: str
+
+    def load(self) -> type[Controller]:
+        module, _, attr = self.entry_point.partition(":")
+        return getattr(importlib.import_module(module), attr)
+
+
+_REGISTRY: dict[str, ControllerSpec] = {}
+
+
+def register(name: str, entry_point: str | Callable[..., Controller], description: str = "") -> None:
+    """Register a controller under ``name``.
+
+    Parameters
+    ----------
+    name : str
+        The name users type (``fpctl compare --controllers NAME``).
+    entry_point : str or type
+        ``"module:Class"`` (imported lazily: heavy dependencies stay out until used)
+        or the class itself.
+    description : str
+        One line for ``fpctl controllers``.
+
+    Raises
+    ------
+    ControllerError
+        If the name is taken.
+    """
+    if name in _REGISTRY:
+        raise ControllerError(f"controller {name!r} is already registered")
+    if not isinstance(entry_point, str):
+        cls = entry_point
+        entry_point = f"{cls.__module__}:{cls.__qualname__}"
+    _REGISTRY[name] = ControllerSpec(name, entry_point, description)
+
+
+def names() -> list[str]:
+    """Registered controller names, sorted."""
+    return sorted(_REGISTRY)
+
+
+def get_spec(name: str) -> ControllerSpec:
+    """The registry entry of ``name``; an unknown name lists the known ones."""
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise ControllerError(f"unknown controller {name!r}; known: {', '.join(names())}") from None
+
+
+def make(name: str, config: Any = None, settings: Any = None, **kwargs: Any) -> Controller:
+    """Build the controller ``name`` for the task ``config`` (default SPEC's).
+
+    Parameters
+    ----------
+    settings : str, path, dict or None
+        The controller's own settings: a TOML path, a dict, or None for the shipped
+        ``baselines/<name>.toml`` (or built-in defaults).
+    """
+    from fpctl.config import Config
+
+    return get_spec(name).load()(config or Config(), settings=settings, **kwargs)
+
+
+register("pid", "fpctl.controllers.pid:PID", "the paper's Cartesian PID baseline (no force feedback)")
+register("impedance", "fpctl.controllers.impedance:Impedance",
+         "Cartesian impedance with model compensation and force tracking")
+register("hybrid", "fpctl.controllers.hybrid:Hybrid", "Raibert-Craig hybrid force/position in operational space")

@@ -1,0 +1,64 @@
+r"""Shared operational-space machinery of the model-based controllers.
+
+From the observation each controller rebuilds the joint state, evaluates its own
+model (``M``, ``C``, ``G``, ``J``, :math:`\dot J \dot q`) and maps a wanted
+end-effector acceleration and force to joint torque,
+
+.. math:: \tau = J^\top\!\left(\Lambda\,(a^* - \dot J\dot q) + f^*\right) + C + G + D\dot q,
+          \qquad \Lambda = (J M^{-1} J^\top)^{-1},
+
+which cancels the arm's own dynamics (gravity, Coriolis, joint damping) so that
+the end effector behaves like a unit mass driven by :math:`a^*` plus the force
+:math:`f^*`. The approach to the wall follows a braking profile: the wanted
+speed towards the wall is :math:`\min(v_{max}, \sqrt{v_{impact}^2 + 2 a_{brake} d})`
+at distance :math:`d`, so the end effector arrives at :math:`v_{impact}`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from fpctl.controllers.base import Controller, State
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """End-effector quantities at a state (SI units, world x–y)."""
+
+    p: np.ndarray
+    pdot: np.ndarray
+    J: np.ndarray
+    Jdot_v: np.ndarray
+    M: np.ndarray
+    h: np.ndarray  # C + G + D v
+
+    @property
+    def Lambda(self) -> np.ndarray:
+        return np.linalg.inv(self.J @ np.linalg.solve(self.M, self.J.T))
+
+
+class TaskSpaceController(Controller):
+    """Base of the impedance and hybrid controllers."""
+
+    def kinematics(self, s: State) -> Kinematics:
+        arm = self.arm
+        m, d = arm.model, arm.data
+        J = arm.J(s.q)
+        pin.forwardKinematics(m, d, s.q, s.v, np.zeros(arm.nq))
+        acc = pin.getFrameClassicalAcceleration(m, d, arm.ee_id, pin.LOCAL_WORLD_ALIGNED).linear
+        p = np.array(arm.fk(s.q))
+        h = np.array(pin.nonLinearEffects(m, d, s.q, s.v)) + arm.damping * s.v
+        return Kinematics(p=p, pdot=J @ s.v, J=J, Jdot_v=np.array(acc[list(arm.plane)]), M=arm.M(s.q), h=h)
+
+    def torque(self, k: Kinematics, a: np.ndarray, f: np.ndarray) -> np.ndarray:
+        """Joint torque giving EE acceleration ``a`` (m/s²) plus EE force ``f`` (N)."""
+        return k.J.T @ (k.Lambda @ (a - k.Jdot_v) + f) + k.h
+
+    @staticmethod
+    def approach_speed(d: float, v_max: float, v_impact: float, a_brake: float) -> float:
+        """Wanted speed towards the wall at distance ``d`` (m/s)."""
+        return min(v_max, math.sqrt(v_impact * v_impact + 2.0 * a_brake * max(d, 0.0)))

@@ -1,0 +1,161 @@
+"""The controller interface: shared checks once, the control law in subclasses."""
+
+from __future__ import annotations
+
+import functools
+import time
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from fpctl.config import Config, ConfigError, _Section, load_toml
+
+__all__ = ["Controller", "ControllerError", "Settings", "State", "baselines_dir", "load_settings"]
+
+
+class ControllerError(ValueError):
+    """A controller is unknown, misconfigured, or produced an invalid action."""
+
+
+class Settings(_Section):
+    """Base of every controller's settings: frozen dataclasses validated like the task config."""
+
+
+def baselines_dir() -> Path:
+    """The folder of shipped controller settings: ``baselines/`` of the checkout or package."""
+    here = Path(__file__).resolve().parent.parent
+    for cand in (here / "_baselines", here.parent / "baselines"):
+        if cand.is_dir():
+            return cand
+    return here.parent / "baselines"
+
+
+def load_settings(cls: type[Settings], source: Any, name: str) -> tuple[Settings, dict[str, Any]]:
+    """Validated settings of type ``cls`` and their provenance.
+
+    Parameters
+    ----------
+    source : None, str, path, dict or Settings
+        ``None``: ``baselines/<name>.toml`` when it exists, else the defaults. A path:
+        a TOML file with a ``[settings]`` table (and optionally ``[provenance]``).
+        A dict: the settings fields.
+    """
+    if isinstance(source, cls):
+        return source, {}
+    provenance: dict[str, Any] = {}
+    if source is None:
+        path = baselines_dir() / f"{name}.toml"
+        if not path.is_file():
+            return cls(), {"method": "built-in defaults"}
+        source = path
+    if isinstance(source, (str, Path)):
+        data = load_toml(source)
+        unknown = set(data) - {"settings", "provenance"}
+        if unknown:
+            raise ConfigError(f"{source}: unknown table(s) {sorted(unknown)}; expected [settings] and [provenance]")
+        provenance = dict(data.get("provenance", {}))
+        provenance.setdefault("file", str(source))
+        source = data.get("settings", {})
+    if not isinstance(source, dict):
+        raise ConfigError(f"{name} settings must be a table, got {type(source).__name__}")
+    known = [f.name for f in fields(cls)]
+    for key in source:
+        if key not in known:
+            raise ConfigError(f"{name}.{key}: unknown setting; {name} has: {', '.join(known)}")
+    return cls(**source), provenance
+
+
+@dataclass(frozen=True)
+class State:
+    """What a model-based controller reconstructs from the observation (SI units)."""
+
+    q: np.ndarray
+    v: np.ndarray
+    F_x: float
+    F_y: float
+    y_err: float
+    d_wall: float
+    contact: bool
+
+
+class Controller:
+    """Base class: ``reset()`` per episode, ``act(obs) -> action in [-1, 1]²``.
+
+    Subclasses set ``name`` and ``Settings`` and write :meth:`_act` (returning a
+    joint torque in N m, or an action with ``returns_torque = False``) and, if they
+    keep state across steps, :meth:`_reset`. The base class checks the observation
+    once, rejects non-finite outputs, saturates to the effort limits, and times
+    every call (``solve_times``, s).
+
+    Parameters
+    ----------
+    config : Config
+        The task (wall, targets, timing); the arm comes from its URDF.
+    settings : None, path, dict or Settings
+        The controller's own settings (:func:`load_settings`).
+    """
+
+    name: ClassVar[str] = "controller"
+    Settings: ClassVar[type[Settings]] = Settings
+    returns_torque: ClassVar[bool] = True
+    optimises: ClassVar[bool] = False
+
+    def __init__(self, config: Config | None = None, settings: Any = None) -> None:
+        self.config = config if config is not None else Config()
+        self.settings, self.provenance = load_settings(type(self).Settings, settings, self.name)
+        self.solve_times: list[float] = []
+
+    @functools.cached_property
+    def arm(self) -> Any:
+        """This controller's own :class:`~fpctl.model.ArmModel` (its own ``pin.Data``)."""
+        from fpctl.env import arm_from_config
+
+        return arm_from_config(self.config)
+
+    @functools.cached_property
+    def tau_max(self) -> np.ndarray:
+        return self.arm.effort_limit.copy()
+
+    def reset(self) -> None:
+        """Start a new episode: clear integrators and memories."""
+        self.solve_times = []
+        self._reset()
+
+    def _reset(self) -> None:
+        """Clear the subclass's state (nothing by default)."""
+
+    def act(self, obs: Any) -> np.ndarray:
+        """The action for observation ``obs`` (9 numbers), in ``[-1, 1]²``."""
+        o = np.asarray(obs, dtype=np.float64)
+        if o.shape != (9,):
+            raise ControllerError(f"{self.name}: observation must have 9 numbers, got shape {o.shape}")
+        if not np.all(np.isfinite(o)):
+            raise ControllerError(f"{self.name}: observation is not finite: {o}")
+        t0 = time.perf_counter()
+        out = np.asarray(self._act(o), dtype=np.float64)
+        self.solve_times.append(time.perf_counter() - t0)
+        if out.shape != (2,) or not np.all(np.isfinite(out)):
+            raise ControllerError(f"{self.name}: control law returned {out!r}, expected 2 finite numbers")
+        a = out / self.tau_max if self.returns_torque else out
+        return np.clip(a, -1.0, 1.0)
+
+    def _act(self, obs: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def state(self, obs: np.ndarray) -> State:
+        """The state behind an observation: joint state, wall force, errors (SPEC §4)."""
+        c = self.config
+        return State(
+            q=obs[0:2].copy(),
+            v=obs[2:4] * c.task.velocity_scale,
+            F_x=float(obs[4]) * c.wall.f_max,
+            F_y=float(obs[5]) * c.wall.f_max,
+            y_err=float(obs[6]),
+            d_wall=float(obs[7]),
+            contact=bool(obs[8] > 0.5),
+        )
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.settings})"

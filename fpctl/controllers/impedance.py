@@ -1,0 +1,92 @@
+r"""Cartesian impedance control with model compensation and force tracking.
+
+The end effector is made to behave like a spring–damper around a moving
+reference point :math:`p_r`:
+
+.. math::
+
+    f = \Lambda\,(\ddot p_r - \dot J\dot q) + K (p_r - p) + D (\dot p_r - \dot p),
+    \qquad \tau = J^\top f + C + G + D_q \dot q,
+
+with gravity, Coriolis and joint damping compensated from the model. The
+reference approaches the wall along a braking profile that meets it at
+``v_impact`` and then goes on to a set-point *behind* the wall surface,
+:math:`x_r = x_{wall} + \Delta`. In static contact the impedance spring and the
+wall share the force, so :math:`\Delta = |F^*|/K_x + |F^*|/k_{wall}`; the
+controller starts from a nominal wall stiffness and corrects :math:`\Delta`
+with an integral of the force error, :math:`\dot\Delta = k_a (F_x - F_x^*)`, so it
+settles at the target force on a wall whose stiffness it does not know exactly.
+Along ``y`` the reference moves to :math:`y^*` at a limited speed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fpctl.config import _f
+from fpctl.controllers._taskspace import TaskSpaceController
+from fpctl.controllers.base import Settings
+
+
+@dataclass(frozen=True)
+class ImpedanceSettings(Settings):
+    """Gains of the impedance controller (see ``baselines/impedance.toml``)."""
+
+    _name = "impedance"
+    k_x: float = _f(1500.0, "N/m", "Impedance stiffness along x.", lo=0.0, lo_open=True)
+    d_x: float = _f(110.0, "N s/m", "Impedance damping along x.", lo=0.0)
+    k_y: float = _f(400.0, "N/m", "Impedance stiffness along y.", lo=0.0, lo_open=True)
+    d_y: float = _f(60.0, "N s/m", "Impedance damping along y.", lo=0.0)
+    v_max: float = _f(2.0, "m/s", "Reference: top speed towards the wall.", lo=0.0, lo_open=True, hi=10.0)
+    v_impact: float = _f(0.3, "m/s", "Reference: speed at which it meets the wall.", lo=0.0, hi=1.1)
+    a_brake: float = _f(8.0, "m/s²", "Reference: braking deceleration.", lo=0.0, lo_open=True)
+    v_y_max: float = _f(1.5, "m/s", "Reference: speed limit along y.", lo=0.0, lo_open=True)
+    k_wall_nominal: float = _f(2500.0, "N/m", "Assumed wall stiffness for the initial set-point.", lo=0.0,
+                               lo_open=True)
+    k_a: float = _f(0.002, "m/(N s)", "Force-tracking adaptation rate of the set-point.", lo=0.0)
+
+
+class Impedance(TaskSpaceController):
+    """Cartesian impedance with force tracking (adaptive set-point behind the wall)."""
+
+    name = "impedance"
+    Settings = ImpedanceSettings
+
+    def _reset(self) -> None:
+        self._ref = None  # (x_r, y_r, vx_r, vy_r)
+        self._delta = None
+
+    def _act(self, obs: np.ndarray) -> np.ndarray:
+        if not hasattr(self, "_ref"):
+            self._reset()
+        g, cfg = self.settings, self.config
+        dt = cfg.task.dt
+        s = self.state(obs)
+        k = self.kinematics(s)
+        f_star = abs(cfg.task.target_force)
+        if self._ref is None:
+            self._ref = np.array([k.p[0], k.p[1], 0.0, 0.0])
+            self._delta = f_star / g.k_x + f_star / g.k_wall_nominal
+        if s.contact:
+            self._delta += g.k_a * (s.F_x - cfg.task.target_force) * dt
+        x_r, y_r, vx_old, vy_old = self._ref
+        x_goal = cfg.wall.x + self._delta
+        d_ref = cfg.wall.x - x_r
+        if d_ref > 0:
+            vx = self.approach_speed(d_ref, g.v_max, g.v_impact, g.a_brake)
+        else:
+            vx = g.v_impact
+        vx = min(vx, max(x_goal - x_r, 0.0) / dt)
+        if x_r > x_goal:  # the adaptation pulled the set-point back
+            vx = max((x_goal - x_r) / dt, -g.v_impact)
+        y_star = k.p[1] + s.y_err
+        vy = float(np.clip((y_star - y_r) / dt, -g.v_y_max, g.v_y_max))
+        x_r += vx * dt
+        y_r += vy * dt
+        acc = np.array([(vx - vx_old) / dt, (vy - vy_old) / dt])
+        self._ref = np.array([x_r, y_r, vx, vy])
+        f = np.array([g.k_x * (x_r - k.p[0]) + g.d_x * (vx - k.pdot[0]),
+                      g.k_y * (y_r - k.p[1]) + g.d_y * (vy - k.pdot[1])])
+        return self.torque(k, acc, f)

@@ -1,0 +1,58 @@
+r"""The paper's PID baseline (SPEC §10), reproduced as such, not improved.
+
+A Cartesian PID on the end-effector position error towards
+:math:`p^* = (x_{wall}, y^*)`, mapped to joint torques through :math:`J^\top`:
+
+.. math:: \tau = J(q)^\top \left(K_p e + K_i \int e\,dt - K_d \dot p\right), \qquad e = p^* - p,
+
+with no force feedback, no gravity compensation and no knowledge of the wall
+(only of the target point on it). Driving at a target that lies on the wall
+surface, it either stalls short of the wall under gravity or hits it and bounces:
+it almost never holds contact, the paper's failure mode.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fpctl.config import _f
+from fpctl.controllers.base import Controller, Settings
+
+
+@dataclass(frozen=True)
+class PIDSettings(Settings):
+    """Gains of the Cartesian PID (the paper gives none; see ``baselines/pid.toml``)."""
+
+    _name = "pid"
+    kp_x: float = _f(60.0, "N/m", "Proportional gain along x.", lo=0.0)
+    kp_y: float = _f(60.0, "N/m", "Proportional gain along y.", lo=0.0)
+    ki_x: float = _f(5.0, "N/(m s)", "Integral gain along x.", lo=0.0)
+    ki_y: float = _f(5.0, "N/(m s)", "Integral gain along y.", lo=0.0)
+    kd_x: float = _f(8.0, "N s/m", "Derivative gain along x (on the measured velocity).", lo=0.0)
+    kd_y: float = _f(8.0, "N s/m", "Derivative gain along y (on the measured velocity).", lo=0.0)
+
+
+class PID(Controller):
+    """The paper's Cartesian PID (SPEC §10)."""
+
+    name = "pid"
+    Settings = PIDSettings
+
+    def _reset(self) -> None:
+        self._integral = np.zeros(2)
+
+    def _act(self, obs: np.ndarray) -> np.ndarray:
+        if not hasattr(self, "_integral"):
+            self._reset()
+        s, g = self.state(obs), self.settings
+        p = self.arm.fk(s.q)
+        J = self.arm.J(s.q)
+        target = np.array([self.config.wall.x, p[1] + s.y_err])
+        e = target - p
+        self._integral += e * self.config.task.dt
+        pdot = J @ s.v
+        f = (np.array([g.kp_x, g.kp_y]) * e + np.array([g.ki_x, g.ki_y]) * self._integral
+             - np.array([g.kd_x, g.kd_y]) * pdot)
+        return J.T @ f

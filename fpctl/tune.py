@@ -1,0 +1,214 @@
+"""Reproducible tuning of the classical controllers (``fpctl tune NAME``).
+
+Two kinds of numbers, kept apart in the written ``baselines/<name>.toml``:
+
+*designed*
+    From the linearised model with python-control. The ``y`` position loop is a
+    double integrator once the model's dynamics are cancelled; its gains come
+    from LQR (:func:`control.lqr`). The force loop of the hybrid controller is the
+    end effector's operational-space mass on the wall's spring–damper, with the
+    force integral as a third state; its gains come from pole placement
+    (:func:`control.place`) at the nominal contact pose ``(x_wall, y*)``. The
+    impedance's ``x`` damping is chosen for a damping ratio with the wall in series.
+*searched*
+    The approach profile (top speed, impact speed, braking, speed-loop gain) by
+    differential evolution (:func:`scipy.optimize.differential_evolution`, fixed
+    seed) on *training* starts, reset seeds ``0 … n-1``, disjoint from the
+    evaluation seeds ``1000 …`` of SPEC §7.
+
+The PID is not improved: the paper gives no gains, so its gains are searched on
+a grid for the behaviour the paper reports (position error 0.447 m, contact
+ratio 0.0031) on the same training starts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fpctl.config import Config
+
+__all__ = ["design_force_loop", "design_y_loop", "tune"]
+
+TRAIN_SEEDS = 8  # training starts used by the search
+
+
+def design_y_loop(q_weight: float = 1e4, r_weight: float = 1.0, v_weight: float = 0.0) -> tuple[float, float]:
+    """LQR gains ``(kp, kd)`` of the double integrator ``ÿ = u`` (per unit mass, 1/s², 1/s)."""
+    import control
+
+    A = np.array([[0.0, 1.0], [0.0, 0.0]])
+    B = np.array([[0.0], [1.0]])
+    K, _, _ = control.lqr(A, B, np.diag([q_weight, v_weight]), np.array([[r_weight]]))
+    return float(K[0, 0]), float(K[0, 1])
+
+
+def design_force_loop(config: Config, omega: float = 30.0) -> dict[str, float]:
+    r"""Pole placement of the hybrid controller's force loop.
+
+    Along the wall normal, with penetration :math:`\delta` and :math:`z = \int e_F`,
+    :math:`\Lambda_{xx}\ddot\delta = (1 + k_{fp}) e_F + k_{fi} z - k_{fd}\dot\delta`
+    with :math:`e_F = 15 - k_c\delta - d_c\dot\delta` (deviations), a 3-state loop whose
+    state feedback :math:`K` maps one to one onto :math:`(k_{fp}, k_{fd}, k_{fi})`.
+    The poles are a third-order Butterworth pattern of radius ``omega`` (rad/s).
+    """
+    import control
+
+    from fpctl.controllers._taskspace import TaskSpaceController
+    from fpctl.controllers.base import State
+
+    ctrl = TaskSpaceController(config)
+    q = ctrl.arm.ik(config.wall.x, config.task.target_y, config.init.elbow)
+    k = ctrl.kinematics(State(q, np.zeros(2), 0.0, 0.0, 0.0, 0.0, True))
+    m = float(k.Lambda[0, 0])
+    kc, dc = config.wall.stiffness, config.wall.damping
+    # x = [delta, delta_dot, z]; u = extra force. Open loop with k_fp = k_fi = k_fd = 0:
+    # m dd = e_F = -kc d - dc dd, z' = e_F.
+    A = np.array([[0.0, 1.0, 0.0], [-kc / m, -dc / m, 0.0], [-kc, -dc, 0.0]])
+    B = np.array([[0.0], [1.0 / m], [0.0]])
+    poles = omega * np.array([-1.0, np.exp(1j * 2 * np.pi / 3), np.exp(-1j * 2 * np.pi / 3)])
+    K = np.asarray(control.place(A, B, poles)).ravel()
+    # u = -K x = k_fp e_F + k_fi z - k_fd dd with e_F = -kc d - dc dd:
+    # -K0 = -k_fp kc, -K1 = -k_fp dc - k_fd, -K2 = k_fi.
+    k_fp = K[0] / kc
+    k_fd = K[1] - k_fp * dc
+    k_fi = -K[2]
+    return {"k_fp": float(k_fp), "k_fd": float(k_fd), "k_fi": float(k_fi), "Lambda_xx": m, "omega": omega}
+
+
+def objective(metrics: dict[str, float]) -> float:
+    """Scalar cost of a set of mean metrics: each normalised by its target (issue targets)."""
+    return (metrics["pos_error"] / 0.02 + metrics["force_error"] / 0.2 + (1.0 - metrics["contact_ratio"]) / 0.05
+            + 5.0 * metrics["safety_steps"] + metrics["ss_y_error"] / 0.002)
+
+
+def _mean_metrics(name: str, config: Config, settings: Any, n: int) -> dict[str, float]:
+    from fpctl.compare import evaluate
+
+    res = evaluate(name, config, episodes=n, seed=0, settings=settings)
+    return {m: a.mean for m, a in res.aggregates.items()}
+
+
+def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, maxiter: int = 6,
+         out: Path | None = None, progress: bool = True) -> tuple[Any, dict[str, Any]]:
+    """Tune ``name`` (``pid``, ``impedance`` or ``hybrid``) and write ``baselines/<name>.toml``.
+
+    Returns
+    -------
+    (settings, provenance)
+    """
+    from fpctl.controllers import ControllerError, get_spec
+    from fpctl.controllers.base import baselines_dir
+
+    cfg = config or Config()
+    cls = get_spec(name).load()
+    base = cls.Settings()
+    if name == "pid":
+        settings, prov = _tune_pid(cfg, n_train)
+    elif name == "hybrid":
+        kp, kd = design_y_loop()
+        f = design_force_loop(cfg)
+        designed = {"kp_y": kp, "kd_y": kd, "k_fp": f["k_fp"], "k_fi": f["k_fi"], "k_fd": f["k_fd"]}
+        settings, prov = _search(name, cfg, replace(base, **designed), n_train, maxiter, progress)
+        prov["designed"] = designed | {"method": "LQR on y (Q = diag(1e4, 0), R = 1); force loop pole placement, "
+                                                 f"Butterworth radius {f['omega']} rad/s at Lambda_xx = "
+                                                 f"{f['Lambda_xx']:.4f} kg"}
+    elif name == "impedance":
+        # A faster y loop than the hybrid's: the impedance's y spring also carries the sliding contact.
+        kp, kd = design_y_loop(q_weight=1e5)
+        # y: impedance stiffness/damping for the LQR natural frequency at the nominal Lambda_yy.
+        from fpctl.controllers._taskspace import TaskSpaceController
+        from fpctl.controllers.base import State
+
+        tc = TaskSpaceController(cfg)
+        q = tc.arm.ik(cfg.wall.x, cfg.task.target_y, cfg.init.elbow)
+        lam = tc.kinematics(State(q, np.zeros(2), 0.0, 0.0, 0.0, 0.0, True)).Lambda
+        designed = {"k_y": kp * lam[1, 1], "d_y": kd * lam[1, 1]}
+        settings, prov = _search(name, cfg, replace(base, **designed), n_train, maxiter, progress)
+        prov["designed"] = designed | {"method": "LQR on y (Q = diag(1e5, 0), R = 1) scaled by Lambda_yy = "
+                                                 f"{lam[1, 1]:.4f} kg"}
+    else:
+        raise ControllerError(f"fpctl tune knows pid, impedance and hybrid, not {name!r}")
+    path = out or (baselines_dir() / f"{name}.toml")
+    write_settings(path, settings, prov)
+    return settings, prov
+
+
+_SEARCH_SPACE = {
+    "hybrid": {"v_impact": (0.05, 0.6), "a_brake": (3.0, 15.0), "k_v": (10.0, 80.0), "v_max": (1.0, 3.0)},
+    "impedance": {"v_impact": (0.05, 0.6), "a_brake": (3.0, 15.0), "d_x": (40.0, 250.0), "k_a": (0.0, 0.01)},
+}
+
+
+def _search(name: str, cfg: Config, start: Any, n_train: int, maxiter: int, progress: bool) -> tuple[Any, dict]:
+    from rich.progress import Progress
+    from scipy.optimize import differential_evolution
+
+    space = _SEARCH_SPACE[name]
+    keys = list(space)
+    bounds = [space[k] for k in keys]
+    popsize = 5
+    total = popsize * len(keys) * (maxiter + 1)
+    with Progress(disable=not progress) as bar:
+        task = bar.add_task(f"tuning {name}", total=total)
+
+        def cost(x: np.ndarray) -> float:
+            s = replace(start, **dict(zip(keys, map(float, x))))
+            bar.advance(task)
+            return objective(_mean_metrics(name, cfg, s, n_train))
+
+        res = differential_evolution(cost, bounds, maxiter=maxiter, popsize=popsize, seed=0, polish=False,
+                                     tol=0.0, init="sobol")
+    best = replace(start, **dict(zip(keys, map(float, res.x))))
+    m = _mean_metrics(name, cfg, best, n_train)
+    prov = {
+        "method": "designed gains from the linearised model (python-control), approach profile searched by "
+                  "differential evolution (scipy, seed 0) on training starts",
+        "command": f"fpctl tune {name}",
+        "training_seeds": f"0..{n_train - 1} (evaluation uses 1000..)",
+        "searched": {k: float(v) for k, v in zip(keys, res.x)},
+        "search_bounds": {k: list(v) for k, v in space.items()},
+        "objective": float(res.fun),
+        "training_metrics": {k: m[k] for k in ("pos_error", "force_error", "contact_ratio", "ret", "safety_steps")},
+    }
+    return best, prov
+
+
+def _tune_pid(cfg: Config, n_train: int) -> tuple[Any, dict]:
+    from fpctl.controllers.pid import PIDSettings
+
+    paper = {"pos_error": 0.4473, "contact_ratio": 0.0031}
+    best, best_cost, best_m = None, np.inf, None
+    for kp in (10.0, 15.0, 20.0, 25.0, 30.0):
+        for kd in (2.0, 4.0, 6.0):
+            for ki in (0.0, 1.0, 2.0):
+                s = PIDSettings(kp_x=kp, kp_y=kp, kd_x=kd, kd_y=kd, ki_x=ki, ki_y=ki)
+                m = _mean_metrics("pid", cfg, s, n_train)
+                c = abs(m["pos_error"] - paper["pos_error"]) / paper["pos_error"] + abs(
+                    m["contact_ratio"] - paper["contact_ratio"]) / 0.01
+                if c < best_cost:
+                    best, best_cost, best_m = s, c, m
+    prov = {
+        "method": "grid search (kp in 10..30 N/m, kd in 2..6 N s/m, ki in 0..2, equal on x and y) for the "
+                  "paper's reported PID behaviour (pos_error 0.4473 m, contact_ratio 0.0031); the paper gives "
+                  "no gains. Not improved: no gravity compensation, no force feedback.",
+        "command": "fpctl tune pid",
+        "training_seeds": f"0..{n_train - 1} (evaluation uses 1000..)",
+        "objective": float(best_cost),
+        "training_metrics": {k: best_m[k] for k in ("pos_error", "force_error", "contact_ratio", "ret")},
+    }
+    return best, prov
+
+
+def write_settings(path: Path, settings: Any, provenance: dict[str, Any]) -> None:
+    """Write ``[provenance]`` and ``[settings]`` as TOML, atomically."""
+    import tomli_w
+
+    from fpctl.compare import write_atomic
+
+    doc = {"provenance": provenance, "settings": asdict(settings)}
+    header = f"# Settings of the {settings._name} controller, written by `fpctl tune {settings._name}`.\n"
+    write_atomic(Path(path), header + tomli_w.dumps(doc))

@@ -1,0 +1,127 @@
+"""Contract tests over every registered controller, their targets (loosened), the registry and settings."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fpctl.compare import evaluate, run_episode
+from fpctl.config import Config, ConfigError
+from fpctl.controllers import Controller, ControllerError, make, names, register
+from fpctl.env import ForcePositionEnv
+
+CLASSICAL = ["pid", "impedance", "hybrid"]
+
+
+@pytest.fixture(params=names())
+def name(request):
+    return request.param
+
+
+def test_registry_lists_the_classical_controllers():
+    assert set(CLASSICAL) <= set(names())
+
+
+def test_unknown_name_lists_known_ones():
+    with pytest.raises(ControllerError, match="unknown controller 'lqr'; known: .*hybrid.*pid"):
+        make("lqr")
+
+
+def test_duplicate_registration_refused():
+    with pytest.raises(ControllerError, match="already registered"):
+        register("pid", "fpctl.controllers.pid:PID")
+
+
+def test_contract_action_shape_and_range(name):
+    env = ForcePositionEnv()
+    ctrl = make(name)
+    obs, _ = env.reset(seed=1000)
+    ctrl.reset()
+    for _ in range(50):
+        a = ctrl.act(obs)
+        assert a.shape == (2,) and np.all(np.isfinite(a)) and np.all(np.abs(a) <= 1.0)
+        obs, *_ = env.step(a)
+
+
+def test_contract_bad_observation(name):
+    ctrl = make(name)
+    ctrl.reset()
+    with pytest.raises(ControllerError, match="9 numbers"):
+        ctrl.act(np.zeros(8))
+    with pytest.raises(ControllerError, match="not finite"):
+        ctrl.act(np.full(9, np.nan))
+
+
+def test_contract_reset_clears_state_and_same_seed_same_rollout(name):
+    env = ForcePositionEnv()
+    ctrl = make(name)
+    a = run_episode(env, ctrl, 1003)
+    run_episode(env, ctrl, 1017)  # leaves integrators wound up
+    b = run_episode(env, ctrl, 1003)
+    fresh = run_episode(env, make(name), 1003)
+    for r in (b, fresh):
+        assert np.array_equal(a.x, r.x) and np.array_equal(a.F_x, r.F_x) and np.array_equal(a.tau, r.tau)
+
+
+def test_saturation_to_effort_limits():
+    class Wild(Controller):
+        name = "wild"
+
+        def _act(self, obs):
+            return np.array([1e6, -1e6])
+
+    assert np.array_equal(Wild(Config()).act(np.zeros(9)), [1.0, -1.0])
+
+    class Broken(Controller):
+        name = "broken"
+
+        def _act(self, obs):
+            return np.array([np.nan, 0.0])
+
+    with pytest.raises(ControllerError, match="expected 2 finite numbers"):
+        Broken(Config()).act(np.zeros(9))
+
+
+def test_settings_validation(tmp_path):
+    with pytest.raises(ConfigError, match="hybrid.k_fx: unknown setting"):
+        make("hybrid", settings={"k_fx": 1.0})
+    with pytest.raises(ConfigError, match="hybrid.v_impact: must be >= 0 and <= 1.1"):
+        make("hybrid", settings={"v_impact": 3.0})
+    bad = tmp_path / "h.toml"
+    bad.write_text("[setings]\nv_impact = 0.2\n")
+    with pytest.raises(ConfigError, match="unknown table"):
+        make("hybrid", settings=bad)
+    good = tmp_path / "g.toml"
+    good.write_text("[provenance]\nmethod = 'by hand'\n[settings]\nv_impact = 0.2\n")
+    c = make("hybrid", settings=good)
+    assert c.settings.v_impact == 0.2 and c.provenance["method"] == "by hand"
+
+
+def test_shipped_settings_load_with_provenance():
+    for n in CLASSICAL:
+        c = make(n)
+        assert c.provenance.get("command") == f"fpctl tune {n}", n
+
+
+# Loosened versions of the issue's targets on a few evaluation episodes.
+@pytest.mark.parametrize("name_", ["impedance", "hybrid"])
+def test_model_based_controllers_reach_their_targets(name_):
+    agg = evaluate(name_, Config(), episodes=4).aggregates
+    assert agg["pos_error"].mean <= 0.025
+    assert agg["force_error"].mean <= 0.3
+    assert agg["contact_ratio"].mean >= 0.93
+    assert agg["safety_steps"].mean == 0
+    assert agg["ss_y_error"].mean <= 0.003
+
+
+def test_pid_shows_the_papers_failure_mode():
+    agg = evaluate("pid", Config(), episodes=4).aggregates
+    assert agg["contact_ratio"].mean < 0.05
+    assert agg["pos_error"].mean > 0.2
+
+
+def test_impedance_tracks_force_on_a_wall_stiffer_than_it_assumes():
+    cfg = Config().with_overrides(["wall.stiffness=4000"])
+    env = ForcePositionEnv(cfg)
+    ro = run_episode(env, make("impedance", cfg), 1000)
+    assert abs(ro.F_x[-100:].mean() - (-15.0)) < 0.1
