@@ -19,7 +19,8 @@ setup: $(STAMP)
 
 demo: $(STAMP)
 	$(VENV)/bin/fpctl model
-	$(VENV)/bin/fpctl episode --seed 1000
+	$(VENV)/bin/fpctl compare --controllers pid,impedance,hybrid --out results/demo
+	$(VENV)/bin/fpctl rollout --controller hybrid --seed 1000 --out results/demo/rollout_hybrid
 
 test: $(STAMP)
 	$(PY) -m pytest

@@ -131,7 +131,8 @@ class ForcePositionEnv(gym.Env):
             raise ConfigError("arm.urdf: the task needs a two-joint arm moving in the x-y plane")
         self.law = ContactLaw(config.wall)
         t = config.task
-        self._stepper = make_stepper(backend, self.arm, self.law, t.dt, t.substeps)
+        # The stepper gets an arm (and pin.Data) of its own: ik, render and users of env.arm never touch it.
+        self._stepper = make_stepper(backend, arm_from_config(config), self.law, t.dt, t.substeps)
         self.tau_max = self.arm.effort_limit.copy()
         if not np.all(self.tau_max > 0):
             raise ConfigError(f"arm.urdf: every joint needs a positive effort limit, got {self.tau_max}")

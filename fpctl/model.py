@@ -95,7 +95,8 @@ def _revolute_axis(joint: Any) -> np.ndarray:
         axis[_AXES.index(short[-1].lower())] = 1.0
         return axis
     if short == "JointModelRevoluteUnaligned":
-        return np.asarray(joint.axis, dtype=float) / np.linalg.norm(joint.axis)
+        axis = np.asarray(joint.extract().axis, dtype=float)
+        return axis / np.linalg.norm(axis)
     raise ModelError(f"joint type {short} is not supported: fpctl handles serial chains of revolute joints")
 
 
@@ -164,7 +165,7 @@ class ArmModel:
                 model = pin.buildModelFromUrdf(str(path))
             except (RuntimeError, ValueError) as exc:
                 raise ModelError(f"cannot parse URDF {path}: {exc}") from exc
-            self.source = str(path)
+            self.source = str(path.resolve())
             default_gravity = np.array([0.0, -9.81, 0.0])
             default_frame = "ee"
         g = np.asarray(default_gravity if gravity is None else gravity, dtype=float)
@@ -201,6 +202,8 @@ class ArmModel:
         k = int(np.argmax(np.abs(first)))
         if abs(abs(first[k]) - 1.0) > 1e-9:
             raise ModelError("the joint axis must be a world axis (x, y or z)")
+        # +1 where a joint turns counter-clockwise in the plane's (right-handed) axes, -1 where clockwise.
+        self._turn = np.array([np.sign(w[k]) for w in world_axes])
         return ((k + 1) % 3, (k + 2) % 3)
 
     # -- dynamics ---------------------------------------------------------------
@@ -340,6 +343,9 @@ class ArmModel:
         if elbow not in ("up", "down"):
             raise ModelError(f"elbow must be 'up' or 'down', got {elbow!r}")
         l1, l2 = self.link_lengths
+        if min(l1, l2) < 1e-9:
+            raise ModelError(f"closed-form IK needs two links of non-zero length in the plane, got {l1:g} and "
+                             f"{l2:g} m (is ee_frame={self.ee_frame!r} at the tip?)")
         # Offsets of the arm's zero pose (angle of each link at q = 0).
         q0 = pin.neutral(self.model)
         pin.framesForwardKinematics(self.model, self.data, q0)
@@ -353,10 +359,18 @@ class ArmModel:
         c2 = (r2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
         if not -1.0 <= c2 <= 1.0:
             raise ModelError(f"point ({x}, {y}) is out of reach (link lengths {l1:.4g}, {l2:.4g} m)")
-        s2 = np.sqrt(1.0 - c2 * c2) * (-1.0 if elbow == "up" else 1.0)
-        t2 = np.arctan2(s2, c2)
-        t1 = np.arctan2(dy, dx) - np.arctan2(l2 * s2, l1 + l2 * c2)
-        return np.array([t1 - phi1, t2 - phi2])
+        # Both geometric solutions (angles counter-clockwise in the plane), mapped to joint angles
+        # through each joint's sense of rotation; "up" is the one with q2 < 0.
+        sols = []
+        for sign in (-1.0, 1.0):
+            s2 = sign * np.sqrt(1.0 - c2 * c2)
+            t2 = np.arctan2(s2, c2)
+            t1 = np.arctan2(dy, dx) - np.arctan2(l2 * s2, l1 + l2 * c2)
+            q = self._turn * np.array([t1 - phi1, t2 - phi2])
+            sols.append(np.arctan2(np.sin(q), np.cos(q)) if self._turn.min() < 0 else q)
+        up = min(sols, key=lambda q: np.arctan2(np.sin(q[1]), np.cos(q[1])))
+        down = max(sols, key=lambda q: np.arctan2(np.sin(q[1]), np.cos(q[1])))
+        return up if elbow == "up" else down
 
     # -- symbolic twin ----------------------------------------------------------
 

@@ -59,12 +59,13 @@ def test_console_script_runs():
 
 def test_compare_end_to_end(tmp_path, capsys):
     import csv
+    import io
 
     out = tmp_path / "cmp"
     assert main(["compare", "--controllers", "pid,hybrid", "--episodes", "2", "--out", str(out), "--quiet"]) == 0
     printed = capsys.readouterr().out
     assert "pid (paper)" in printed and "hybrid" in printed
-    rows = list(csv.DictReader((out / "episodes.csv").open()))
+    rows = list(csv.DictReader(io.StringIO((out / "episodes.csv").read_text())))
     assert [(r["controller"], r["seed"]) for r in rows] == [("pid", "1000"), ("pid", "1001"), ("hybrid", "1000"),
                                                             ("hybrid", "1001")]
     summary = json.loads((out / "summary.json").read_text())

@@ -406,3 +406,30 @@ def test_pickle_keeps_gravity_and_robot() -> None:
     back = pickle.loads(pickle.dumps(dp))
     assert back.plane == (1, 2)
     np.testing.assert_array_equal(back.M(q), dp.M(q))
+
+
+# -- joints turning about -z, and a model without a tip frame ---------------------------------
+
+
+def _urdf_with_axes(tmp_path: Path, axes: tuple[str, str]) -> Path:
+    tree = ET.parse(default_urdf())
+    for joint, axis in zip((j for j in tree.iter("joint") if j.get("type") == "revolute"), axes):
+        joint.find("axis").set("xyz", axis)
+    path = tmp_path / "planar_2dof_axes.urdf"
+    tree.write(path)
+    return path
+
+
+@pytest.mark.parametrize("axes", [("0 0 -1", "0 0 -1"), ("0 0 1", "0 0 -1")], ids=["both-minus-z", "mixed"])
+def test_negative_joint_axes_load_and_ik_round_trips(tmp_path: Path, axes: tuple[str, str]) -> None:
+    """A URDF with an axis along -z is a planar arm too: it must load, and ik must invert fk."""
+    arm = ArmModel(_urdf_with_axes(tmp_path, axes))
+    assert arm.plane == (0, 1)
+    for elbow in ("up", "down"):
+        np.testing.assert_allclose(arm.fk(arm.ik(0.5, 0.3, elbow)), [0.5, 0.3], atol=1e-12)
+
+
+def test_double_pendulum_ik_fails_cleanly() -> None:
+    dp = ArmModel(robot="double_pendulum")
+    with pytest.raises(ModelError):
+        dp.ik(0.0, 0.05)

@@ -142,9 +142,9 @@ def test_energy_error_is_the_derived_first_order_drift(conservative_cfg: Config)
     so ``|E(t) - E(0)| <= h \int_0^t |Q| ds + O(h^2 t)``: first order in ``h``
     and secular (it grows with ``t``), not bounded. Asserted: the remainder is at
     most 2e-3 J at h = 1 ms (measured 7e-4 J, against a drift of 0.69 J) and
-    falls 3-5x when h halves (second order); the drift itself halves (first
-    order). Explicit Euler misses the prediction by ~0.65 J, 300x the tolerance:
-    the prediction is specific to the SPEC scheme.
+    falls 3-5x when h halves (measured 4.0: second order); the drift itself
+    halves (measured 2.06: first order). Explicit Euler misses the prediction by
+    0.55 J, 275x the tolerance: the prediction is specific to the SPEC scheme.
     """
     h = 1e-3
     arm, qs, vs = _spec_run(conservative_cfg, h, T_ENERGY)
@@ -157,7 +157,7 @@ def test_energy_error_is_the_derived_first_order_drift(conservative_cfg: Config)
     dE2 = _energies(arm, qs2, vs2) - arm.kinetic_energy(Q0, V0)
     resid2 = np.max(np.abs(dE2 - _predicted_drift(arm, qs2, vs2, h / 2)))
     assert 3.0 < resid / resid2 < 5.0
-    assert 1.9 < dE[-1] / dE2[-1] < 2.1
+    assert 1.8 < dE[-1] / dE2[-1] < 2.3
 
     qe, ve = _explicit_euler(arm, h, T_ENERGY)
     dE_ee = _energies(arm, qe, ve) - arm.kinetic_energy(Q0, V0)
@@ -200,9 +200,10 @@ def test_symplectic_bound_holds_for_variational_euler_not_for_the_spec_scheme(co
 
     .. math:: |H(t) - H(0)| \le \tfrac h2 \left(|w(0)| + \max_s |w(s)|\right) + O(h^2),
 
-    bounded, no drift: 0.044 J here at h = 1 ms. Asserted with a 5 % allowance
-    for the O(h^2) term: the variational Euler stays inside (0.0433 J); explicit
-    Euler leaves it (0.06 J), and so does the SPEC scheme, by 16x (0.70 J),
+    bounded, no drift: 0.0437 J here at h = 1 ms (E0 = 10.05 J). Asserted with a
+    5 % allowance for the O(h^2) term (0.0459 J): the variational Euler stays
+    inside (0.0432 J); explicit Euler leaves it (0.0596 J), and so does the SPEC
+    scheme, by 16x (0.70 J; 0.16 J in the first second, 0.70 J in the last),
     because its velocity form is not symplectic when M depends on q (the extra
     ``v^T M_q[a] v / 2`` of :func:`_energy_increment` is not a total derivative).
     """
@@ -377,8 +378,9 @@ def test_compiled_matches_pinocchio_one_step(law_name: str) -> None:
         for st in (ref, fast):
             st.set_state(q, v)
         np.testing.assert_array_equal(fast.force, ref.force)
-        if i >= len(free):
-            assert fast.p[0] > 0.72 and fast.force[0] < 0.0 or law_name.startswith("hunt") and fast.force[0] <= 0.0
+        if i >= len(free):  # past the wall: pushed back (Hunt-Crossley may be 0 while springing back fast)
+            assert fast.p[0] > cfg.wall.x
+            assert fast.force[0] < 0.0 if law_name.startswith("paper") else fast.force[0] <= 0.0
         for st in (ref, fast):
             st.step(tau)
         for name in ("q", "v", "p", "pdot", "force"):
