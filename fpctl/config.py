@@ -215,7 +215,7 @@ class TaskConfig(_Section):
 
     def _check(self) -> None:
         if abs(self.n_steps * self.dt - self.duration) > 1e-9 * max(1.0, self.duration):
-            self._fail("duration", f"must be a whole number of control periods dt={self.dt:g} s, "
+            self._fail("duration", f"must be a whole number of control periods (task.dt = {self.dt:g} s), "
                                    f"got {self.duration:g} s")
 
 

@@ -16,3 +16,10 @@ def golden() -> dict:
     if not GOLDEN.is_file():
         pytest.skip(f"golden rollouts not found at {GOLDEN}")
     return json.loads(GOLDEN.read_text())
+
+
+# Property-based tests explore the same examples on every run, so CI is reproducible.
+from hypothesis import settings as _hsettings  # noqa: E402
+
+_hsettings.register_profile("fpctl", derandomize=True, deadline=None)
+_hsettings.load_profile("fpctl")
