@@ -106,6 +106,7 @@ class Controller:
         self.config = config if config is not None else Config()
         self.settings, self.provenance = load_settings(type(self).Settings, settings, self.name)
         self.solve_times: list[float] = []
+        self._reset()  # usable before the first reset()
 
     @functools.cached_property
     def arm(self) -> Any:

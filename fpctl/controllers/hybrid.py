@@ -60,8 +60,6 @@ class Hybrid(TaskSpaceController):
         self._integral = 0.0
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
-        if not hasattr(self, "_in_contact"):
-            self._reset()
         g, cfg = self.settings, self.config
         s = self.state(obs)
         k = self.kinematics(s)

@@ -59,8 +59,6 @@ class Impedance(TaskSpaceController):
         self._delta = None
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
-        if not hasattr(self, "_ref"):
-            self._reset()
         g, cfg = self.settings, self.config
         dt = cfg.task.dt
         s = self.state(obs)

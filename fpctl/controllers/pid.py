@@ -44,8 +44,6 @@ class PID(Controller):
         self._integral = np.zeros(2)
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
-        if not hasattr(self, "_integral"):
-            self._reset()
         s, g = self.state(obs), self.settings
         p = self.arm.fk(s.q)
         J = self.arm.J(s.q)
