@@ -191,7 +191,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from fpctl.compare import HEADERS, compare, table_rows
+    from fpctl.compare import HEADERS, compare, solve_time_lines, table_rows
 
     cfg = _config(args)
     names = _names(args.controllers)
@@ -209,10 +209,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     if not con.is_terminal:
         con = Console(width=180)  # a pipe or a log: do not squeeze the table into 80 columns
     con.print(table)
+    for line in solve_time_lines(results):
+        con.print(line)
     for n, r in results.items():
-        if r.aggregates["solve_time_median"].n:
-            con.print(f"{n}: solve time median {r.aggregates['solve_time_median'].mean * 1e3:.3f} ms, "
-                      f"p99 {r.aggregates['solve_time_p99'].mean * 1e3:.3f} ms per step")
         for key, val in r.info.items():
             if key.startswith("count_"):
                 con.print(f"{n}: {key[6:]} = {val}")

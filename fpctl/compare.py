@@ -18,8 +18,6 @@ import csv
 import io
 import json
 import math
-import os
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,10 +25,11 @@ from typing import Any
 
 import numpy as np
 
+from fpctl._io import write_atomic
 from fpctl.config import Config
 from fpctl.metrics import Aggregate, EpisodeMetrics, Rollout, aggregate, episode_metrics
 
-__all__ = ["PAPER", "ControllerResult", "compare", "evaluate", "run_episode", "write_atomic"]
+__all__ = ["PAPER", "ControllerResult", "compare", "evaluate", "run_episode", "solve_time_lines"]
 
 #: The paper's reported greedy results (SPEC §9).
 PAPER = {
@@ -107,20 +106,6 @@ def _plain(settings: Any) -> Any:
     return asdict(settings) if is_dataclass(settings) else dict(settings)
 
 
-def write_atomic(path: Path, data: bytes | str) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    raw = data.encode() if isinstance(data, str) else data
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(raw)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int = 1000,
             out: Path | None = None, show_progress: bool = True) -> dict[str, ControllerResult]:
     """Evaluate each controller and (with ``out``) write CSV, JSON, Markdown and Fig. 8."""
@@ -171,13 +156,18 @@ HEADERS = ["controller", "pos err (m)", "force err (N)", "contact", "return", "1
            "safety steps", "ss |y err| (m)", "ss F rms (N)", "mean |τ| (N m)"]
 
 
+def solve_time_lines(results: dict[str, ControllerResult]) -> list[str]:
+    """One line per controller that optimises: its solve time per step (median, p99)."""
+    return [f"{n}: solve time per step median {r.aggregates['solve_time_median'].mean * 1e3:.3f} ms, "
+            f"p99 {r.aggregates['solve_time_p99'].mean * 1e3:.3f} ms"
+            for n, r in results.items() if r.aggregates["solve_time_median"].n]
+
+
 def markdown_table(results: dict[str, ControllerResult]) -> str:
     rows = table_rows(results)
     lines = ["| " + " | ".join(HEADERS) + " |", "|" + "---|" * len(HEADERS)]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
-    extra = [f"- `{n}`: solve time per step median {r.aggregates['solve_time_median'].mean * 1e3:.3f} ms, "
-             f"p99 {r.aggregates['solve_time_p99'].mean * 1e3:.3f} ms"
-             for n, r in results.items() if r.aggregates["solve_time_median"].n]
+    extra = [f"- {line}" for line in solve_time_lines(results)]
     return "\n".join(lines + ([""] + extra if extra else [])) + "\n"
 
 

@@ -312,14 +312,17 @@ class ArmModel:
 
     # -- kinematics helpers -----------------------------------------------------
 
+    def points(self, q: Any) -> np.ndarray:
+        """In-plane positions (m) of every joint origin and then the end effector, shape (nq + 1, 2)."""
+        pin.framesForwardKinematics(self.model, self.data, self._check(q, "q"))
+        pts = [self.data.oMi[i].translation[self._rows] for i in range(1, self.model.njoints)]
+        pts.append(self.data.oMf[self.ee_id].translation[self._rows])
+        return np.array(pts)
+
     @functools.cached_property
     def link_lengths(self) -> np.ndarray:
         """In-plane distances joint→joint→end effector (m), from the model's placements."""
-        q0 = pin.neutral(self.model)
-        pin.framesForwardKinematics(self.model, self.data, q0)
-        pts = [self.data.oMi[i].translation[self._rows] for i in range(1, self.model.njoints)]
-        pts.append(self.data.oMf[self.ee_id].translation[self._rows])
-        return np.array([np.linalg.norm(b - a) for a, b in zip(pts[:-1], pts[1:])])
+        return np.linalg.norm(np.diff(self.points(pin.neutral(self.model)), axis=0), axis=1)
 
     def ik(self, x: float, y: float, elbow: str = "up") -> np.ndarray:
         """Closed-form inverse kinematics of a two-link arm (rad).
@@ -347,11 +350,7 @@ class ArmModel:
             raise ModelError(f"closed-form IK needs two links of non-zero length in the plane, got {l1:g} and "
                              f"{l2:g} m (is ee_frame={self.ee_frame!r} at the tip?)")
         # Offsets of the arm's zero pose (angle of each link at q = 0).
-        q0 = pin.neutral(self.model)
-        pin.framesForwardKinematics(self.model, self.data, q0)
-        p0 = self.data.oMi[1].translation[self._rows]
-        p1 = self.data.oMi[2].translation[self._rows]
-        p2 = self.data.oMf[self.ee_id].translation[self._rows]
+        p0, p1, p2 = self.points(pin.neutral(self.model))
         phi1 = np.arctan2(*(p1 - p0)[::-1])
         phi2 = np.arctan2(*(p2 - p1)[::-1]) - phi1
         dx, dy = x - p0[0], y - p0[1]

@@ -6,10 +6,13 @@ drawn with Pillow, fast enough to record videos.
 
 from __future__ import annotations
 
+import io
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-import pinocchio as pin
+
+from fpctl._io import write_atomic
 
 if TYPE_CHECKING:  # pragma: no cover
     from fpctl.config import Config
@@ -43,11 +46,7 @@ def render_arm(arm: ArmModel, q: np.ndarray, f_x: float, config: Config, target_
     tx, ty = _px(xw, target_y)
     draw.ellipse([tx - 6, ty - 6, tx + 6, ty + 6], outline=(210, 40, 40), width=2)
     # Links: joint origins then the end effector.
-    pin.framesForwardKinematics(arm.model, arm.data, np.asarray(q, dtype=float))
-    r0, r1 = arm.plane
-    pts = [arm.data.oMi[i].translation for i in range(1, arm.model.njoints)]
-    pts.append(arm.data.oMf[arm.ee_id].translation)
-    pix = [_px(p[r0], p[r1]) for p in pts]
+    pix = [_px(x, y) for x, y in arm.points(q)]
     draw.line(pix, fill=(40, 80, 160), width=8, joint="curve")
     for x, y in pix[:-1]:
         draw.ellipse([x - 7, y - 7, x + 7, y + 7], fill=(30, 30, 30))
@@ -70,11 +69,7 @@ def _plt():
 
 
 def _save(fig, path) -> None:
-    from pathlib import Path
-
-    from fpctl.compare import write_atomic
-
-    buf = __import__("io").BytesIO()
+    buf = io.BytesIO()
     fig.savefig(buf, format=Path(path).suffix.lstrip(".") or "png", dpi=120, bbox_inches="tight")
     write_atomic(Path(path), buf.getvalue())
     _plt().close(fig)
@@ -103,11 +98,9 @@ def fig6(arm, rollout, config, path, title: str = "") -> None:
     fig, (ax, axf) = plt.subplots(1, 2, figsize=(11, 4.4), gridspec_kw={"width_ratios": [1.1, 1]})
     sc = ax.scatter(rollout.x, rollout.y, c=rollout.t, s=6, cmap="viridis")
     fig.colorbar(sc, ax=ax, label="t (s)")
-    r0, r1 = arm.plane
     for k, alpha in ((0, 0.35), (len(rollout.x) // 10, 0.6), (len(rollout.x) - 1, 1.0)):
-        pin.framesForwardKinematics(arm.model, arm.data, rollout.q[k])
-        pts = [arm.data.oMi[i].translation for i in range(1, arm.model.njoints)] + [arm.data.oMf[arm.ee_id].translation]
-        ax.plot([p[r0] for p in pts], [p[r1] for p in pts], "-o", color="tab:blue", alpha=alpha, lw=3)
+        pts = arm.points(rollout.q[k])
+        ax.plot(pts[:, 0], pts[:, 1], "-o", color="tab:blue", alpha=alpha, lw=3)
     ax.axvline(config.wall.x, color="k", lw=2)
     ax.axvspan(config.wall.x, config.wall.x + 0.1, color="0.85")
     ax.plot([config.wall.x], [rollout.extra.get("target_y", config.task.target_y)], "r*", ms=14, label="target")
@@ -154,11 +147,6 @@ def gif(arm, rollout, config, path, fps: int = 25) -> None:
     frames = [Image.fromarray(render_arm(arm, rollout.q[k], float(rollout.F_x[k]), config,
                                          rollout.extra.get("target_y", config.task.target_y)))
               for k in range(0, len(rollout.x), step)]
-    import io
-    from pathlib import Path
-
-    from fpctl.compare import write_atomic
-
     buf = io.BytesIO()
     frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0)
     write_atomic(Path(path), buf.getvalue())

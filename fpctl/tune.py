@@ -29,9 +29,10 @@ from typing import Any
 
 import numpy as np
 
+from fpctl._io import write_atomic
 from fpctl.config import Config
 
-__all__ = ["design_force_loop", "design_y_loop", "tune"]
+__all__ = ["design_force_loop", "design_y_loop", "nominal_Lambda", "tune"]
 
 TRAIN_SEEDS = 8  # training starts used by the search
 
@@ -46,6 +47,16 @@ def design_y_loop(q_weight: float = 1e4, r_weight: float = 1.0, v_weight: float 
     return float(K[0, 0]), float(K[0, 1])
 
 
+def nominal_Lambda(config: Config) -> np.ndarray:
+    """Operational-space inertia (kg) at the nominal contact pose ``(x_wall, y*)``, at rest."""
+    from fpctl.controllers._taskspace import TaskSpaceController
+    from fpctl.controllers.base import State
+
+    ctrl = TaskSpaceController(config)
+    q = ctrl.arm.ik(config.wall.x, config.task.target_y, config.init.elbow)
+    return ctrl.kinematics(State(q, np.zeros(2), 0.0, 0.0, 0.0, 0.0, True)).Lambda
+
+
 def design_force_loop(config: Config, omega: float = 30.0) -> dict[str, float]:
     r"""Pole placement of the hybrid controller's force loop.
 
@@ -57,13 +68,7 @@ def design_force_loop(config: Config, omega: float = 30.0) -> dict[str, float]:
     """
     import control
 
-    from fpctl.controllers._taskspace import TaskSpaceController
-    from fpctl.controllers.base import State
-
-    ctrl = TaskSpaceController(config)
-    q = ctrl.arm.ik(config.wall.x, config.task.target_y, config.init.elbow)
-    k = ctrl.kinematics(State(q, np.zeros(2), 0.0, 0.0, 0.0, 0.0, True))
-    m = float(k.Lambda[0, 0])
+    m = float(nominal_Lambda(config)[0, 0])
     kc, dc = config.wall.stiffness, config.wall.damping
     # x = [delta, delta_dot, z]; u = extra force. Open loop with k_fp = k_fi = k_fd = 0:
     # m dd = e_F = -kc d - dc dd, z' = e_F.
@@ -120,12 +125,7 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
         # A faster y loop than the hybrid's: the impedance's y spring also carries the sliding contact.
         kp, kd = design_y_loop(q_weight=1e5)
         # y: impedance stiffness/damping for the LQR natural frequency at the nominal Lambda_yy.
-        from fpctl.controllers._taskspace import TaskSpaceController
-        from fpctl.controllers.base import State
-
-        tc = TaskSpaceController(cfg)
-        q = tc.arm.ik(cfg.wall.x, cfg.task.target_y, cfg.init.elbow)
-        lam = tc.kinematics(State(q, np.zeros(2), 0.0, 0.0, 0.0, 0.0, True)).Lambda
+        lam = nominal_Lambda(cfg)
         designed = {"k_y": kp * lam[1, 1], "d_y": kd * lam[1, 1]}
         settings, prov = _search(name, cfg, replace(base, **designed), n_train, maxiter, progress)
         prov["designed"] = designed | {"method": "LQR on y (Q = diag(1e5, 0), R = 1) scaled by Lambda_yy = "
@@ -178,9 +178,10 @@ def _search(name: str, cfg: Config, start: Any, n_train: int, maxiter: int, prog
 
 
 def _tune_pid(cfg: Config, n_train: int) -> tuple[Any, dict]:
+    from fpctl.compare import PAPER
     from fpctl.controllers.pid import PIDSettings
 
-    paper = {"pos_error": 0.4473, "contact_ratio": 0.0031}
+    paper = PAPER["pid"]
     best, best_cost, best_m = None, np.inf, None
     for kp in (10.0, 15.0, 20.0, 25.0, 30.0):
         for kd in (2.0, 4.0, 6.0):
@@ -206,8 +207,6 @@ def _tune_pid(cfg: Config, n_train: int) -> tuple[Any, dict]:
 def write_settings(path: Path, settings: Any, provenance: dict[str, Any]) -> None:
     """Write ``[provenance]`` and ``[settings]`` as TOML, atomically."""
     import tomli_w
-
-    from fpctl.compare import write_atomic
 
     doc = {"provenance": provenance, "settings": asdict(settings)}
     header = f"# Settings of the {settings._name} controller, written by `fpctl tune {settings._name}`.\n"
