@@ -299,7 +299,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("compare", help="run the evaluation protocol (SPEC §7) for several controllers",
                        description="Every controller on the same starts; prints Table 1 and writes per-episode "
                                    "CSV, summary JSON, table1.md and Fig. 8 to --out.")
-    p.add_argument("--controllers", default="pid,impedance,hybrid", help=f"comma-separated, from: {known}")
+    p.add_argument("--controllers", default=",".join(names()),
+                   help=f"comma-separated, from: {known} (default: all of them)")
     p.add_argument("--episodes", type=int, default=30, help="episodes (default 30)")
     p.add_argument("--seed", type=int, default=1000, help="seed of episode 0; episode i uses seed+i (default 1000)")
     p.add_argument("--out", help="output folder (default results/compare__NAMES__seedS)")
@@ -316,7 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_rollout)
 
     p = sub.add_parser("tune", help="derive a classical controller's gains and write baselines/NAME.toml")
-    p.add_argument("name", help="pid, impedance or hybrid")
+    p.add_argument("name", help="pid, impedance, hybrid or mpc")
     p.add_argument("--train-episodes", type=int, default=8, help="training starts (seeds 0..n-1) per evaluation")
     p.add_argument("--maxiter", type=int, default=6, help="generations of the differential evolution")
     p.add_argument("--out", help="where to write the TOML (default baselines/NAME.toml)")

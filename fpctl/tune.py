@@ -99,7 +99,7 @@ def _mean_metrics(name: str, config: Config, settings: Any, n: int) -> dict[str,
 
 def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, maxiter: int = 6,
          out: Path | None = None, progress: bool = True) -> tuple[Any, dict[str, Any]]:
-    """Tune ``name`` (``pid``, ``impedance`` or ``hybrid``) and write ``baselines/<name>.toml``.
+    """Tune ``name`` (``pid``, ``impedance``, ``hybrid`` or ``mpc``) and write ``baselines/<name>.toml``.
 
     Returns
     -------
@@ -130,8 +130,13 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
         settings, prov = _search(name, cfg, replace(base, **designed), n_train, maxiter, progress)
         prov["designed"] = designed | {"method": "LQR on y (Q = diag(1e5, 0), R = 1) scaled by Lambda_yy = "
                                                  f"{lam[1, 1]:.4f} kg"}
+    elif name == "mpc":
+        settings, prov = _search(name, cfg, base, n_train, maxiter, progress)
+        prov["method"] = ("cost weights and the approach envelope searched by differential evolution (scipy, "
+                          "seed 0) on training starts; horizon, sub-steps, smoothing and solver as set in "
+                          "fpctl.controllers.mpc.MPCSettings")
     else:
-        raise ControllerError(f"fpctl tune knows pid, impedance and hybrid, not {name!r}")
+        raise ControllerError(f"fpctl tune knows pid, impedance, hybrid and mpc, not {name!r}")
     path = out or (baselines_dir() / f"{name}.toml")
     write_settings(path, settings, prov)
     return settings, prov
@@ -140,6 +145,8 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
 _SEARCH_SPACE = {
     "hybrid": {"v_impact": (0.05, 0.6), "a_brake": (3.0, 15.0), "k_v": (10.0, 80.0), "v_max": (1.0, 3.0)},
     "impedance": {"v_impact": (0.05, 0.6), "a_brake": (3.0, 15.0), "d_x": (40.0, 250.0), "k_a": (0.0, 0.01)},
+    "mpc": {"w_y": (100.0, 3000.0), "w_d": (100.0, 3000.0), "w_F": (0.1, 2.0), "v_impact": (0.2, 0.7),
+            "envelope_rate": (10.0, 40.0)},
 }
 
 
@@ -149,6 +156,9 @@ def _search(name: str, cfg: Config, start: Any, n_train: int, maxiter: int, prog
 
     space = _SEARCH_SPACE[name]
     keys = list(space)
+    final = start
+    if hasattr(start, "codegen"):  # every candidate would compile its own C code: search without it
+        start = replace(start, codegen=False)
     bounds = [space[k] for k in keys]
     popsize = 5
     total = popsize * len(keys) * (maxiter + 1)
@@ -162,7 +172,7 @@ def _search(name: str, cfg: Config, start: Any, n_train: int, maxiter: int, prog
 
         res = differential_evolution(cost, bounds, maxiter=maxiter, popsize=popsize, seed=0, polish=False,
                                      tol=0.0, init="sobol")
-    best = replace(start, **dict(zip(keys, map(float, res.x))))
+    best = replace(final, **dict(zip(keys, map(float, res.x))))
     m = _mean_metrics(name, cfg, best, n_train)
     prov = {
         "method": "designed gains from the linearised model (python-control), approach profile searched by "

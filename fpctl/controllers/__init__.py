@@ -5,8 +5,8 @@ returns an action in ``[-1, 1]²`` (torque over the URDF's effort limits):
 
 >>> import numpy as np
 >>> from fpctl.controllers import make, names
->>> names()[:3]
-['hybrid', 'impedance', 'pid']
+>>> {"pid", "impedance", "hybrid", "mpc"} <= set(names())
+True
 >>> ctrl = make("pid")
 >>> ctrl.reset()
 >>> a = ctrl.act(np.zeros(9))
@@ -102,3 +102,4 @@ register("pid", "fpctl.controllers.pid:PID", "the paper's Cartesian PID baseline
 register("impedance", "fpctl.controllers.impedance:Impedance",
          "Cartesian impedance with model compensation and force tracking")
 register("hybrid", "fpctl.controllers.hybrid:Hybrid", "Raibert-Craig hybrid force/position in operational space")
+register("mpc", "fpctl.controllers.mpc:MPC", "CasADi multiple-shooting NMPC through a smooth contact model")

@@ -1,0 +1,397 @@
+r"""Nonlinear model-predictive control through the contact (CasADi).
+
+The prediction model is the CasADi twin of :mod:`fpctl.model` (generated from
+the same Pinocchio model, so the URDF stays the only source of the arm), with
+a smooth version of the wall law so that the solver can plan the contact:
+
+.. math::
+
+    \delta_\beta = \tfrac{1}{\beta}\log(1 + e^{\beta\delta}), \qquad
+    F_x = -\left(k_c\,\delta_\beta + d_c\,\sigma(\beta\delta)\,\tfrac{1}{\beta_v}\log(1 + e^{\beta_v v_n})\right),
+
+a softplus of the penetration (width :math:`1/\beta`, 0.5 mm by default) and of
+the normal velocity, gated by a sigmoid. Away from the kink it is the paper's
+law: for :math:`|\delta| \ge 5/\beta` the two differ by less than
+:math:`k_c e^{-5}/\beta \approx 0.007` N (spring part). The clip at
+:math:`F_{max}` is left out of the model: the constraint :math:`|F_x| \le 0.92 F_{max}`
+keeps every plan below it, where the clip is inactive.
+
+Multiple shooting over ``horizon`` intervals of one control period, each
+integrated with ``substeps`` semi-implicit Euler steps (as the simulator). The
+cost is a sum of squared residuals,
+
+.. math::
+
+    w_y (y - y^*)^2 + w_F (F_x - F_x^*)^2 + w_d \max(d_{wall}, 0)^2
+    + w_v \dot x_{ee}^2\,\sigma(\beta\delta) + w_\tau \|\Delta(\tau/\tau_{max})\|^2 + w_s \|s\|^2 ,
+
+at every node. The effort term penalises torque *changes*: a penalty on the
+torque itself would bias the steady force away from the target. Torques are hard
+bounds. :math:`F_x \ge -0.92 F_{max}` holds at every predicted sub-step, and the
+speed towards the wall is bounded by an envelope
+:math:`\dot x_{ee} \le v_{impact} + r\,d_{wall}`: the prediction's sub-steps are
+too coarse to see an impact's damping spike (:math:`d_c v` alone exceeds the
+safety limit above 1.1 m/s), so the impact speed is planned instead. Both are
+constraints with slacks :math:`s \ge 0` of weight :math:`w_s`, so that every QP
+is feasible.
+
+Solvers (``solver``):
+
+``rti_qpoases`` (default), ``rti_qrqp``, ``rti_osqp``
+    Gauss–Newton SQP: per iteration one call of the (code-generated, cached)
+    linearisation and one QP; the Hessian :math:`J_r^\top J_r + \mu I` needs no
+    convexification. ``max_iter = 1`` is a real-time iteration, as in acados.
+``ipopt``
+    The full NLP with IPOPT (exact Hessian), as a reference.
+
+Each control step warm-starts from the previous solution shifted by one
+interval. If the solver fails or raises, the controller applies the shifted
+previous plan (or, without one, gravity compensation) and counts the failure;
+it never raises into the control loop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from fpctl.config import _f
+from fpctl.controllers.base import Controller, Settings
+
+__all__ = ["MPC", "MPCSettings", "smooth_wall_force"]
+
+SOLVERS = ("rti_qrqp", "rti_qpoases", "rti_osqp", "ipopt")
+
+
+@dataclass(frozen=True)
+class MPCSettings(Settings):
+    """Horizon, weights and solver of the NMPC (see ``baselines/mpc.toml``)."""
+
+    _name = "mpc"
+    horizon: int = _f(10, "steps", "Prediction horizon, in control periods.", lo=2, hi=200)
+    substeps: int = _f(2, "", "Semi-implicit Euler steps per interval of the prediction model.", lo=1, hi=20)
+    beta: float = _f(2000.0, "1/m", "Sharpness of the smooth penetration (softplus width 1/beta).", lo=10.0)
+    beta_v: float = _f(2000.0, "s/m", "Sharpness of the smooth max(v_n, 0); its value at rest, "
+                       "d_c log(2) / beta_v, is a force bias (0.017 N at the default).", lo=1.0)
+    v_impact: float = _f(0.6, "m/s", "Speed envelope towards the wall: allowed at contact.", lo=0.0, hi=1.1)
+    envelope_rate: float = _f(38.0, "1/s", "Speed envelope: allowed speed grows by this per metre of distance.",
+                              lo=0.0)
+    w_y: float = _f(2400.0, "1/m²", "Weight of the height error.", lo=0.0)
+    w_F: float = _f(1.7, "1/N²", "Weight of the force error in contact.", lo=0.0)
+    w_d: float = _f(1000.0, "1/m²", "Weight of the distance to the wall (approach).", lo=0.0)
+    w_v: float = _f(5.0, "s²/m²", "Weight of the normal velocity in contact.", lo=0.0)
+    w_tau: float = _f(0.05, "", "Weight of the change of the normalised torque per step.", lo=0.0)
+    backup_qp: str = _f("none", "", "QP solver tried when the first one fails ('none': fall back at once).",
+                        choices=("qpoases", "qrqp", "none"))
+    qp_max_iter: int = _f(100, "", "Iteration limit of the QP solver (a QP that hits it counts as a failure).",
+                          lo=1, hi=100000)
+    levenberg: float = _f(1e-2, "", "Levenberg–Marquardt regularisation mu of the Gauss–Newton Hessian.", lo=0.0)
+    w_slack: float = _f(1e6, "", "Weight of the squared slack of the force and envelope constraints.", lo=0.0)
+    safety_fraction: float = _f(0.92, "", "Constraint |F_x| <= safety_fraction F_max on the plan.", lo=0.1, hi=1.0)
+    solver: str = _f("rti_qpoases", "", "Gauss–Newton SQP (real-time iterations) with the qpOASES, qrqp or "
+                     "OSQP QP solver, or IPOPT on the full NLP.", choices=SOLVERS)
+    max_iter: int = _f(1, "", "SQP iterations per control step (1: real-time iteration).", lo=1, hi=1000)
+    first_iter: int = _f(30, "", "Iterations of the first, cold solve of an episode.", lo=1, hi=1000)
+    max_cpu_time: float = _f(0.05, "s", "Solver time limit per step (ipopt).", lo=1e-4)
+    codegen: bool = _f(True, "", "Compile the linearisation to C (cached on disk; about 7 s the first time, "
+                       "3x faster per call); falls back to CasADi's virtual machine without a C compiler.")
+
+
+def smooth_wall_force(law: Any, beta: float, beta_v: float, x: Any, vx: Any) -> Any:
+    """The smooth wall law of the MPC's model (CasADi expression of ``x``, ``vx``): ``F_x``."""
+    import casadi as ca
+
+    def softplus(z: Any) -> Any:  # log(1 + e^z) without overflow, with finite derivatives everywhere
+        return ca.log1p(ca.exp(-ca.fabs(z))) + ca.fmax(z, 0)
+
+    w = law.wall
+    delta = x - w.x
+    pen = softplus(beta * delta) / beta
+    gate = ca.exp(-softplus(-beta * delta))  # the sigmoid, written so that it never forms inf / inf
+    vpos = softplus(beta_v * vx) / beta_v
+    return -(w.stiffness * pen + w.damping * gate * vpos), gate
+
+
+class MPC(Controller):
+    """Multiple-shooting NMPC with a smooth contact model, warm-started, with a safe fallback."""
+
+    name = "mpc"
+    Settings = MPCSettings
+    returns_torque = True
+    optimises = True
+
+    def __init__(self, config: Any = None, settings: Any = None) -> None:
+        super().__init__(config, settings)
+        if self.config.wall.model != "paper":
+            # The prediction model is the paper's law; on another wall it is a model mismatch, not an error.
+            self.model_mismatch = f"wall.model={self.config.wall.model!r} (the MPC plans with the paper's law)"
+        self.failures = 0
+        self.steps = 0
+        self._build()
+        self._reset()
+
+    # -- the optimisation problem, built once ---------------------------------
+
+    def _build(self) -> None:
+        import casadi as ca
+
+        from fpctl.contact import ContactLaw
+
+        g, cfg = self.settings, self.config
+        sym = self.arm.casadi()
+        law = ContactLaw(cfg.wall)
+        n, N = self.arm.nq, g.horizon
+        h = cfg.task.dt / g.substeps
+        tau_max = self.tau_max
+        x = ca.SX.sym("x", 2 * n)
+        u = ca.SX.sym("u", n)
+
+        def ee(q: Any, v: Any) -> tuple[Any, Any, Any, Any]:
+            p = sym.fk(q)
+            pdot = sym.J(q) @ v
+            fx, gate = smooth_wall_force(law, g.beta, g.beta_v, p[0], pdot[0])
+            return p, pdot, fx, gate
+
+        q, v = x[:n], x[n:]
+        forces = []
+        for _ in range(g.substeps):
+            _, _, fx, _ = ee(q, v)
+            forces.append(fx)
+            a = sym.fd(q, v, u * tau_max, ca.vertcat(fx, 0))
+            v = v + h * a
+            q = q + h * v
+        # The wall force at every sub-step of the interval: the safety constraint holds on all of them,
+        # since an impact's damping spike comes and goes within one control period.
+        step = ca.Function("mpc_step", [x, u], [ca.vertcat(q, v), ca.vertcat(*forces)])
+        p_, pd_, fx_, gate_ = ee(x[:n], x[n:])
+        out = ca.Function("mpc_out", [x], [p_, pd_, fx_, gate_])
+
+        X = ca.SX.sym("X", 2 * n, N + 1)
+        U = ca.SX.sym("U", n, N)
+        # Slacks of the inequality constraints (force at each sub-step, speed envelope at each node): the
+        # QP of every iteration stays feasible, whatever the linearisation point; violations cost w_slack.
+        S = ca.SX.sym("S", N * g.substeps + N)
+        slack_f, slack_e = S[: N * g.substeps], S[N * g.substeps:]
+        P = ca.SX.sym("P", 3 * n + 1)  # x0, y*, the torque applied last (normalised)
+        y_star = P[2 * n]
+        u_prev = P[2 * n + 1:]
+        f_star = cfg.task.target_force
+        f_lim = -g.safety_fraction * cfg.wall.f_max
+        res = []  # least-squares residuals: the cost is their sum of squares
+        cons = [X[:, 0] - P[: 2 * n]]
+        lbg, ubg = [0.0] * (2 * n), [0.0] * (2 * n)
+        for k in range(N):
+            x_next, f_sub = step(X[:, k], U[:, k])
+            cons += [x_next - X[:, k + 1], f_sub + slack_f[k * g.substeps:(k + 1) * g.substeps]]
+            lbg += [0.0] * (2 * n) + [f_lim] * g.substeps
+            ubg += [0.0] * (2 * n) + [ca.inf] * g.substeps
+            # Effort as change of torque: a penalty on the torque itself would bias the steady force.
+            res.append(np.sqrt(g.w_tau) * (U[:, k] - (u_prev if k == 0 else U[:, k - 1])))
+        for k in range(1, N + 1):
+            p, pd, fx, gate = out(X[:, k])
+            d = ca.fmax(cfg.wall.x - p[0], 0)
+            root_gate = ca.exp(-0.5 * ca.log1p(ca.exp(-ca.fabs(g.beta * (p[0] - cfg.wall.x))))
+                               - 0.5 * ca.fmax(-g.beta * (p[0] - cfg.wall.x), 0))  # sqrt(gate), stably
+            res += [np.sqrt(g.w_y) * (p[1] - y_star), np.sqrt(g.w_F) * (fx - f_star), np.sqrt(g.w_d) * d,
+                    np.sqrt(g.w_v) * root_gate * pd[0]]
+            # The approach speed envelope: the solver's sub-steps are too coarse to see an impact's damping
+            # spike, so the speed at which the wall can be met is bounded instead (d_c v <= 0.92 F_max
+            # needs v <= 1.1 m/s).
+            cons.append(pd[0] - g.envelope_rate * d - slack_e[k - 1])
+            lbg.append(-ca.inf)
+            ubg.append(g.v_impact)
+        res.append(np.sqrt(g.w_slack) * S)
+        w = ca.vertcat(ca.vec(X), ca.vec(U), S)
+        r, gg = ca.vertcat(*res), ca.vertcat(*cons)
+        self._nx, self._nu, self._nw = X.numel(), U.numel(), w.numel()
+        self._lbg, self._ubg = np.array(lbg), np.array(ubg)
+        self._lbw = np.concatenate([np.full(self._nx, -np.inf), np.full(U.numel(), -1.0), np.zeros(S.numel())])
+        self._ubw = np.concatenate([np.full(self._nx, np.inf), np.full(U.numel(), 1.0), np.full(S.numel(), np.inf)])
+        self.step_fn, self.out_fn = step, out  # the prediction model, for inspection and tests
+        self._N, self._n = N, n
+        if g.solver == "ipopt":
+            nlp = {"x": w, "p": P, "f": ca.sumsqr(r), "g": gg}
+            self._solvers = {it: self._ipopt(nlp, it) for it in sorted({g.max_iter, g.first_iter})}
+        else:
+            rti = self._gauss_newton_step(w, P, r, gg, g.solver[4:])
+            self._solvers = {it: _Iterate(rti, it)
+                             for it in sorted({g.max_iter, g.first_iter})}
+
+    def _gauss_newton_step(self, w: Any, P: Any, r: Any, gg: Any, qp_plugin: str) -> Any:
+        """One Gauss–Newton SQP iteration as one CasADi function: linearise, solve the QP, take the step.
+
+        The Hessian is ``Jr^T Jr`` (positive semi-definite by construction) plus a
+        Levenberg–Marquardt term ``mu I``, so no convexification is needed, as in acados'
+        real-time iterations; ``mu`` also keeps the QP well conditioned and damps the step.
+        """
+        import casadi as ca
+
+        Jr = ca.jacobian(r, w)
+        H = Jr.T @ Jr + self.settings.levenberg * ca.SX.eye(w.numel())
+        grad = Jr.T @ r
+        A = ca.jacobian(gg, w)
+        lin = ca.Function("mpc_lin", [w, P], [H, grad, A, gg, ca.sumsqr(r)])
+        if self.settings.codegen:
+            from fpctl.physics import compile_function
+
+            try:
+                lin = ca.external("mpc_lin", str(compile_function(lin, "mpc_lin")))
+            except (RuntimeError, OSError) as exc:
+                import warnings
+
+                warnings.warn(f"fpctl mpc: code generation unavailable ({exc}); using CasADi's VM", stacklevel=2)
+        plugins = [qp_plugin]
+        if self.settings.backup_qp != "none" and self.settings.backup_qp != qp_plugin:
+            plugins.append(self.settings.backup_qp)
+        Hs, As = H.sparsity(), A.sparsity()
+        return _GaussNewton(lin, lambda: [self._qp(pl, Hs, As) for pl in plugins], self._lbg, self._ubg,
+                            self._lbw, self._ubw)
+
+    def _qp(self, plugin: str, Hs: Any, As: Any) -> Any:
+        import casadi as ca
+
+        g = self.settings
+        if plugin == "qrqp":
+            opts = {"print_iter": False, "print_header": False, "error_on_fail": False, "max_iter": g.qp_max_iter}
+        elif plugin == "qpoases":
+            opts = {"printLevel": "none", "error_on_fail": False, "nWSR": 10 * g.qp_max_iter, "sparse": True}
+        else:
+            opts = {"error_on_fail": False, "warm_start_primal": True,
+                    "osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 4000, "polish": True}}
+        return ca.conic(f"mpc_qp_{plugin}", plugin, {"h": Hs, "a": As}, opts)
+
+    def _ipopt(self, nlp: dict, max_iter: int) -> Any:
+        import casadi as ca
+
+        g = self.settings
+        opts = {"print_time": False, "error_on_fail": False,
+                "ipopt": {"print_level": 0, "max_iter": max_iter, "max_cpu_time": g.max_cpu_time,
+                          "warm_start_init_point": "yes", "tol": 1e-6, "sb": "yes"}}
+        return ca.nlpsol("mpc", "ipopt", nlp, opts)
+
+    # -- per episode and per step ------------------------------------------------
+
+    def _reset(self) -> None:
+        for solver in getattr(self, "_solvers", {}).values():
+            if isinstance(solver, _Iterate):
+                solver.step.renew()
+        self._u_prev = np.zeros(self.arm.nq)
+        self._w = None
+        self._lam_g = None
+        self._lam_w = None
+
+    def report(self) -> dict[str, Any]:
+        """Counters for ``fpctl compare``: solver failures (fallback applied) and QP backups, over all steps."""
+        backups = sum(s.step.backups for s in self._solvers.values() if isinstance(s, _Iterate))
+        return {"count_solver_failures": self.failures, "count_qp_backups": backups, "count_steps": self.steps}
+
+    def _fallback(self, x0: np.ndarray) -> np.ndarray:
+        """The shifted previous plan's next torque, or gravity compensation without one."""
+        if self._w is not None:
+            U = self._w[self._nx: self._nx + self._nu].reshape(self._N, self._n)
+            u = U[1] if len(U) > 1 else U[0]
+            self._w = self._shift(self._w)
+            return u * self.tau_max
+        return self.arm.G(x0[: self._n])
+
+    def _shift(self, w: np.ndarray) -> np.ndarray:
+        n2 = 2 * self._n
+        X = w[: self._nx].reshape(self._N + 1, n2)
+        U = w[self._nx: self._nx + self._nu].reshape(self._N, self._n)
+        X = np.vstack([X[1:], X[-1:]])
+        U = np.vstack([U[1:], U[-1:]])
+        return np.concatenate([X.ravel(), U.ravel(), np.zeros(self._nw - self._nx - self._nu)])
+
+    def solve(self, x0: np.ndarray, y_star: float) -> tuple[np.ndarray | None, bool]:
+        """One NMPC solve from state ``x0`` = (q, v); returns (w, success)."""
+        first = self._w is None
+        if first:
+            w0 = np.concatenate([np.tile(x0, self._N + 1), np.zeros(self._nw - self._nx)])
+        else:
+            w0 = self._shift(self._w)
+        solver = self._solvers[self.settings.first_iter if first else self.settings.max_iter]
+        p = np.concatenate([x0, [y_star], self._u_prev])
+        try:
+            if isinstance(solver, _Iterate):
+                w = solver(w0, p)
+                ok = w is not None
+                if w is None:
+                    return None, False
+            else:
+                args = {"x0": w0, "p": p, "lbx": self._lbw, "ubx": self._ubw, "lbg": self._lbg, "ubg": self._ubg}
+                if self._lam_g is not None and not first:
+                    args["lam_g0"], args["lam_x0"] = self._lam_g, self._lam_w
+                sol = solver(**args)
+                w = np.array(sol["x"]).ravel()
+                stats = solver.stats()
+                ok = bool(stats.get("success")) or stats.get("return_status") in (
+                    "Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded")
+                self._lam_g, self._lam_w = np.array(sol["lam_g"]).ravel(), np.array(sol["lam_x"]).ravel()
+        except RuntimeError:
+            return None, False
+        if not np.all(np.isfinite(w)):
+            return None, False
+        return w, ok
+
+    def _act(self, obs: np.ndarray) -> np.ndarray:
+        s = self.state(obs)
+        x0 = np.concatenate([s.q, s.v])
+        y_star = float(self.arm.fk(s.q)[1] + s.y_err)
+        self.steps += 1
+        w, ok = self.solve(x0, y_star)
+        if w is None or not ok:
+            self.failures += 1
+            tau = self._fallback(x0)
+        else:
+            self._w = w
+            tau = w[self._nx: self._nx + self._n] * self.tau_max
+        self._u_prev = np.clip(tau / self.tau_max, -1.0, 1.0)
+        return tau
+
+
+class _GaussNewton:
+    """One Gauss–Newton SQP iteration: linearise (one CasADi call), check, solve the QP, step.
+
+    The QP goes to the first solver; if it fails, to the backup (``backups`` counts those).
+    :meth:`renew` builds fresh QP solvers: active-set solvers keep their working set from
+    call to call, so a new episode starts from none, and the same start gives the same rollout.
+    """
+
+    def __init__(self, lin: Any, make_qps: Any, lbg: np.ndarray, ubg: np.ndarray, lbw: np.ndarray,
+                 ubw: np.ndarray) -> None:
+        self.lin, self.make_qps = lin, make_qps
+        self.qps = make_qps()
+        self.lbg, self.ubg, self.lbw, self.ubw = lbg, ubg, lbw, ubw
+        self.backups = 0
+
+    def renew(self) -> None:
+        self.qps = self.make_qps()
+
+    def __call__(self, w: np.ndarray, p: np.ndarray) -> np.ndarray | None:
+        H, grad, A, gv, _ = self.lin(w, p)
+        gv = np.array(gv).ravel()
+        if not (np.all(np.isfinite(gv)) and np.all(np.isfinite(np.array(grad)))
+                and np.all(np.isfinite(H.nonzeros())) and np.all(np.isfinite(A.nonzeros()))):
+            return None
+        for i, qp in enumerate(self.qps):
+            sol = qp(h=H, g=grad, a=A, lba=self.lbg - gv, uba=self.ubg - gv, lbx=self.lbw - w, ubx=self.ubw - w)
+            if qp.stats().get("success", False):
+                self.backups += i > 0
+                return w + np.array(sol["x"]).ravel()
+        return None
+
+
+class _Iterate:
+    """``n`` Gauss–Newton iterations; ``None`` as soon as one fails."""
+
+    def __init__(self, step: _GaussNewton, n: int) -> None:
+        self.step, self.n = step, n
+
+    def __call__(self, w: np.ndarray, p: np.ndarray) -> np.ndarray | None:
+        for _ in range(self.n):
+            w = self.step(w, p)
+            if w is None:
+                return None
+        return w
