@@ -30,10 +30,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=30)
     ap.add_argument("--solvers", default=",".join(SOLVERS))
+    ap.add_argument("--ipopt-episodes", type=int, default=5, help="episodes for ipopt (about 3 s each)")
     args = ap.parse_args()
     cfg = Config()
     base = make("mpc", cfg).settings
-    table = Table(title=f"NMPC, horizon {base.horizon}, {args.episodes} episodes (seeds 1000..)")
+    table = Table(title=f"NMPC, horizon {base.horizon}, seeds 1000..")
     for col in ("solver", "iterations/step", "median solve (ms)", "p99 solve (ms)", "pos err (m)", "force err (N)",
                 "contact", "safety steps", "failures", "wall (s)"):
         table.add_column(col, justify="right")
@@ -41,11 +42,12 @@ def main() -> None:
         settings = replace(base, solver=solver)
         if solver == "ipopt":
             settings = replace(settings, max_iter=max(settings.max_iter, 50))
+        n = args.ipopt_episodes if solver == "ipopt" else args.episodes
         t0 = time.perf_counter()
-        res = evaluate("mpc", cfg, episodes=args.episodes, settings=asdict(settings))
+        res = evaluate("mpc", cfg, episodes=n, settings=asdict(settings))
         wall = time.perf_counter() - t0
         a = res.aggregates
-        table.add_row(solver, str(settings.max_iter), f"{a['solve_time_median'].mean * 1e3:.3f}",
+        table.add_row(f"{solver} ({n} ep.)", str(settings.max_iter), f"{a['solve_time_median'].mean * 1e3:.3f}",
                       f"{np.max([e.solve_time_p99 for e in res.episodes]) * 1e3:.3f}",
                       f"{a['pos_error'].mean:.4f}", f"{a['force_error'].mean:.4f}", f"{a['contact_ratio'].mean:.4f}",
                       f"{a['safety_steps'].mean:.2f}", str(res.info["count_solver_failures"]), f"{wall:.1f}")

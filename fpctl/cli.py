@@ -198,7 +198,14 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
     out = Path(args.out) if args.out else Path("results") / ("compare__" + "_".join(names) + f"__seed{args.seed}")
-    results = compare(names, cfg, episodes=args.episodes, seed=args.seed, out=out, show_progress=not args.quiet)
+    sac_seeds = None
+    if args.sac_seeds:
+        try:
+            sac_seeds = [int(t) for t in args.sac_seeds.split(",") if t.strip()]
+        except ValueError:
+            raise CLIError(f"--sac-seeds: expected comma-separated integers, got {args.sac_seeds!r}") from None
+    results = compare(names, cfg, episodes=args.episodes, seed=args.seed, out=out, show_progress=not args.quiet,
+                      sac_seeds=sac_seeds)
     table = Table(title=f"{args.episodes} episodes, seeds {args.seed}..{args.seed + args.episodes - 1} "
                         "(mean ± std; the paper's values in their own rows)")
     for h in HEADERS:
@@ -211,6 +218,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     con.print(table)
     for line in solve_time_lines(results):
         con.print(line)
+    if "sac" in results and "over_seeds" in results["sac"].info:
+        over = results["sac"].info["over_seeds"]
+        con.print("sac over training seeds " + ",".join(map(str, results["sac"].info["train_seeds"]))
+                  + " (mean of per-seed means, 95 % bootstrap interval): "
+                  + "; ".join(f"{m} {over[m]['mean']:.4g} [{over[m]['low']:.4g}, {over[m]['high']:.4g}]"
+                              for m in ("pos_error", "force_error", "contact_ratio", "ret")))
     for n, r in results.items():
         for key, val in r.info.items():
             if key.startswith("count_"):
@@ -261,6 +274,66 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from fpctl.sac import load_sac_settings
+    from fpctl.train import train
+
+    cfg = _config(args)
+    settings = load_sac_settings(args.sac_settings)
+    if args.sac_set:
+        from dataclasses import asdict
+
+        from fpctl.config import _split_override
+
+        data = asdict(settings)
+        for item in args.sac_set:
+            key, value = _split_override(item)
+            data[key] = value
+        settings = load_sac_settings(data)
+    if args.steps is not None and args.steps < 1:
+        raise CLIError(f"--steps must be >= 1, got {args.steps}")
+    out = Path(args.out) if args.out else Path("runs") / f"sac_seed{args.seed}"
+    try:
+        meta = train(out, seed=args.seed, steps=args.steps, config=cfg, settings=settings, resume=args.resume,
+                     progress=not args.quiet, tensorboard=args.tensorboard)
+    except (FileNotFoundError, ValueError) as exc:
+        raise CLIError(str(exc)) from None
+    print(f"trained {meta['steps']} steps ({meta['steps_per_second']:.1f} steps/s); "
+          f"{meta['metrics_protocol']}: {json.dumps(meta['metrics'])}")
+    print(f"policy: {out / 'policy.safetensors'} + policy.json; logs: {out}/episodes.csv, evals.csv")
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from fpctl.train import export_checkpoint
+
+    try:
+        meta = export_checkpoint(args.run, args.out, args.episodes)
+    except FileNotFoundError as exc:
+        raise CLIError(str(exc)) from None
+    print(f"exported step {meta['steps']} of seed {meta['seed']} to {args.out}.safetensors/.json; "
+          f"{meta['metrics_protocol']}: {json.dumps(meta['metrics'])}")
+    return 0
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from fpctl.plots import training_figures
+
+    runs = [Path(r) for r in args.runs]
+    for r in runs:
+        for f in ("episodes.csv", "evals.csv"):
+            if not (r / f).is_file():
+                raise CLIError(f"{r}: no {f} (is it a run folder of fpctl train, or rl/logs/seedN?)")
+    out = Path(args.out) if args.out else Path("results") / "training"
+    for p in training_figures(runs, out):
+        print(p)
+    return 0
+
+
 # -- entry point -------------------------------------------------------------------
 
 
@@ -305,6 +378,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1000, help="seed of episode 0; episode i uses seed+i (default 1000)")
     p.add_argument("--out", help="output folder (default results/compare__NAMES__seedS)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--sac-seeds", help="evaluate the shipped SAC policy of each of these training seeds "
+                                       "(e.g. 42,43,44) and aggregate over seeds; default: seed 42 only")
     _add_config_args(p)
     p.set_defaults(func=_cmd_compare)
 
@@ -323,6 +398,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="where to write the TOML (default baselines/NAME.toml)")
     _add_config_args(p)
     p.set_defaults(func=_cmd_tune)
+
+    p = sub.add_parser("train", help="train the paper's SAC (checkpoints, resume, logs, exported policy)")
+    p.add_argument("--seed", type=int, default=42, help="training seed (default 42)")
+    p.add_argument("--steps", type=int, help="environment steps (default rl/sac.toml's, the paper's 300000)")
+    p.add_argument("--out", help="run folder (default runs/sac_seedS)")
+    p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
+    p.add_argument("--sac-settings", metavar="FILE", help="SAC hyperparameters (TOML; default rl/sac.toml)")
+    p.add_argument("--sac-set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override one SAC hyperparameter, e.g. --sac-set batch_size=128")
+    p.add_argument("--tensorboard", action="store_true", help="also log to TensorBoard (needs tensorboard)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_config_args(p)
+    p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser("export", help="export the policy of a training run's latest checkpoint")
+    p.add_argument("run", help="run folder of fpctl train")
+    p.add_argument("--out", required=True, help="policy path without suffix, e.g. rl/policies/sac_seed42")
+    p.add_argument("--episodes", type=int, help="greedy evaluation episodes recorded in the JSON")
+    p.set_defaults(func=_cmd_export)
+
+    p = sub.add_parser("plot", help="figures from logs: `fpctl plot training RUN [RUN ...]` draws Figs. 1-5")
+    p.add_argument("what", choices=("training",), help="training: Figs. 1-5 from training logs")
+    p.add_argument("runs", nargs="+", help="run folders (episodes.csv and evals.csv)")
+    p.add_argument("--out", help="output folder (default results/training)")
+    p.set_defaults(func=_cmd_plot)
     return parser
 
 

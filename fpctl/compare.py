@@ -107,8 +107,15 @@ def _plain(settings: Any) -> Any:
 
 
 def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int = 1000,
-            out: Path | None = None, show_progress: bool = True) -> dict[str, ControllerResult]:
-    """Evaluate each controller and (with ``out``) write CSV, JSON, Markdown and Fig. 8."""
+            out: Path | None = None, show_progress: bool = True,
+            sac_seeds: Sequence[int] | None = None) -> dict[str, ControllerResult]:
+    """Evaluate each controller and (with ``out``) write CSV, JSON, Markdown and Fig. 8.
+
+    With ``sac_seeds``, ``sac`` is evaluated once per training seed's policy; its
+    episodes are pooled for the table and figure, and ``info["over_seeds"]`` holds
+    SPEC §7's aggregate over seeds: the mean of per-seed means with a 95 % bootstrap
+    interval.
+    """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from fpctl.controllers import get_spec
@@ -119,11 +126,32 @@ def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int 
     with Progress(TextColumn("{task.description:>12}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   disable=not show_progress, transient=False) as bar:
         for n in names:
+            if n == "sac" and sac_seeds:
+                task = bar.add_task(n, total=episodes * len(sac_seeds))
+                results[n] = _evaluate_seeds(n, config, episodes, seed, list(sac_seeds),
+                                             lambda t=task: bar.advance(t))
+                continue
             task = bar.add_task(n, total=episodes)
             results[n] = evaluate(n, config, episodes, seed, progress=lambda t=task: bar.advance(t))
     if out is not None:
         write_results(results, config, out, seed)
     return results
+
+
+def _evaluate_seeds(name: str, config: Config, episodes: int, seed: int, train_seeds: list[int],
+                    progress: Callable[[], None]) -> ControllerResult:
+    from dataclasses import asdict
+
+    from fpctl.metrics import aggregate_seeds
+
+    per_seed = {s: evaluate(name, config, episodes, seed, settings={"seed": s}, progress=progress)
+                for s in train_seeds}
+    over = aggregate_seeds({s: r.episodes for s, r in per_seed.items()})
+    pooled = [e for r in per_seed.values() for e in r.episodes]
+    seeds = [sd for r in per_seed.values() for sd in r.seeds]
+    info = {"train_seeds": train_seeds, "over_seeds": {m: asdict(a) for m, a in over.items()},
+            "per_seed": {s: {m: a.mean for m, a in r.aggregates.items()} for s, r in per_seed.items()}}
+    return ControllerResult(name, pooled, seeds, info=info)
 
 
 def table_rows(results: dict[str, ControllerResult]) -> list[list[str]]:

@@ -18,7 +18,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from fpctl.config import Config
     from fpctl.model import ArmModel
 
-__all__ = ["fig6", "fig7", "fig8", "gif", "render_arm"]
+__all__ = ["fig6", "fig7", "fig8", "gif", "render_arm", "training_figures"]
 
 _SIZE = 480
 _HALF = 1.0  # the frame shows [-1, 1] m in x and y
@@ -150,3 +150,55 @@ def gif(arm, rollout, config, path, fps: int = 25) -> None:
     buf = io.BytesIO()
     frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0)
     write_atomic(Path(path), buf.getvalue())
+
+
+def training_figures(runs: list, out) -> list:
+    """Figs. 1–5 from training logs: per-episode return, position error, force error, contact
+    ratio (mean ± std over the runs), and the greedy evaluations against steps."""
+    import csv
+
+    plt = _plt()
+    out = Path(out)
+    logs, evals = [], []
+    for r in runs:
+        r = Path(r)
+        logs.append(list(csv.DictReader(io.StringIO((r / "episodes.csv").read_text()))))
+        evals.append(list(csv.DictReader(io.StringIO((r / "evals.csv").read_text()))))
+    written = []
+    n = min(len(rows) for rows in logs)
+    for fig_no, (key, label) in enumerate([("return", "episode return"), ("pos_error", "position error (m)"),
+                                           ("force_error", "force error (N)"),
+                                           ("contact_ratio", "contact ratio")], start=1):
+        data = np.array([[float(row[key]) for row in rows[:n]] for rows in logs])
+        mean, std = data.mean(axis=0), data.std(axis=0)
+        ep = np.arange(1, n + 1)
+        fig, ax = plt.subplots(figsize=(7, 4))
+        ax.plot(ep, mean, label=f"mean over {len(runs)} seed(s)")
+        ax.fill_between(ep, mean - std, mean + std, alpha=0.3, label="± std")
+        ax.set_xlabel("training episode")
+        ax.set_ylabel(label)
+        ax.set_title(f"Fig. {fig_no}: {label} per training episode")
+        ax.grid(alpha=0.3)
+        ax.legend()
+        path = out / f"fig{fig_no}_{key}.png"
+        _save(fig, path)
+        written.append(path)
+    m = min(len(rows) for rows in evals)
+    if m:
+        fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
+        steps = np.array([float(row["step"]) for row in evals[0][:m]])
+        for ax, (key, label) in zip(axes, [("return", "return"), ("pos_error", "position error (m)"),
+                                           ("contact_ratio", "contact ratio")]):
+            data = np.array([[float(row[key]) for row in rows[:m]] for rows in evals])
+            for d in data:
+                ax.plot(steps, d, alpha=0.35, lw=1)
+            ax.plot(steps, data.mean(axis=0), color="k", lw=2, label="mean")
+            ax.set_xlabel("environment steps")
+            ax.set_title(f"greedy {label}")
+            ax.grid(alpha=0.3)
+        axes[0].legend()
+        fig.suptitle("Fig. 5: greedy evaluation during training")
+        path = out / "fig5_greedy_eval.png"
+        _save(fig, path)
+        written.append(path)
+    return written

@@ -103,3 +103,4 @@ register("impedance", "fpctl.controllers.impedance:Impedance",
          "Cartesian impedance with model compensation and force tracking")
 register("hybrid", "fpctl.controllers.hybrid:Hybrid", "Raibert-Craig hybrid force/position in operational space")
 register("mpc", "fpctl.controllers.mpc:MPC", "CasADi multiple-shooting NMPC through a smooth contact model")
+register("sac", "fpctl.controllers.sac:SACController", "the paper's SAC agent, an exported policy (rl/policies)")

@@ -1,0 +1,60 @@
+"""The learned controller: a policy exported by ``fpctl train`` (safetensors + JSON).
+
+Inference needs torch only (no stable-baselines3): the deterministic action
+``tanh(μ(obs))`` of the paper's actor (SPEC §7: greedy evaluation).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from fpctl.config import _f
+from fpctl.controllers.base import Controller, ControllerError, Settings
+
+__all__ = ["SACController", "SACControllerSettings", "shipped_policy"]
+
+
+def shipped_policy(seed: int = 42) -> Path:
+    """Path of the shipped policy of training seed ``seed`` (``rl/policies/sac_seed{seed}``)."""
+    here = Path(__file__).resolve().parent.parent
+    for root in (here / "_rl", here.parent / "rl"):
+        if (root / "policies").is_dir():
+            return root / "policies" / f"sac_seed{seed}"
+    return here.parent / "rl" / "policies" / f"sac_seed{seed}"
+
+
+@dataclass(frozen=True)
+class SACControllerSettings(Settings):
+    """Which policy the ``sac`` controller runs."""
+
+    _name = "sac"
+    policy: str = _f("", "", "Path of a policy (NAME.safetensors + NAME.json); empty: the shipped seed.")
+    seed: int = _f(42, "", "Training seed of the shipped policy used when policy is empty.", lo=0)
+
+
+class SACController(Controller):
+    """Runs an exported SAC policy greedily."""
+
+    name = "sac"
+    Settings = SACControllerSettings
+    returns_torque = False
+
+    def __init__(self, config=None, settings=None) -> None:  # type: ignore[no-untyped-def]
+        super().__init__(config, settings)
+        from fpctl.policy import PolicyError, load_policy
+
+        path = self.settings.policy or shipped_policy(self.settings.seed)
+        try:
+            self.net, self.description = load_policy(path)
+        except PolicyError as exc:
+            raise ControllerError(f"sac: {exc}") from None
+        if self.net.obs_dim != 9 or self.net.act_dim != 2:
+            raise ControllerError(f"sac: policy {path} is for {self.net.obs_dim} observations and "
+                                  f"{self.net.act_dim} actions, the task has 9 and 2")
+        self.policy_path = str(path)
+
+    def _act(self, obs: np.ndarray) -> np.ndarray:
+        return self.net.act(obs)
