@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup demo test bench clean
+.PHONY: setup demo test bench docs clean
 
 # torch first, pinned: the CPU build on this machine's disk. A plain `torch`
 # requirement on a machine without torch would download a multi-GB CUDA build.
@@ -25,8 +25,18 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest
 
+DOCS_STAMP := $(VENV)/.docs-installed
+$(DOCS_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet -e '.[docs]'
+	touch $(DOCS_STAMP)
+
+# The site, warnings as errors, then a check of every link inside it.
+docs: $(DOCS_STAMP)
+	$(VENV)/bin/sphinx-build -W --keep-going -b html docs docs/_build/html
+	$(PY) docs/check_links.py docs/_build/html
+
 bench: $(STAMP)
 	$(PY) benchmarks/env_step.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache build dist *.egg-info
+	rm -rf $(VENV) .pytest_cache build dist *.egg-info docs/_build docs/auto_examples docs/_generated

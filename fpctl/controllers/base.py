@@ -19,8 +19,12 @@ class ControllerError(ValueError):
     """A controller is unknown, misconfigured, or produced an invalid action."""
 
 
+@dataclass(frozen=True)
 class Settings(_Section):
-    """Base of every controller's settings: frozen dataclasses validated like the task config."""
+    """Base of every controller's settings: frozen dataclasses validated like the task config.
+
+    A controller without settings of its own uses this (no fields).
+    """
 
 
 def baselines_dir() -> Path:

@@ -260,7 +260,8 @@ class MPC(Controller):
         else:
             opts = {"error_on_fail": False, "warm_start_primal": True,
                     "osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 4000, "polish": True}}
-        return ca.conic(f"mpc_qp_{plugin}", plugin, {"h": Hs, "a": As}, opts)
+        with _quiet_stdout():  # qpOASES prints its licence banner to stdout for every solver it builds
+            return ca.conic(f"mpc_qp_{plugin}", plugin, {"h": Hs, "a": As}, opts)
 
     def _ipopt(self, nlp: dict, max_iter: int) -> Any:
         import casadi as ca
@@ -362,9 +363,9 @@ class _GaussNewton:
     def __init__(self, lin: Any, make_qps: Any, lbg: np.ndarray, ubg: np.ndarray, lbw: np.ndarray,
                  ubw: np.ndarray) -> None:
         self.lin, self.make_qps = lin, make_qps
-        self.qps = make_qps()
         self.lbg, self.ubg, self.lbw, self.ubw = lbg, ubg, lbw, ubw
         self.backups = 0
+        self.renew()
 
     def renew(self) -> None:
         self.qps = self.make_qps()
@@ -395,3 +396,23 @@ class _Iterate:
             if w is None:
                 return None
         return w
+
+
+class _quiet_stdout:
+    """Silence the process's C-level standard output (file descriptor 1) for a block."""
+
+    def __enter__(self) -> None:
+        import os
+        import sys
+
+        sys.stdout.flush()
+        self._saved = os.dup(1)
+        self._null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(self._null, 1)
+
+    def __exit__(self, *exc: Any) -> None:
+        import os
+
+        os.dup2(self._saved, 1)
+        os.close(self._saved)
+        os.close(self._null)

@@ -1,0 +1,89 @@
+"""Generate documentation pages from the code: the config tables and the CLI reference."""
+
+from __future__ import annotations
+
+import argparse
+import textwrap
+from pathlib import Path
+
+
+def _esc(text: str) -> str:
+    """Plain text for reStructuredText: ``|`` would start a substitution, ``*`` emphasis."""
+    return text.replace("|", "\\|").replace("*", "\\*")
+
+
+def _rst_table(headers: list[str], rows: list[list[str]]) -> str:
+    out = [".. list-table::", "   :header-rows: 1", "   :widths: auto", ""]
+    for row in [headers, *rows]:
+        out.append("   * - " + (row[0] or " "))
+        out += [f"     - {c or ' '}" for c in row[1:]]
+    return "\n".join(out) + "\n"
+
+
+def config_tables() -> str:
+    from fpctl.config import describe_fields
+
+    rows_by_section: dict[str, list[list[str]]] = {}
+    for r in describe_fields():
+        default = r["default"]
+        text = f"``{list(default)}``" if isinstance(default, tuple) else f"``{default!r}``"
+        rows_by_section.setdefault(r["section"], []).append(
+            [f"``{r['section']}.{r['name']}``", text, _esc(r["unit"]), r["range"], _esc(r["doc"]), r["spec"]])
+    parts = []
+    for section, rows in rows_by_section.items():
+        parts.append(f"``[{section}]``\n{'^' * (len(section) + 6)}\n\n")
+        parts.append(_rst_table(["field", "default", "unit", "allowed", "meaning", "SPEC"], rows))
+        parts.append("\n")
+    return "".join(parts)
+
+
+def settings_table(cls: type, title: str) -> str:
+    from dataclasses import fields
+
+    from fpctl.config import _range_text
+
+    rows = [[f"``{f.name}``", f"``{f.default!r}``", _esc(f.metadata["unit"]), _range_text(f.metadata),
+             _esc(f.metadata["doc"])] for f in fields(cls)]
+    return f"{title}\n{'^' * len(title)}\n\n" + _rst_table(["setting", "default", "unit", "allowed", "meaning"],
+                                                           rows) + "\n"
+
+
+def cli_reference() -> str:
+    from fpctl.cli import build_parser
+
+    parser = build_parser()
+    parser.prog = "fpctl"
+    out = ["``fpctl``", "=========", "", ".. code-block:: text", ""]
+    out += ["   " + line for line in parser.format_help().splitlines()]
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, p in sub.choices.items():
+        title = f"``fpctl {name}``"
+        out += ["", title, "-" * len(title), "", ".. code-block:: text", ""]
+        out += ["   " + line for line in p.format_help().splitlines()]
+    return "\n".join(out) + "\n"
+
+
+def generate(dest: Path) -> None:
+    from fpctl.controllers.hybrid import HybridSettings
+    from fpctl.controllers.impedance import ImpedanceSettings
+    from fpctl.controllers.mpc import MPCSettings
+    from fpctl.controllers.pid import PIDSettings
+    from fpctl.sac import SACSettings
+
+    dest.mkdir(parents=True, exist_ok=True)
+    files = {
+        "config_tables.rst": config_tables(),
+        "controller_settings.rst": "".join(settings_table(c, t) for c, t in (
+            (PIDSettings, "pid"), (ImpedanceSettings, "impedance"), (HybridSettings, "hybrid"),
+            (MPCSettings, "mpc"), (SACSettings, "sac (rl/sac.toml)"))),
+        "cli.rst": cli_reference(),
+    }
+    for name, text in files.items():
+        path = dest / name
+        if not path.is_file() or path.read_text() != text:
+            path.write_text(text)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    generate(Path(__file__).resolve().parent / "_generated")
+    print(textwrap.dedent("generated docs/_generated/*.rst"))
