@@ -29,8 +29,8 @@ from typing import Any
 import numpy as np
 import torch as th
 from stable_baselines3 import SAC
-from stable_baselines3.sac.policies import Actor, SACPolicy
 from stable_baselines3.common.policies import ContinuousCritic
+from stable_baselines3.sac.policies import Actor, SACPolicy
 from torch import nn
 from torch.nn import functional as F
 

@@ -180,8 +180,14 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
         Total environment steps (default ``settings.steps``, the paper's 300,000).
     """
     import torch as th
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-    from rich.progress import TimeRemainingColumn
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
     from stable_baselines3.common.monitor import Monitor
 
     from fpctl.env import ForcePositionEnv

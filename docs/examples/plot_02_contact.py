@@ -32,7 +32,7 @@ plt.show()
 env = ForcePositionEnv()
 obs, info = env.reset(options={"ee": [0.719, 0.4]})
 t, fx = [], []
-for k in range(150):
+for _ in range(150):
     obs, r, *_, info = env.step([0.25, 0.1])
     t.append(info["t"])
     fx.append(info["F_x"])

@@ -13,7 +13,6 @@ Ours: gravity compensation plus a joint-space PD towards the inverse-kinematics
 solution of a point 1 cm behind the wall, at the target height.
 """
 
-import numpy as np
 
 from fpctl.compare import compare
 from fpctl.config import Config
