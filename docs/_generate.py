@@ -1,4 +1,4 @@
-"""Generate documentation pages from the code: the config tables and the CLI reference."""
+"""Generate documentation pages from the code and the shipped results: config tables, CLI reference, Fig. 9."""
 
 from __future__ import annotations
 
@@ -63,6 +63,37 @@ def cli_reference() -> str:
     return "\n".join(out) + "\n"
 
 
+def pareto_tables(pareto: Path) -> str:
+    """The shipped sweep (``rl/pareto/pareto.json``) as tables, knee in bold."""
+    import json
+
+    from fpctl.sweep import LABELS
+
+    if not pareto.is_file():
+        return "*No sweep results are shipped (rl/pareto/pareto.json is missing).*\n"
+    data = json.loads(pareto.read_text())
+    parts = []
+    for family, rows in data["fronts"].items():
+        k = data["knees"][family]
+        body = []
+        for i, r in enumerate(rows):
+            w = f"**{r['w_p']:g} (knee)**" if i == k else f"{r['w_p']:g}"
+            body.append([w, f"{r['pos_error']:.4f}", f"{r['force_error']:.3f}", f"{r['contact_ratio']:.4f}",
+                         f"{r['ret']:.1f}", "—" if family == "mpc" else str(r["train_steps"])])
+        parts.append(f"**{LABELS[family]}**\n\n")
+        parts.append(_rst_table(["w_p", "position error (m)", "force error (N)", "contact ratio", "return",
+                                 "training steps"], body))
+        parts.append("\n")
+    if data.get("comparison"):
+        body = [[f"{r['w_p']:g}", f"{r['pos_sac']:.4f}", f"{r['pos_cond']:.4f}", f"{r['pos_ratio']:.2f}",
+                 f"{r['force_sac']:.3f}", f"{r['force_cond']:.3f}", f"{r['force_ratio']:.2f}",
+                 "yes" if r["within_10pct"] else "no"] for r in data["comparison"]]
+        parts.append("**Conditioned policy against one SAC per weight**\n\n")
+        parts.append(_rst_table(["w_p", "pos, per weight", "pos, conditioned", "ratio", "force, per weight",
+                                 "force, conditioned", "ratio", "within 10 %"], body))
+    return "".join(parts)
+
+
 def generate(dest: Path) -> None:
     from fpctl.controllers.hybrid import HybridSettings
     from fpctl.controllers.impedance import ImpedanceSettings
@@ -71,13 +102,18 @@ def generate(dest: Path) -> None:
     from fpctl.sac import SACSettings
 
     dest.mkdir(parents=True, exist_ok=True)
+    root = Path(__file__).resolve().parent.parent
     files = {
         "config_tables.rst": config_tables(),
         "controller_settings.rst": "".join(settings_table(c, t) for c, t in (
             (PIDSettings, "pid"), (ImpedanceSettings, "impedance"), (HybridSettings, "hybrid"),
             (MPCSettings, "mpc"), (SACSettings, "sac (rl/sac.toml)"))),
         "cli.rst": cli_reference(),
+        "pareto.rst": pareto_tables(root / "rl" / "pareto" / "pareto.json"),
     }
+    fig = root / "rl" / "pareto" / "fig9.png"
+    if fig.is_file():
+        (dest / "fig9.png").write_bytes(fig.read_bytes())
     for name, text in files.items():
         path = dest / name
         if not path.is_file() or path.read_text() != text:

@@ -139,7 +139,7 @@ def _fmt(x: Any) -> str:
 def _cmd_episode(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
-    import fpctl  # noqa: F401 - registers the environment
+    import fpctl
     from fpctl.metrics import Rollout, episode_metrics
 
     cfg = _config(args)
@@ -274,24 +274,34 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_train(args: argparse.Namespace) -> int:
-    from pathlib import Path
+def _sac_settings(args: argparse.Namespace) -> Any:
+    """SAC settings from ``--sac-settings`` and ``--sac-set`` (validated)."""
+    from dataclasses import asdict
 
+    from fpctl.config import _split_override
     from fpctl.sac import load_sac_settings
-    from fpctl.train import train
 
-    cfg = _config(args)
     settings = load_sac_settings(args.sac_settings)
     if args.sac_set:
-        from dataclasses import asdict
-
-        from fpctl.config import _split_override
-
         data = asdict(settings)
         for item in args.sac_set:
             key, value = _split_override(item)
             data[key] = value
         settings = load_sac_settings(data)
+    return settings
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from fpctl.train import train
+
+    cfg = _config(args)
+    settings = _sac_settings(args)
+    if args.conditioned and not settings.conditioned:
+        from dataclasses import replace
+
+        settings = replace(settings, conditioned=True)
     if args.steps is not None and args.steps < 1:
         raise CLIError(f"--steps must be >= 1, got {args.steps}")
     out = Path(args.out) if args.out else Path("runs") / f"sac_seed{args.seed}"
@@ -303,6 +313,63 @@ def _cmd_train(args: argparse.Namespace) -> int:
     print(f"trained {meta['steps']} steps ({meta['steps_per_second']:.1f} steps/s); "
           f"{meta['metrics_protocol']}: {json.dumps(meta['metrics'])}")
     print(f"policy: {out / 'policy.safetensors'} + policy.json; logs: {out}/episodes.csv, evals.csv")
+    return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from fpctl import sweep
+
+    cfg = _config(args)
+    try:
+        sweep.check_config(cfg)
+        weights = sweep.parse_weights(args.weights)
+        seeds = sweep.parse_seeds(args.seeds)
+        if args.conditioned and args.controller:
+            raise CLIError("--conditioned and --controller: give one of them (or neither, to train one SAC "
+                           "per weight)")
+        if args.workers is not None and args.workers < 1:
+            raise CLIError(f"--workers: must be >= 1, got {args.workers}")
+        out = Path(args.out) if args.out else Path("runs") / "pareto"
+        if args.conditioned:
+            jobs = sweep.make_jobs("conditioned", weights, out, policy=args.conditioned, config=cfg,
+                                   episodes=args.episodes)
+        elif args.controller:
+            if args.controller != "mpc":
+                raise CLIError(f"--controller: only mpc has a weighted front so far, got {args.controller!r}")
+            jobs = sweep.make_jobs("mpc", weights, out, config=cfg, episodes=args.episodes)
+        else:
+            from dataclasses import asdict
+
+            settings = _sac_settings(args)
+            steps = args.steps if args.steps is not None else settings.steps
+            jobs = sweep.make_jobs("sac", weights, out, seeds=seeds, steps=steps, config=cfg,
+                                   settings=asdict(settings), episodes=args.episodes)
+    except sweep.SweepError as exc:
+        raise CLIError(str(exc)) from None
+    console = Console(stderr=True)
+    with Progress(TextColumn(f"pareto {jobs[0].family}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  console=console, disable=args.quiet) as bar:
+        task = bar.add_task("jobs", total=len(jobs))
+
+        def done(job: Any, r: dict[str, Any]) -> None:
+            m = r["metrics"]
+            bar.console.print(f"w_p={job.w_p:g} seed={job.seed}: pos {m['pos_error']:.4f} m, "
+                              f"force {m['force_error']:.3f} N, contact {m['contact_ratio']:.4f}, "
+                              f"return {m['ret']:.1f}")
+            bar.advance(task)
+
+        try:
+            sweep.run_jobs(jobs, args.executor, workers=args.workers, address=args.address, on_done=done)
+        except sweep.SweepError as exc:
+            raise CLIError(str(exc)) from None
+    sweep.write_report(out)
+    print((out / "pareto.md").read_text())
+    print(f"wrote {out / 'pareto.md'}, {out / 'pareto.json'}, {out / 'fig9.png'}")
     return 0
 
 
@@ -408,9 +475,39 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sac-set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override one SAC hyperparameter, e.g. --sac-set batch_size=128")
     p.add_argument("--tensorboard", action="store_true", help="also log to TensorBoard (needs tensorboard)")
+    p.add_argument("--conditioned", action="store_true",
+                   help="weight-conditioned: w_p appended to the observation, drawn per episode from "
+                        "[w_p_low, w_p_high] (same as --sac-set conditioned=true)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_config_args(p)
     p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser("sweep", help="`fpctl sweep pareto`: the position-force front (Fig. 9)",
+                       description="Evaluate a family at several position weights w_p (w_F = 1 - w_p): by default "
+                                   "train one SAC per weight and seed; --conditioned POLICY evaluates one "
+                                   "weight-conditioned policy at every weight; --controller mpc rescales the "
+                                   "MPC's cost weights. Finished points are kept and skipped when run again. "
+                                   "Writes pareto.md, pareto.json and fig9.png (every family found in --out).")
+    p.add_argument("what", choices=("pareto",), help="pareto: the position-force front")
+    p.add_argument("--weights", default="0.1:0.9:0.1", help="start:stop:step or w1,w2,... in [0, 1] "
+                                                           "(default 0.1:0.9:0.1)")
+    p.add_argument("--seeds", default="42", help="training seeds, comma-separated (default 42)")
+    p.add_argument("--steps", type=int, help="training steps per point (default rl/sac.toml's, 300000)")
+    p.add_argument("--executor", choices=("local", "ray"), default="local",
+                   help="local: parallel processes on this machine; ray: a Ray cluster (pip install 'fpctl[ray]')")
+    p.add_argument("--workers", type=int, help="local: parallel processes (default: CPU cores); ray without "
+                                               "--address: CPUs of the local instance")
+    p.add_argument("--address", help="ray: cluster address (default: start a local Ray instance)")
+    p.add_argument("--conditioned", metavar="POLICY", help="evaluate this weight-conditioned policy (no training)")
+    p.add_argument("--controller", help="evaluate a classical controller's front instead (mpc)")
+    p.add_argument("--episodes", type=int, default=30, help="evaluation episodes per point (default 30)")
+    p.add_argument("--out", help="sweep folder (default runs/pareto)")
+    p.add_argument("--sac-settings", metavar="FILE", help="SAC hyperparameters (TOML; default rl/sac.toml)")
+    p.add_argument("--sac-set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override one SAC hyperparameter")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_config_args(p)
+    p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("export", help="export the policy of a training run's latest checkpoint")
     p.add_argument("run", help="run folder of fpctl train")

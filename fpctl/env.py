@@ -14,11 +14,11 @@ from fpctl.contact import ContactLaw
 from fpctl.model import ArmModel
 from fpctl.physics import make_stepper
 
-__all__ = ["ENV_ID", "ForcePositionEnv", "ResetOptionError", "arm_from_config"]
+__all__ = ["ENV_ID", "ForcePositionEnv", "ResetOptionError", "WeightConditioned", "arm_from_config"]
 
 from fpctl import ENV_ID
 
-_OPTION_KEYS = ("q", "v", "target_y", "ee")
+_OPTION_KEYS = ("q", "v", "target_y", "ee", "w_p")
 
 
 class ResetOptionError(ValueError):
@@ -100,7 +100,9 @@ class ForcePositionEnv(gym.Env):
     ``reset(options=...)`` replays any scenario: ``q`` (rad) and ``v`` (rad/s)
     give the start explicitly (``v`` defaults to zero), or ``ee`` gives a start
     position ``(x, y)`` (m) solved with the configured elbow; ``target_y`` (m)
-    sets the target height. ``info`` holds every reward term (``r_x``, ``r_y``,
+    sets the target height; ``w_p`` (in ``[0, 1]``) sets the reward's position
+    weight for this episode (``w_F = 1 - w_p``; without it, the config's).
+    ``info`` holds every reward term (``r_x``, ``r_y``,
     ``r_safe``, ``r_smooth``), the contact force ``F_x``, ``F_y`` (N), the end
     effector's ``x``, ``y`` (m), the applied torque ``tau`` (N m), ``target_y``
     and ``phase`` (``"free"`` or ``"contact"``).
@@ -141,13 +143,7 @@ class ForcePositionEnv(gym.Env):
         low = np.array([-inf, -inf, -inf, -inf, -1.0, -1.0, -1.0, 0.0, 0.0])
         high = np.array([inf, inf, inf, inf, 1.0, 1.0, 1.0, 1.0, 1.0])
         self.observation_space = spaces.Box(low, high, dtype=np.float64)
-        # Constants of the step, unpacked once.
-        r = config.reward
-        self._c = (
-            config.wall.x, config.wall.f_max, t.target_force, t.contact_threshold, 1.0 / t.velocity_scale,
-            r.distance, r.progress, r.w_F * r.force, r.contact_bonus, r.w_p * r.height,
-            r.safety_penalty, r.safety_fraction * config.wall.f_max, r.smooth,
-        )
+        self._set_weight(config.reward.w_p)
         self._obs = np.zeros(9)
         self._tau = np.zeros(2)
         self._target_y = t.target_y
@@ -155,11 +151,29 @@ class ForcePositionEnv(gym.Env):
         self._t = 0
         self._n_steps = t.n_steps
 
+    def _set_weight(self, w_p: float) -> None:
+        """Unpack the step's constants once, with the position weight ``w_p``."""
+        config, t, r = self.config, self.config.task, self.config.reward
+        self.w_p = float(w_p)
+        self._c = (
+            config.wall.x, config.wall.f_max, t.target_force, t.contact_threshold, 1.0 / t.velocity_scale,
+            r.distance, r.progress, (1.0 - self.w_p) * r.force, r.contact_bonus, self.w_p * r.height,
+            r.safety_penalty, r.safety_fraction * config.wall.f_max, r.smooth,
+        )
+
     # -- Gymnasium API -----------------------------------------------------------
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
-        q, v, target = self._start(options or {})
+        options = options or {}
+        q, v, target = self._start(options)
+        w_p = self.config.reward.w_p
+        if "w_p" in options:
+            w_p = _finite_scalar(options["w_p"], "w_p", "")
+            if not 0.0 <= w_p <= 1.0:
+                raise ResetOptionError(f"w_p: the position weight must be in [0, 1], got {w_p:g}")
+        if w_p != self.w_p:
+            self._set_weight(w_p)
         self._target_y = target
         self._stepper.set_state(q, v)
         self._t = 0
@@ -180,8 +194,7 @@ class ForcePositionEnv(gym.Env):
         fx = float(st.force[0])
         x, y = float(st.p[0]), float(st.p[1])
         d = x_wall - x
-        if d < 0.0:
-            d = 0.0
+        d = max(d, 0.0)
         if abs(fx) > f_thr:
             e = fx - f_star
             r_x = -k_f * e * e + bonus
@@ -216,9 +229,9 @@ class ForcePositionEnv(gym.Env):
         fx, fy = float(st.force[0]), float(st.force[1])
         o[4], o[5] = fx / f_max, fy / f_max
         ey = self._target_y - float(st.p[1])
-        o[6] = -1.0 if ey < -1.0 else (1.0 if ey > 1.0 else ey)
+        o[6] = -1.0 if ey < -1.0 else (min(ey, 1.0))
         dw = x_wall - float(st.p[0])
-        o[7] = 0.0 if dw < 0.0 else (1.0 if dw > 1.0 else dw)
+        o[7] = 0.0 if dw < 0.0 else (min(dw, 1.0))
         o[8] = 1.0 if abs(fx) > f_thr else 0.0
 
     def _info(self, r_x: float, r_y: float, r_safe: float, r_smooth: float) -> dict[str, Any]:
@@ -234,6 +247,7 @@ class ForcePositionEnv(gym.Env):
             "y": float(st.p[1]),
             "tau": self._tau.copy(),
             "target_y": self._target_y,
+            "w_p": self.w_p,
             "phase": "contact" if self._obs[8] else "free",
             "t": self._t * self.config.task.dt,
         }
@@ -285,6 +299,7 @@ class ForcePositionEnv(gym.Env):
             "q": np.array(st.q),
             "v": np.array(st.v),
             "target_y": self._target_y,
+            "w_p": self.w_p,
             "d_prev": self._d_prev,
             "t": self._t,
             "tau": self._tau.copy(),
@@ -296,9 +311,61 @@ class ForcePositionEnv(gym.Env):
                       backend=state["backend"])
         self._stepper.set_state(state["q"], state["v"])
         self._target_y, self._d_prev, self._t = state["target_y"], state["d_prev"], state["t"]
+        self._set_weight(state.get("w_p", self.w_p))
         self._tau[:] = state["tau"]
         self._np_random = state["np_random"]
         self._write_obs()
+
+
+class WeightConditioned(gym.Wrapper):
+    """The task with the reward's position weight ``w_p`` as a 10th observation.
+
+    An extension of the paper's 9-number observation (SPEC §4) for one policy
+    that covers the whole position–force trade-off: the observation is
+    ``[obs, w_p]`` and the reward is the SPEC's with that episode's ``w_p`` (and
+    ``w_F = 1 - w_p``).
+
+    Parameters
+    ----------
+    env : ForcePositionEnv
+        The task (possibly inside Gymnasium's wrappers).
+    w_p : float or (float, float)
+        A fixed weight (evaluation), or a range ``(low, high)`` from which a
+        weight is drawn uniformly at every reset (training). The draws come from
+        a generator of their own, seeded by the first ``reset(seed=...)``, so
+        the start states are the same as without the wrapper.
+
+    Notes
+    -----
+    ``reset(options={"w_p": w})`` overrides the weight of one episode.
+    """
+
+    def __init__(self, env: gym.Env, w_p: float | tuple[float, float] = (0.1, 0.9)) -> None:
+        super().__init__(env)
+        lo, hi = (float(w_p), float(w_p)) if np.isscalar(w_p) else (float(w_p[0]), float(w_p[1]))
+        if not (0.0 <= lo <= hi <= 1.0):
+            raise ConfigError(f"w_p: the position weight (or range) must lie in [0, 1] with low <= high, "
+                              f"got {w_p!r}")
+        self.w_range = (lo, hi)
+        base = env.observation_space
+        self.observation_space = spaces.Box(np.append(base.low, 0.0), np.append(base.high, 1.0), dtype=np.float64)
+        self._w_rng = np.random.default_rng()
+        self.w_p = lo
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        if seed is not None:
+            self._w_rng = np.random.default_rng([int(seed), 0x5EED])
+        options = dict(options or {})
+        if "w_p" not in options:
+            lo, hi = self.w_range
+            options["w_p"] = lo if lo == hi else float(self._w_rng.uniform(lo, hi))
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.w_p = float(info["w_p"])
+        return np.append(obs, self.w_p), info
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        obs, r, term, trunc, info = self.env.step(action)
+        return np.append(obs, self.w_p), r, term, trunc, info
 
 
 def _finite_vector(value: Any, name: str, unit: str) -> np.ndarray:

@@ -18,7 +18,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from fpctl.config import Config
     from fpctl.model import ArmModel
 
-__all__ = ["fig6", "fig7", "fig8", "gif", "render_arm", "training_figures"]
+__all__ = ["fig6", "fig7", "fig8", "fig9", "gif", "render_arm", "training_figures"]
 
 _SIZE = 480
 _HALF = 1.0  # the frame shows [-1, 1] m in x and y
@@ -202,3 +202,54 @@ def training_figures(runs: list, out) -> list:
         _save(fig, path)
         written.append(path)
     return written
+
+
+def fig9(fronts, path) -> None:
+    """Fig. 9: the position–force Pareto fronts, coloured by ``w_p``, knees marked.
+
+    ``fronts`` is :func:`fpctl.sweep.collect`'s output. The paper's reported range
+    is the shaded box. Both axes are logarithmic: the families differ by orders of
+    magnitude.
+    """
+    from matplotlib.colors import Normalize
+    from matplotlib.patches import Rectangle
+
+    from fpctl.sweep import LABELS, PAPER_RANGE, knee
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7.5, 5.2))
+    norm = Normalize(0.0, 1.0)
+    markers = {"sac": "o", "conditioned": "s", "mpc": "^"}
+    lines = {"sac": "tab:blue", "conditioned": "tab:orange", "mpc": "0.4"}
+    styles = {"sac": "-", "conditioned": "--", "mpc": ":"}
+    (p0, p1), (f0, f1) = PAPER_RANGE["pos_error"], PAPER_RANGE["force_error"]
+    ax.add_patch(Rectangle((p0, f0), p1 - p0, f1 - f0, color="tab:red", alpha=0.25, label="paper's range"))
+    sc = None
+    for family, rows in fronts.items():
+        pos = np.array([r["pos_error"] for r in rows])
+        force = np.array([r["force_error"] for r in rows])
+        w = np.array([r["w_p"] for r in rows])
+        ax.plot(pos, force, ls=styles.get(family, "-"), color=lines.get(family, "0.5"), lw=1.2, zorder=1)
+        sc = ax.scatter(pos, force, c=w, cmap="viridis", norm=norm, marker=markers.get(family, "o"), s=60,
+                        edgecolors="k", linewidths=0.5, zorder=2, label=LABELS.get(family, family))
+        k = knee(rows)
+        ax.scatter([pos[k]], [force[k]], s=260, facecolors="none", edgecolors="tab:red", linewidths=1.8, zorder=3)
+        ax.annotate(f"knee ({family}) w_p={w[k]:g}", (pos[k], force[k]), xytext=(8, 8), textcoords="offset points",
+                    fontsize=8, color="tab:red")
+    if sc is not None:
+        fig.colorbar(sc, ax=ax, label="position weight w_p")
+    from matplotlib.ticker import FuncFormatter, LogLocator
+
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    plain = FuncFormatter(lambda v, _: f"{v:g}")
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
+        axis.set_major_formatter(plain)
+        axis.set_minor_formatter(plain)
+    ax.set_xlabel("position error (m)")
+    ax.set_ylabel("force error (N)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title("Position–force trade-off (Fig. 9), greedy, SPEC §7 protocol")
+    _save(fig, path)

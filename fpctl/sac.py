@@ -65,8 +65,16 @@ class SACSettings(Settings):
     eval_episodes: int = _f(5, "", "Episodes of each greedy evaluation during training (seeds 1000..).", lo=1)
     checkpoint_every: int = _f(10_000, "steps", "Checkpoint period (model, optimisers, replay buffer).", lo=1)
     threads: int = _f(1, "", "torch threads per training process.", lo=1, hi=256)
+    conditioned: bool = _f(False, "", "Weight-conditioned training: w_p appended to the observation "
+                           "(fpctl.env.WeightConditioned) and drawn per episode from [w_p_low, w_p_high].")
+    w_p_low: float = _f(0.1, "", "Lowest position weight drawn in conditioned training.", lo=0.0, hi=1.0)
+    w_p_high: float = _f(0.9, "", "Highest position weight drawn in conditioned training.", lo=0.0, hi=1.0)
     bf16: bool = _f(False, "", "Mixed precision: the networks' forward passes in bfloat16 (torch.autocast; "
                     "weights, optimiser states and losses stay float32). Uses AMX/AVX-512-BF16 where present.")
+
+    def _check(self) -> None:
+        if self.w_p_low > self.w_p_high:
+            self._fail("w_p_high", f"must be >= w_p_low ({self.w_p_low:g}), got {self.w_p_high:g}")
 
 
 def load_sac_settings(source: Any = None) -> SACSettings:

@@ -137,6 +137,8 @@ class _Run:
         self.model: Any = None
 
     def greedy(self, obs: np.ndarray) -> np.ndarray:
+        if self.settings.conditioned:  # evaluated at the config's weight
+            obs = np.append(obs, self.config.reward.w_p)
         action, _ = self.model.predict(obs, deterministic=True)
         return action
 
@@ -190,7 +192,7 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
     )
     from stable_baselines3.common.monitor import Monitor
 
-    from fpctl.env import ForcePositionEnv
+    from fpctl.env import ForcePositionEnv, WeightConditioned
     from fpctl.policy import export_policy
     from fpctl.sac import PaperSAC, load_sac_settings
 
@@ -201,7 +203,8 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
     out.mkdir(parents=True, exist_ok=True)
     th.set_num_threads(s.threads)
     run = _Run(out, cfg, s, seed, progress)
-    env = Monitor(ForcePositionEnv(cfg, curriculum=s.curriculum))
+    base = ForcePositionEnv(cfg, curriculum=s.curriculum)
+    env = Monitor(WeightConditioned(base, (s.w_p_low, s.w_p_high)) if s.conditioned else base)
     done_steps = 0
     if resume:
         state_file = run.ckpt / "state.json"
@@ -231,8 +234,9 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
     elapsed = time.perf_counter() - t0
     run.episodes.close()
     run.evals.close()
-    if model.num_timesteps % s.checkpoint_every:
-        run.checkpoint(model, model.num_timesteps)
+    # The last checkpoint of the loop was written before the last gradient step: write the final model,
+    # so that the checkpoint, its export and policy.* below are the same network.
+    run.checkpoint(model, model.num_timesteps)
     final = evaluate_greedy(run.greedy, cfg, s.eval_episodes)
     meta = {"training": {"settings": s.__dict__, "config": cfg.to_dict()}, "seed": seed,
             "steps": int(model.num_timesteps), "metrics": final,
@@ -263,6 +267,8 @@ def export_checkpoint(run_dir: str | Path, out: str | Path, eval_episodes: int |
     n = eval_episodes or s.eval_episodes
 
     def greedy(obs: np.ndarray) -> np.ndarray:
+        if s.conditioned:
+            obs = np.append(obs, cfg.reward.w_p)
         return model.predict(obs, deterministic=True)[0]
 
     final = evaluate_greedy(greedy, cfg, n)

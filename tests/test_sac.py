@@ -152,6 +152,17 @@ def test_export_of_a_checkpoint(tmp_path):
     assert meta["steps"] == 600 and meta["seed"] == 2
     net, desc = load_policy(tmp_path / "exported")
     assert desc["steps"] == 600 and isinstance(net, nn.Module)
+    # checkpoint_every (500) does not divide 600, and with 500 it would: either way the final
+    # checkpoint is the final network, the one train() exported itself.
+    final, _ = load_policy(out / "policy")
+    for k, v in final.state_dict().items():
+        assert th.equal(v, net.state_dict()[k]), k
+    out2 = tmp_path / "run2"
+    train(out2, seed=2, settings=SACSettings(steps=500, **TINY), progress=False)
+    export_checkpoint(out2, tmp_path / "exported2", eval_episodes=1)
+    a, _ = load_policy(out2 / "policy")
+    b, _ = load_policy(tmp_path / "exported2")
+    assert all(th.equal(v, b.state_dict()[k]) for k, v in a.state_dict().items())
 
 
 def test_sac_controller_refuses_a_missing_policy():

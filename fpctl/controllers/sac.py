@@ -17,13 +17,15 @@ from fpctl.controllers.base import Controller, ControllerError, Settings
 __all__ = ["SACController", "SACControllerSettings", "shipped_policy"]
 
 
-def shipped_policy(seed: int = 42) -> Path:
-    """Path of the shipped policy of training seed ``seed`` (``rl/policies/sac_seed{seed}``)."""
+def shipped_policy(seed: int = 42, conditioned: bool = False) -> Path:
+    """Path of a shipped policy: ``rl/policies/sac_seed{seed}``, or with ``conditioned``
+    the weight-conditioned ``rl/policies/sac_conditioned_seed{seed}``."""
     here = Path(__file__).resolve().parent.parent
+    name = f"sac_conditioned_seed{seed}" if conditioned else f"sac_seed{seed}"
     for root in (here / "_rl", here.parent / "rl"):
         if (root / "policies").is_dir():
-            return root / "policies" / f"sac_seed{seed}"
-    return here.parent / "rl" / "policies" / f"sac_seed{seed}"
+            return root / "policies" / name
+    return here.parent / "rl" / "policies" / name
 
 
 @dataclass(frozen=True)
@@ -33,6 +35,8 @@ class SACControllerSettings(Settings):
     _name = "sac"
     policy: str = _f("", "", "Path of a policy (NAME.safetensors + NAME.json); empty: the shipped seed.")
     seed: int = _f(42, "", "Training seed of the shipped policy used when policy is empty.", lo=0)
+    w_p: float = _f(0.5, "", "Position weight given to a weight-conditioned policy (ignored by the paper's "
+                    "9-observation policies).", lo=0.0, hi=1.0)
 
 
 class SACController(Controller):
@@ -51,10 +55,18 @@ class SACController(Controller):
             self.net, self.description = load_policy(path)
         except PolicyError as exc:
             raise ControllerError(f"sac: {exc}") from None
-        if self.net.obs_dim != 9 or self.net.act_dim != 2:
+        self.conditioned = bool(self.description.get("conditioned"))
+        want = 10 if self.conditioned else 9
+        if self.net.obs_dim != want or self.net.act_dim != 2:
+            kind = "a weight-conditioned policy has 10 (9 and w_p)" if self.conditioned else "the task has 9"
             raise ControllerError(f"sac: policy {path} is for {self.net.obs_dim} observations and "
-                                  f"{self.net.act_dim} actions, the task has 9 and 2")
+                                  f"{self.net.act_dim} actions; {kind} and 2")
         self.policy_path = str(path)
+        self._obs = np.zeros(want)
+        self._obs[-1] = self.settings.w_p
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
+        if self.conditioned:
+            self._obs[:9] = obs
+            return self.net.act(self._obs)
         return self.net.act(obs)

@@ -1,0 +1,466 @@
+"""The position–force Pareto front (paper section 4.9, Fig. 9) as a sweep of jobs.
+
+A sweep evaluates one *family* of controllers at a set of position weights
+``w_p`` (the reward's ``w_F = 1 - w_p``):
+
+``sac``
+    One SAC per weight (and training seed), trained with the weight in its reward
+    by :func:`fpctl.train.train` — the paper's sweep.
+``conditioned``
+    One weight-conditioned policy (:class:`fpctl.env.WeightConditioned`),
+    evaluated at every weight with no retraining.
+``mpc``
+    The MPC with its tuned cost weights rescaled: ``w_y ← w_y · w_p / 0.5`` and
+    ``w_F ← w_F · (1 - w_p) / 0.5``, so that ``w_p = 0.5`` is the shipped tuning.
+
+Every point is an independent job whose result is written atomically to
+``OUT/<family>/wp<w>_seed<s>/result.json``; a sweep that is run again skips the
+points whose result exists (and resumes half-trained SAC runs from their
+checkpoints). Jobs run in parallel processes on this machine (``local``) or on a
+Ray cluster (``ray``; ``pip install 'fpctl[ray]'``). On a multi-machine cluster
+``OUT`` must be on a file system every node sees, for checkpoints and resume;
+results are also returned to the driver, which writes them itself.
+
+After the jobs, :func:`write_report` gathers every family found under ``OUT``
+and writes ``pareto.json``, ``pareto.md`` and ``fig9.png``.
+
+>>> parse_weights("0.1:0.9:0.2")
+(0.1, 0.3, 0.5, 0.7, 0.9)
+>>> parse_weights("0.2,0.8")
+(0.2, 0.8)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fpctl._io import write_atomic
+from fpctl.config import Config, ConfigError
+
+__all__ = [
+    "FAMILIES",
+    "PAPER_RANGE",
+    "Job",
+    "SweepError",
+    "collect",
+    "knee",
+    "make_jobs",
+    "parse_seeds",
+    "parse_weights",
+    "run_job",
+    "run_jobs",
+    "write_report",
+]
+
+FAMILIES = ("sac", "conditioned", "mpc")
+#: The paper's reported range of its front (section 4.9): position (m), force (N).
+PAPER_RANGE = {"pos_error": (0.046, 0.052), "force_error": (0.453, 0.493)}
+METRICS = ("pos_error", "force_error", "contact_ratio", "ret", "safety_steps", "first_contact_time")
+
+
+class SweepError(ValueError):
+    """A sweep argument is invalid (names the argument and the allowed values)."""
+
+
+def parse_weights(text: str) -> tuple[float, ...]:
+    """Weights from ``"start:stop:step"`` (both ends included) or ``"w1,w2,..."``.
+
+    Every weight must lie in ``[0, 1]``; duplicates are refused.
+
+    Raises
+    ------
+    SweepError
+        Naming ``--weights`` and what is wrong.
+    """
+    text = str(text).strip()
+    try:
+        if ":" in text:
+            parts = [float(p) for p in text.split(":")]
+            if len(parts) != 3:
+                raise SweepError(f"--weights: a range is start:stop:step, got {text!r}")
+            a, b, step = parts
+            if step <= 0 or b < a:
+                raise SweepError(f"--weights: a range needs step > 0 and stop >= start, got {text!r}")
+            n = (b - a) / step
+            if abs(n - round(n)) > 1e-6:
+                raise SweepError(f"--weights: (stop - start) / step must be a whole number, got {text!r}")
+            weights = [round(a + i * step, 10) for i in range(round(n) + 1)]
+        else:
+            weights = [float(p) for p in text.split(",") if p.strip()]
+    except ValueError as exc:
+        if isinstance(exc, SweepError):
+            raise
+        raise SweepError(f"--weights: not numbers: {text!r} (use start:stop:step or w1,w2,...)") from None
+    if not weights:
+        raise SweepError("--weights: no weights given")
+    for w in weights:
+        if not (math.isfinite(w) and 0.0 <= w <= 1.0):
+            raise SweepError(f"--weights: every weight must be in [0, 1], got {w:g}")
+    if len(set(weights)) != len(weights):
+        raise SweepError(f"--weights: duplicate weights in {text!r}")
+    return tuple(weights)
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """Training seeds from ``"42,43,44"`` (non-negative integers, no duplicates)."""
+    try:
+        seeds = tuple(int(p) for p in str(text).split(",") if p.strip())
+    except ValueError:
+        raise SweepError(f"--seeds: comma-separated non-negative integers, got {text!r}") from None
+    if not seeds or any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
+        raise SweepError(f"--seeds: comma-separated distinct non-negative integers, got {text!r}")
+    return seeds
+
+
+@dataclass(frozen=True)
+class Job:
+    """One point of a sweep: a family at one weight (and training seed).
+
+    Plain data (picklable, sent to worker processes and Ray tasks).
+    """
+
+    family: str
+    w_p: float
+    out: str
+    seed: int = 0
+    steps: int = 0
+    config: dict[str, Any] = field(default_factory=dict)
+    settings: dict[str, Any] = field(default_factory=dict)
+    policy: str = ""
+    episodes: int = 30
+    eval_seed: int = 1000
+
+    @property
+    def dir(self) -> Path:
+        return Path(self.out) / self.family / f"wp{self.w_p:.3f}_seed{self.seed}"
+
+    def key(self) -> dict[str, Any]:
+        """What a finished result must match to be reused."""
+        d = asdict(self)
+        d.pop("out")
+        return d
+
+
+def make_jobs(family: str, weights: Sequence[float], out: str | Path, *, seeds: Sequence[int] = (42,),
+              steps: int = 0, config: Config | None = None, settings: dict[str, Any] | None = None,
+              policy: str | Path = "", episodes: int = 30, eval_seed: int = 1000) -> list[Job]:
+    """The jobs of a sweep of ``family`` over ``weights`` (and ``seeds`` for ``sac``)."""
+    if family not in FAMILIES:
+        raise SweepError(f"family must be one of {', '.join(FAMILIES)}, got {family!r}")
+    if episodes < 1:
+        raise SweepError(f"--episodes: must be >= 1, got {episodes}")
+    cfg = (config or Config()).to_dict()
+    if family == "sac":
+        if steps < 1:
+            raise SweepError(f"--steps: must be >= 1, got {steps}")
+        return [Job("sac", w, str(out), seed=s, steps=int(steps), config=cfg, settings=dict(settings or {}),
+                    episodes=episodes, eval_seed=eval_seed) for w in weights for s in seeds]
+    if family == "conditioned":
+        from fpctl.policy import PolicyError, load_policy
+
+        if not policy:
+            raise SweepError("--conditioned: the path of a weight-conditioned policy is required")
+        try:
+            _, desc = load_policy(policy)
+        except PolicyError as exc:
+            raise SweepError(f"--conditioned: {exc}") from None
+        if not desc.get("conditioned"):
+            raise SweepError(f"--conditioned: {policy} is not a weight-conditioned policy "
+                             "(train one with fpctl train --conditioned)")
+    return [Job(family, w, str(out), config=cfg, settings=dict(settings or {}), policy=str(policy),
+                episodes=episodes, eval_seed=eval_seed) for w in weights]
+
+
+def _summary(result: Any) -> dict[str, float | None]:
+    """Episode means of the metrics; ``None`` (JSON null) where undefined (no contact: no first contact)."""
+    out: dict[str, float | None] = {}
+    for m in METRICS:
+        v = float(np.nanmean([getattr(e, m) for e in result.episodes])) if any(
+            math.isfinite(getattr(e, m)) for e in result.episodes) else None
+        out[m] = v
+    return out
+
+
+def _mean(values: Sequence[float | None]) -> float | None:
+    vals = [v for v in values if v is not None]
+    return float(np.mean(vals)) if vals else None
+
+
+def run_job(job: Job) -> dict[str, Any]:
+    """Run one point (train and/or evaluate) and write its ``result.json``.
+
+    Returns the result at once when a ``result.json`` made by the same job exists.
+    The evaluation is SPEC §7's (``job.episodes`` starts from ``job.eval_seed``),
+    on the task with its configured weights, so that returns are comparable
+    across the front (SPEC §7: the return uses the default weights).
+    """
+    from fpctl.compare import evaluate
+    from fpctl.controllers import make
+
+    path = job.dir / "result.json"
+    if path.is_file():
+        try:
+            old = json.loads(path.read_text())
+            if old.get("job") == job.key():
+                return old
+        except (json.JSONDecodeError, OSError):
+            pass
+    job.dir.mkdir(parents=True, exist_ok=True)
+    cfg = Config.from_dict(job.config)
+    t0 = time.perf_counter()
+    extra: dict[str, Any] = {}
+    if job.family == "sac":
+        from fpctl.sac import SACSettings
+        from fpctl.train import train
+
+        train_cfg = cfg.with_overrides([f"reward.w_p={job.w_p!r}"])
+        settings = SACSettings(**job.settings)
+        resume = (job.dir / "checkpoint" / "state.json").is_file()
+        meta = train(job.dir, seed=job.seed, steps=job.steps, config=train_cfg, settings=settings,
+                     resume=resume, progress=False)
+        extra = {"train_steps": meta["steps"], "resumed": resume}
+        ctrl = make("sac", cfg, settings={"policy": str(job.dir / "policy")})
+    elif job.family == "conditioned":
+        ctrl = make("sac", cfg, settings={"policy": job.policy, "w_p": job.w_p})
+        if not ctrl.conditioned:
+            raise SweepError(f"--conditioned: {job.policy} is not a weight-conditioned policy "
+                             "(train one with fpctl train --conditioned)")
+        extra = {"train_steps": int(ctrl.description.get("steps", 0)),
+                 "policy_seed": int(ctrl.description.get("seed", 0))}
+    else:
+        from fpctl.controllers.base import load_settings
+        from fpctl.controllers.mpc import MPCSettings
+
+        base, _ = load_settings(MPCSettings, job.settings or None, "mpc")
+        scaled = asdict(base) | {"w_y": base.w_y * job.w_p / 0.5, "w_F": base.w_F * (1.0 - job.w_p) / 0.5}
+        ctrl = make("mpc", cfg, settings=scaled)
+        extra = {"w_y": scaled["w_y"], "w_F": scaled["w_F"]}
+    res = evaluate(job.family, cfg, episodes=job.episodes, seed=job.eval_seed, controller=ctrl)
+    result = {"job": job.key(), "family": job.family, "w_p": job.w_p, "seed": job.seed,
+              "metrics": _summary(res), "seconds": time.perf_counter() - t0} | extra
+    if hasattr(ctrl, "report"):
+        result["report"] = {k: v for k, v in ctrl.report().items()
+                            if isinstance(v, str) or (isinstance(v, (int, float)) and math.isfinite(v))}
+    write_atomic(path, json.dumps(result, indent=2, default=float, allow_nan=False))
+    return result
+
+
+def _save_result(job: Job, result: dict[str, Any]) -> None:
+    path = job.dir / "result.json"
+    job.dir.mkdir(parents=True, exist_ok=True)
+    write_atomic(path, json.dumps(result, indent=2, default=float, allow_nan=False))
+
+
+def run_jobs(jobs: Sequence[Job], executor: str = "local", *, workers: int | None = None,
+             address: str | None = None, on_done: Callable[[Job, dict[str, Any]], None] | None = None
+             ) -> list[dict[str, Any]]:
+    """Run the jobs that have no result yet; return every job's result, in order.
+
+    Parameters
+    ----------
+    executor : {"local", "ray"}
+        ``local``: a pool of ``workers`` processes (default: the number of CPU
+        cores; 1 runs in this process). ``ray``: one Ray task per job (1 CPU
+        each) on the cluster at ``address`` (default: a local Ray instance).
+    on_done : callable, optional
+        Called with each job and its result as it finishes (progress display).
+    """
+    if executor not in ("local", "ray"):
+        raise SweepError(f"--executor: must be local or ray, got {executor!r}")
+    results: dict[int, dict[str, Any]] = {}
+    todo = []
+    for i, job in enumerate(jobs):
+        path = job.dir / "result.json"
+        if path.is_file():
+            try:
+                old = json.loads(path.read_text())
+            except (json.JSONDecodeError, OSError):
+                old = {}
+            if old.get("job") == job.key():
+                results[i] = old
+                if on_done:
+                    on_done(job, old)
+                continue
+        todo.append(i)
+
+    def done(i: int, result: dict[str, Any]) -> None:
+        _save_result(jobs[i], result)
+        results[i] = result
+        if on_done:
+            on_done(jobs[i], result)
+
+    if todo and executor == "local":
+        n = max(1, min(workers or os.cpu_count() or 1, len(todo)))
+        if n == 1:
+            for i in todo:
+                done(i, run_job(jobs[i]))
+        else:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+
+            with ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn")) as pool:
+                futures = {pool.submit(run_job, jobs[i]): i for i in todo}
+                for fut in as_completed(futures):
+                    done(futures[fut], fut.result())
+    elif todo:
+        try:
+            import ray
+        except ImportError:
+            raise SweepError("--executor ray needs Ray: pip install 'fpctl[ray]'") from None
+        started = not ray.is_initialized()
+        if started:
+            kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+            if address:
+                kwargs["address"] = address
+            elif workers:
+                kwargs["num_cpus"] = workers
+            ray.init(**kwargs)
+        try:
+            remote = ray.remote(num_cpus=1)(run_job)
+            refs = {remote.remote(jobs[i]): i for i in todo}
+            while refs:
+                ready, _ = ray.wait(list(refs), num_returns=1)
+                for ref in ready:
+                    done(refs.pop(ref), ray.get(ref))
+        finally:
+            if started:
+                ray.shutdown()
+    return [results[i] for i in range(len(jobs))]
+
+
+def collect(out: str | Path) -> dict[str, list[dict[str, Any]]]:
+    """Every family's front found under ``out``: per weight, the mean over training seeds.
+
+    Returns ``{family: [{"w_p", "seeds", "train_steps", <metric>: mean, ...}, ...]}``
+    sorted by weight.
+    """
+    out = Path(out)
+    fronts: dict[str, list[dict[str, Any]]] = {}
+    for family in FAMILIES:
+        by_w: dict[float, list[dict[str, Any]]] = {}
+        for p in sorted((out / family).glob("wp*_seed*/result.json")):
+            try:
+                r = json.loads(p.read_text())
+            except (json.JSONDecodeError, OSError):
+                continue
+            by_w.setdefault(float(r["w_p"]), []).append(r)
+        rows = []
+        for w in sorted(by_w):
+            rs = by_w[w]
+            row: dict[str, Any] = {"w_p": w, "seeds": sorted(int(r.get("policy_seed", r["seed"])) for r in rs),
+                                   "train_steps": int(sum(r.get("train_steps", 0) for r in rs))}
+            for m in METRICS:
+                row[m] = _mean([r["metrics"].get(m) for r in rs])
+            rows.append(row)
+        if rows:
+            fronts[family] = rows
+    return fronts
+
+
+def knee(rows: Sequence[dict[str, Any]]) -> int:
+    """Index of a front's knee: the point nearest the utopia point after normalisation.
+
+    Both errors are scaled to ``[0, 1]`` by their range over the front; the knee
+    minimises the Euclidean distance to ``(0, 0)`` (the best position and force
+    error of the front together).
+    """
+    p = np.array([[r["pos_error"], r["force_error"]] for r in rows], dtype=float)
+    lo, span = p.min(axis=0), np.ptp(p, axis=0)
+    span[span == 0] = 1.0
+    return int(np.argmin(np.linalg.norm((p - lo) / span, axis=1)))
+
+
+LABELS = {"sac": "SAC, one per weight", "conditioned": "SAC, weight-conditioned", "mpc": "MPC (rescaled weights)"}
+
+
+def _ratio(a: float, b: float) -> float:
+    if b == 0.0:
+        return 1.0 if a == 0.0 else math.inf
+    return a / b
+
+
+def comparison_rows(fronts: dict[str, list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    """The conditioned policy against the per-weight sweep, at the weights both have.
+
+    Each row has both errors of both and their ratios (conditioned / per-weight);
+    ``within_10pct`` is true when neither error is more than 10 % worse.
+    """
+    if "sac" not in fronts or "conditioned" not in fronts:
+        return []
+    per = {r["w_p"]: r for r in fronts["sac"]}
+    rows = []
+    for c in fronts["conditioned"]:
+        s = per.get(c["w_p"])
+        if s is None:
+            continue
+        rp, rf = _ratio(c["pos_error"], s["pos_error"]), _ratio(c["force_error"], s["force_error"])
+        rows.append({"w_p": c["w_p"], "pos_sac": s["pos_error"], "pos_cond": c["pos_error"], "pos_ratio": rp,
+                     "force_sac": s["force_error"], "force_cond": c["force_error"], "force_ratio": rf,
+                     "within_10pct": bool(rp <= 1.1 and rf <= 1.1)})
+    return rows
+
+
+def markdown(fronts: dict[str, list[dict[str, Any]]]) -> str:
+    """The fronts as Markdown tables (one per family, the knee in bold), and the comparison."""
+    lines = []
+    for family, rows in fronts.items():
+        k = knee(rows)
+        lines += [f"### {LABELS[family]}", "",
+                  "| w_p | pos err (m) | force err (N) | contact | return | safety steps | training seeds | train steps |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for i, r in enumerate(rows):
+            w = f"**{r['w_p']:g} (knee)**" if i == k else f"{r['w_p']:g}"
+            seeds = "—" if family == "mpc" else ",".join(map(str, r["seeds"]))
+            steps = "—" if family == "mpc" else str(r["train_steps"])
+            lines.append(f"| {w} | {r['pos_error']:.4f} | {r['force_error']:.3f} | {r['contact_ratio']:.4f} | "
+                         f"{r['ret']:.1f} | {r['safety_steps']:.2f} | {seeds} | {steps} |")
+        lines.append("")
+    comp = comparison_rows(fronts)
+    if comp:
+        total = sum(r["train_steps"] for r in fronts["sac"])
+        cond_steps = max(r["train_steps"] for r in fronts["conditioned"])
+        ok = sum(r["within_10pct"] for r in comp)
+        lines += ["### Conditioned policy vs one SAC per weight", "",
+                  (f"Training steps: {cond_steps} (one conditioned run) vs {total} (the per-weight sweep). "
+                   f"Within 10 % on both errors at {ok} of {len(comp)} weights."), "",
+                  ("| w_p | pos per-weight | pos conditioned | ratio | force per-weight | force conditioned | ratio "
+                   "| within 10 % |"), "|---|---|---|---|---|---|---|---|"]
+        for r in comp:
+            lines.append(f"| {r['w_p']:g} | {r['pos_sac']:.4f} | {r['pos_cond']:.4f} | {r['pos_ratio']:.2f} | "
+                         f"{r['force_sac']:.3f} | {r['force_cond']:.3f} | {r['force_ratio']:.2f} | "
+                         f"{'yes' if r['within_10pct'] else 'no'} |")
+        lines.append("")
+    lines.append(f"Paper's reported range: position {PAPER_RANGE['pos_error'][0]}–{PAPER_RANGE['pos_error'][1]} m, "
+                 f"force {PAPER_RANGE['force_error'][0]}–{PAPER_RANGE['force_error'][1]} N.")
+    return "\n".join(lines) + "\n"
+
+
+def write_report(out: str | Path) -> dict[str, list[dict[str, Any]]]:
+    """Gather every family under ``out``; write ``pareto.json``, ``pareto.md`` and ``fig9.png``."""
+    from fpctl.plots import fig9
+
+    out = Path(out)
+    fronts = collect(out)
+    if not fronts:
+        raise SweepError(f"no sweep results under {out}")
+    write_atomic(out / "pareto.json", json.dumps({"fronts": fronts, "knees": {f: knee(r) for f, r in fronts.items()},
+                                                  "comparison": comparison_rows(fronts),
+                                                  "paper_range": PAPER_RANGE}, indent=2))
+    write_atomic(out / "pareto.md", markdown(fronts))
+    fig9(fronts, out / "fig9.png")
+    return fronts
+
+
+def check_config(config: Config) -> None:
+    """A sweep sets ``reward.w_p`` itself; refuse a ``--set reward.w_p`` that would be ignored."""
+    if config.reward.w_p != Config().reward.w_p:
+        raise ConfigError("reward.w_p: set by the sweep (--weights); do not also pass it with --set or --config")

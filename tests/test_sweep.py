@@ -1,0 +1,207 @@
+"""The Pareto sweep (Fig. 9): weights, the conditioned observation, resume, executors, report files."""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import asdict
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from fpctl import sweep
+from fpctl.cli import main
+from fpctl.config import Config, ConfigError
+from fpctl.env import ForcePositionEnv, ResetOptionError, WeightConditioned
+from fpctl.sac import SACSettings
+
+TINY = dict(hidden1=16, hidden2=16, hidden3=8, learning_starts=100, buffer_size=2000, eval_every=100,
+            eval_episodes=1, checkpoint_every=100)
+
+
+# -- weights -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("text", "expected"), [
+    ("0.1:0.9:0.1", (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)),
+    ("0:1:0.25", (0.0, 0.25, 0.5, 0.75, 1.0)),
+    ("0.3", (0.3,)),
+    ("0.7, 0.2", (0.7, 0.2)),
+])
+def test_parse_weights(text, expected):
+    assert sweep.parse_weights(text) == pytest.approx(expected, abs=1e-12)
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ("0.1:1.2:0.1", r"in \[0, 1\], got 1\.1"),
+    ("0.5,-0.1", r"in \[0, 1\], got -0\.1"),
+    ("0.1:0.9:0.3", "whole number"),
+    ("0.1:0.9", "start:stop:step"),
+    ("0.9:0.1:0.1", "step > 0"),
+    ("0.2,0.2", "duplicate"),
+    ("a,b", "not numbers"),
+    ("", "no weights"),
+])
+def test_parse_weights_refuses_bad_input(text, message):
+    with pytest.raises(sweep.SweepError, match="--weights: .*" + message):
+        sweep.parse_weights(text)
+
+
+def test_parse_seeds():
+    assert sweep.parse_seeds("42,43") == (42, 43)
+    for bad in ("42,42", "-1", "x", ""):
+        with pytest.raises(sweep.SweepError, match="--seeds"):
+            sweep.parse_seeds(bad)
+
+
+# -- the conditioned observation -----------------------------------------------------
+
+
+def test_reset_option_w_p_sets_the_reward_weights():
+    rng = np.random.default_rng(0)
+    actions = np.clip(np.array([0.4, 0.1]) + 0.3 * rng.standard_normal((150, 2)), -1, 1)
+    ref = ForcePositionEnv(Config().with_overrides(["reward.w_p=0.8"]))
+    env = ForcePositionEnv()
+    ref.reset(seed=5, options={"ee": (0.70, 0.40)})
+    _, info = env.reset(seed=5, options={"ee": (0.70, 0.40), "w_p": 0.8})
+    assert info["w_p"] == 0.8
+    phases = set()
+    for a in actions:
+        _, r_ref, *_ = ref.step(a)
+        _, r, *_, info = env.step(a)
+        phases.add(info["phase"])
+        assert r == pytest.approx(r_ref, rel=1e-12, abs=1e-12)
+    assert phases == {"free", "contact"}  # both reward branches were compared
+    _, info = env.reset(seed=5)  # without the option: the config's weight again
+    assert info["w_p"] == 0.5
+    with pytest.raises(ResetOptionError, match=r"w_p: .*\[0, 1\], got 1\.5"):
+        env.reset(options={"w_p": 1.5})
+
+
+@pytest.mark.filterwarnings("ignore:.*Box observation space (minimum|maximum) value is:UserWarning")
+@pytest.mark.filterwarnings("ignore:.*is different from the unwrapped version:UserWarning")
+def test_weight_conditioned_observation():
+    env = WeightConditioned(ForcePositionEnv(), (0.1, 0.9))
+    plain = ForcePositionEnv()
+    assert env.observation_space.shape == (10,)
+    assert (env.observation_space.low[-1], env.observation_space.high[-1]) == (0.0, 1.0)
+    obs, info = env.reset(seed=7)
+    ref, _ = plain.reset(seed=7)
+    np.testing.assert_array_equal(obs[:9], ref)  # same starts as the paper's task
+    assert obs[9] == info["w_p"] and 0.1 <= obs[9] <= 0.9
+    o2, *_ = env.step(np.array([0.3, -0.2]))
+    r2, *_ = plain.step(np.array([0.3, -0.2]))
+    np.testing.assert_allclose(o2[:9], r2, atol=1e-12)
+    assert o2[9] == obs[9]
+    drawn = [env.reset()[0][9] for _ in range(200)]
+    assert min(drawn) >= 0.1 and max(drawn) <= 0.9 and np.std(drawn) > 0.15  # uniform on [0.1, 0.9]: 0.23
+    again = WeightConditioned(ForcePositionEnv(), (0.1, 0.9))
+    assert again.reset(seed=7)[0][9] == obs[9]  # seeded: reproducible
+    fixed = WeightConditioned(ForcePositionEnv(), 0.3)
+    assert fixed.reset(seed=1)[0][9] == 0.3 and fixed.reset()[0][9] == 0.3
+    assert fixed.reset(options={"w_p": 0.6})[0][9] == 0.6
+    with pytest.raises(ConfigError, match="w_p"):
+        WeightConditioned(ForcePositionEnv(), (0.9, 0.1))
+    check_env(WeightConditioned(ForcePositionEnv(), 0.4), skip_render_check=True)
+
+
+def test_conditioned_training_exports_a_10_input_policy_the_controller_runs(tmp_path):
+    from fpctl.controllers import make
+    from fpctl.train import train
+
+    s = SACSettings(**TINY, conditioned=True)
+    train(tmp_path / "run", seed=0, steps=200, settings=s, progress=False)
+    desc = json.loads((tmp_path / "run" / "policy.json").read_text())
+    assert desc["architecture"]["obs_dim"] == 10 and desc["conditioned"] == {"w_p_range": [0.1, 0.9]}
+    lo = make("sac", settings={"policy": str(tmp_path / "run" / "policy"), "w_p": 0.1})
+    hi = make("sac", settings={"policy": str(tmp_path / "run" / "policy"), "w_p": 0.9})
+    obs, _ = ForcePositionEnv().reset(seed=1000)
+    a_lo, a_hi = lo.act(obs), hi.act(obs)
+    np.testing.assert_allclose(a_lo, lo.net.act(np.append(obs, 0.1)), atol=1e-7)
+    assert not np.allclose(a_lo, a_hi)  # the weight is an input
+
+
+# -- jobs, resume, executors, report -----------------------------------------------
+
+
+def _tiny_jobs(out, weights=(0.3,), steps=200):
+    return sweep.make_jobs("sac", weights, out, seeds=(1,), steps=steps, settings=asdict(SACSettings(**TINY)),
+                           episodes=1)
+
+
+def test_half_finished_sweep_resumes(tmp_path):
+    jobs = _tiny_jobs(tmp_path, weights=(0.3, 0.7), steps=200)
+    first = sweep.run_jobs(jobs[:1], workers=1)[0]  # the sweep was interrupted after its first point
+    done_file = jobs[0].dir / "result.json"
+    before = done_file.read_text()
+    # ... and in the middle of the second one's training: a checkpoint at 100 steps
+    from fpctl.train import train
+
+    train(jobs[1].dir, seed=1, steps=100, config=Config().with_overrides(["reward.w_p=0.7"]),
+          settings=SACSettings(**TINY), progress=False)
+    seen = []
+    results = sweep.run_jobs(jobs, workers=1, on_done=lambda j, r: seen.append(j.w_p))
+    assert done_file.read_text() == before  # not retrained
+    assert json.dumps(results[0], sort_keys=True) == json.dumps(first, sort_keys=True)
+    assert results[1]["resumed"] is True and results[1]["train_steps"] == 200
+    assert sorted(seen) == [0.3, 0.7]
+    # A changed job (more steps) is not mistaken for the finished one.
+    longer = _tiny_jobs(tmp_path, weights=(0.3,), steps=300)
+    assert sweep.run_jobs(longer, workers=1)[0]["train_steps"] == 300
+
+
+def test_local_and_ray_executors_agree(tmp_path):
+    pytest.importorskip("ray")
+    local = sweep.run_jobs(_tiny_jobs(tmp_path / "local"), "local", workers=1)
+    remote = sweep.run_jobs(_tiny_jobs(tmp_path / "ray"), "ray", workers=1)
+    assert local[0]["metrics"] == remote[0]["metrics"]
+    assert local[0]["metrics"]["ret"] != 0.0
+
+
+def test_report_files_hold_the_runs(tmp_path):
+    jobs = sweep.make_jobs("mpc", (0.2, 0.8), tmp_path, episodes=1)
+    results = sweep.run_jobs(jobs, workers=1)
+    assert results[0]["w_y"] == pytest.approx(results[1]["w_y"] / 4)  # 0.2/0.5 vs 0.8/0.5 of the tuned w_y
+    fronts = sweep.write_report(tmp_path)
+    data = json.loads((tmp_path / "pareto.json").read_text())
+    assert [r["w_p"] for r in data["fronts"]["mpc"]] == [0.2, 0.8]
+    for r, res in zip(data["fronts"]["mpc"], results):
+        assert r["pos_error"] == res["metrics"]["pos_error"]
+        assert r["force_error"] == res["metrics"]["force_error"]
+    md = (tmp_path / "pareto.md").read_text()
+    for res in results:
+        assert f"{res['metrics']['pos_error']:.4f}" in md and f"{res['metrics']['force_error']:.3f}" in md
+    assert re.search(r"\*\*0\.[28] \(knee\)\*\*", md)
+    from PIL import Image
+
+    with Image.open(tmp_path / "fig9.png") as im:
+        assert im.size[0] > 500 and im.size[1] > 300
+    assert fronts == data["fronts"]
+
+
+def test_knee_and_comparison():
+    rows = [{"w_p": 0.1, "pos_error": 1.0, "force_error": 0.0}, {"w_p": 0.5, "pos_error": 0.2, "force_error": 0.1},
+            {"w_p": 0.9, "pos_error": 0.0, "force_error": 1.0}]
+    assert sweep.knee(rows) == 1
+    cond = [dict(r, pos_error=r["pos_error"] * 1.05 + 1e-3, force_error=r["force_error"] * 1.2 + 1e-3)
+            for r in rows]
+    comp = sweep.comparison_rows({"sac": rows, "conditioned": cond})
+    assert [c["within_10pct"] for c in comp] == [False, False, False]
+    comp = sweep.comparison_rows({"sac": cond, "conditioned": rows})
+    assert all(c["within_10pct"] for c in comp)
+
+
+def test_cli_errors_name_the_argument(capsys, tmp_path):
+    assert main(["sweep", "pareto", "--weights", "0:2:0.5", "--out", str(tmp_path)]) == 2
+    assert "--weights" in capsys.readouterr().err
+    assert main(["sweep", "pareto", "--set", "reward.w_p=0.3", "--out", str(tmp_path)]) == 2
+    assert "reward.w_p" in capsys.readouterr().err
+    assert main(["sweep", "pareto", "--controller", "pid", "--out", str(tmp_path)]) == 2
+    assert "--controller" in capsys.readouterr().err
+    from fpctl.controllers.sac import shipped_policy
+
+    code = main(["sweep", "pareto", "--conditioned", str(shipped_policy(42)), "--weights", "0.5", "--episodes", "1",
+                 "--out", str(tmp_path), "--quiet"])
+    assert code == 2
+    assert "not a weight-conditioned policy" in capsys.readouterr().err
