@@ -234,7 +234,8 @@ def fig9(fronts, path) -> None:
                         edgecolors="k", linewidths=0.5, zorder=2, label=LABELS.get(family, family))
         k = knee(rows)
         ax.scatter([pos[k]], [force[k]], s=260, facecolors="none", edgecolors="tab:red", linewidths=1.8, zorder=3)
-        ax.annotate(f"knee ({family}) w_p={w[k]:g}", (pos[k], force[k]), xytext=(8, 8), textcoords="offset points",
+        ax.annotate(f"knee ({family}) w_p={w[k]:g}", (pos[k], force[k]),
+                    xytext=(-10, -18) if family == "conditioned" else (8, 8), textcoords="offset points",
                     fontsize=8, color="tab:red")
     if sc is not None:
         fig.colorbar(sc, ax=ax, label="position weight w_p")

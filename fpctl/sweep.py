@@ -323,7 +323,11 @@ def run_jobs(jobs: Sequence[Job], executor: str = "local", *, workers: int | Non
                 kwargs["address"] = address
             elif workers:
                 kwargs["num_cpus"] = workers
-            ray.init(**kwargs)
+            try:
+                ray.init(**kwargs)
+            except (ConnectionError, RuntimeError, ValueError) as exc:
+                where = f"the Ray cluster at {address}" if address else "a local Ray instance"
+                raise SweepError(f"--executor ray: cannot start or reach {where}: {exc}") from None
         try:
             remote = ray.remote(num_cpus=1)(run_job)
             refs = {remote.remote(jobs[i]): i for i in todo}
