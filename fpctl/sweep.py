@@ -195,6 +195,16 @@ def _mean(values: Sequence[float | None]) -> float | None:
     return float(np.mean(vals)) if vals else None
 
 
+def _finished(job: Job) -> dict[str, Any] | None:
+    """The job's ``result.json`` when it exists and was made by this very job, else ``None``."""
+    path = job.dir / "result.json"
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    return old if isinstance(old, dict) and old.get("job") == job.key() else None
+
+
 def run_job(job: Job) -> dict[str, Any]:
     """Run one point (train and/or evaluate) and write its ``result.json``.
 
@@ -206,14 +216,10 @@ def run_job(job: Job) -> dict[str, Any]:
     from fpctl.compare import evaluate
     from fpctl.controllers import make
 
+    old = _finished(job)
+    if old is not None:
+        return old
     path = job.dir / "result.json"
-    if path.is_file():
-        try:
-            old = json.loads(path.read_text())
-            if old.get("job") == job.key():
-                return old
-        except (json.JSONDecodeError, OSError):
-            pass
     job.dir.mkdir(parents=True, exist_ok=True)
     cfg = Config.from_dict(job.config)
     t0 = time.perf_counter()
@@ -279,18 +285,13 @@ def run_jobs(jobs: Sequence[Job], executor: str = "local", *, workers: int | Non
     results: dict[int, dict[str, Any]] = {}
     todo = []
     for i, job in enumerate(jobs):
-        path = job.dir / "result.json"
-        if path.is_file():
-            try:
-                old = json.loads(path.read_text())
-            except (json.JSONDecodeError, OSError):
-                old = {}
-            if old.get("job") == job.key():
-                results[i] = old
-                if on_done:
-                    on_done(job, old)
-                continue
-        todo.append(i)
+        old = _finished(job)
+        if old is None:
+            todo.append(i)
+            continue
+        results[i] = old
+        if on_done:
+            on_done(job, old)
 
     def done(i: int, result: dict[str, Any]) -> None:
         _save_result(jobs[i], result)
