@@ -219,7 +219,6 @@ def run_job(job: Job) -> dict[str, Any]:
     old = _finished(job)
     if old is not None:
         return old
-    path = job.dir / "result.json"
     job.dir.mkdir(parents=True, exist_ok=True)
     cfg = Config.from_dict(job.config)
     t0 = time.perf_counter()
@@ -256,7 +255,7 @@ def run_job(job: Job) -> dict[str, Any]:
     if hasattr(ctrl, "report"):
         result["report"] = {k: v for k, v in ctrl.report().items()
                             if isinstance(v, str) or (isinstance(v, (int, float)) and math.isfinite(v))}
-    write_atomic(path, json.dumps(result, indent=2, default=float, allow_nan=False))
+    _save_result(job, result)
     return result
 
 
