@@ -282,11 +282,14 @@ def _sac_settings(args: argparse.Namespace) -> Any:
     from fpctl.sac import load_sac_settings
 
     settings = load_sac_settings(args.sac_settings)
-    if args.sac_set:
+    conditioned = getattr(args, "conditioned", None) is True  # `fpctl train --conditioned`
+    if args.sac_set or conditioned:
         data = asdict(settings)
         for item in args.sac_set:
             key, value = _split_override(item)
             data[key] = value
+        if conditioned:
+            data["conditioned"] = True
         settings = load_sac_settings(data)
     return settings
 
@@ -298,10 +301,6 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
     cfg = _config(args)
     settings = _sac_settings(args)
-    if args.conditioned and not settings.conditioned:
-        from dataclasses import replace
-
-        settings = replace(settings, conditioned=True)
     if args.steps is not None and args.steps < 1:
         raise CLIError(f"--steps must be >= 1, got {args.steps}")
     out = Path(args.out) if args.out else Path("runs") / f"sac_seed{args.seed}"
@@ -477,7 +476,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tensorboard", action="store_true", help="also log to TensorBoard (needs tensorboard)")
     p.add_argument("--conditioned", action="store_true",
                    help="weight-conditioned: w_p appended to the observation, drawn per episode from "
-                        "[w_p_low, w_p_high] (same as --sac-set conditioned=true)")
+                        "[w_p_low, w_p_high] (same as --sac-set conditioned=true); add --sac-set relabel=1 to "
+                        "replay every transition under new weights")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_config_args(p)
     p.set_defaults(func=_cmd_train)

@@ -103,7 +103,10 @@ class ForcePositionEnv(gym.Env):
     sets the target height; ``w_p`` (in ``[0, 1]``) sets the reward's position
     weight for this episode (``w_F = 1 - w_p``; without it, the config's).
     ``info`` holds every reward term (``r_x``, ``r_y``,
-    ``r_safe``, ``r_smooth``), the contact force ``F_x``, ``F_y`` (N), the end
+    ``r_safe``, ``r_smooth``) and the reward's derivative with respect to the
+    position weight, ``dR_dw_p`` (the reward is affine in ``w_p``, so the step's
+    reward under any other weight ``w`` is ``R + (w - w_p) dR_dw_p``), the
+    contact force ``F_x``, ``F_y`` (N), the end
     effector's ``x``, ``y`` (m), the applied torque ``tau`` (N m), ``target_y``
     and ``phase`` (``"free"`` or ``"contact"``).
     """
@@ -160,6 +163,7 @@ class ForcePositionEnv(gym.Env):
             r.distance, r.progress, (1.0 - self.w_p) * r.force, r.contact_bonus, self.w_p * r.height,
             r.safety_penalty, r.safety_fraction * config.wall.f_max, r.smooth,
         )
+        self._k_height, self._k_force = r.height, r.force
 
     # -- Gymnasium API -----------------------------------------------------------
 
@@ -180,7 +184,7 @@ class ForcePositionEnv(gym.Env):
         self._d_prev = max(self.config.wall.x - float(self._stepper.p[0]), 0.0)
         self._tau[:] = 0.0
         self._write_obs()
-        return self._obs.copy(), self._info(0.0, 0.0, 0.0, 0.0)
+        return self._obs.copy(), self._info(0.0, 0.0, 0.0, 0.0, 0.0)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
@@ -195,13 +199,16 @@ class ForcePositionEnv(gym.Env):
         x, y = float(st.p[0]), float(st.p[1])
         d = x_wall - x
         d = max(d, 0.0)
+        ey = self._target_y - y
+        # dR/dw_p: the reward is affine in w_p (w_F = 1 - w_p), so R(w') = R(w_p) + (w' - w_p) dR/dw_p.
+        dr_dw = -self._k_height * ey * ey
         if abs(fx) > f_thr:
             e = fx - f_star
             r_x = -k_f * e * e + bonus
+            dr_dw += self._k_force * e * e
         else:
             r_x = -k_d * d * d + k_prog * (self._d_prev - d)
         self._d_prev = d
-        ey = self._target_y - y
         r_y = -k_y * ey * ey
         r_safe = -pen if abs(fx) > f_safe else 0.0
         a0, a1 = float(a[0]), float(a[1])
@@ -209,7 +216,7 @@ class ForcePositionEnv(gym.Env):
         reward = r_x + r_y + r_safe + r_smooth
         self._write_obs()
         truncated = self._t >= self._n_steps
-        return self._obs.copy(), reward, False, truncated, self._info(r_x, r_y, r_safe, r_smooth)
+        return self._obs.copy(), reward, False, truncated, self._info(r_x, r_y, r_safe, r_smooth, dr_dw)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
@@ -234,13 +241,14 @@ class ForcePositionEnv(gym.Env):
         o[7] = 0.0 if dw < 0.0 else (min(dw, 1.0))
         o[8] = 1.0 if abs(fx) > f_thr else 0.0
 
-    def _info(self, r_x: float, r_y: float, r_safe: float, r_smooth: float) -> dict[str, Any]:
+    def _info(self, r_x: float, r_y: float, r_safe: float, r_smooth: float, dr_dw: float) -> dict[str, Any]:
         st = self._stepper
         return {
             "r_x": r_x,
             "r_y": r_y,
             "r_safe": r_safe,
             "r_smooth": r_smooth,
+            "dR_dw_p": dr_dw,
             "F_x": float(st.force[0]),
             "F_y": float(st.force[1]),
             "x": float(st.p[0]),

@@ -29,7 +29,9 @@ from typing import Any
 import numpy as np
 import torch as th
 from stable_baselines3 import SAC
+from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.policies import ContinuousCritic
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.sac.policies import Actor, SACPolicy
 from torch import nn
 from torch.nn import functional as F
@@ -37,7 +39,7 @@ from torch.nn import functional as F
 from fpctl.config import _f
 from fpctl.controllers.base import Settings, load_settings
 
-__all__ = ["PaperSAC", "PaperSACPolicy", "SACSettings", "load_sac_settings", "trunk"]
+__all__ = ["PaperSAC", "PaperSACPolicy", "SACSettings", "WeightRelabelBuffer", "load_sac_settings", "trunk"]
 
 
 @dataclass(frozen=True)
@@ -69,12 +71,18 @@ class SACSettings(Settings):
                            "(fpctl.env.WeightConditioned) and drawn per episode from [w_p_low, w_p_high].")
     w_p_low: float = _f(0.1, "", "Lowest position weight drawn in conditioned training.", lo=0.0, hi=1.0)
     w_p_high: float = _f(0.9, "", "Highest position weight drawn in conditioned training.", lo=0.0, hi=1.0)
+    relabel: float = _f(0.0, "", "Conditioned training: the fraction of each minibatch given a new w_p, drawn "
+                        "uniformly from [w_p_low, w_p_high], with the reward recomputed for it (exact: the "
+                        "reward is affine in w_p). 0 trains on the weights the episodes were played with.",
+                        lo=0.0, hi=1.0)
     bf16: bool = _f(False, "", "Mixed precision: the networks' forward passes in bfloat16 (torch.autocast; "
                     "weights, optimiser states and losses stay float32). Uses AMX/AVX-512-BF16 where present.")
 
     def _check(self) -> None:
         if self.w_p_low > self.w_p_high:
             self._fail("w_p_high", f"must be >= w_p_low ({self.w_p_low:g}), got {self.w_p_high:g}")
+        if self.relabel > 0 and not self.conditioned:
+            self._fail("relabel", f"needs conditioned = true (w_p must be in the observation), got {self.relabel:g}")
 
 
 def load_sac_settings(source: Any = None) -> SACSettings:
@@ -130,6 +138,60 @@ class PaperSACPolicy(SACPolicy):
         return data
 
 
+class WeightRelabelBuffer(ReplayBuffer):
+    """A replay buffer that replays each transition under a new position weight.
+
+    For weight-conditioned training (:class:`fpctl.env.WeightConditioned`: the
+    last observation entry is ``w_p``). Every transition stores the reward's
+    derivative ``dR_dw_p`` from the step's ``info``; at sampling, a fraction of
+    the minibatch gets a weight ``w`` drawn uniformly from ``w_range``, written
+    into the observation and the next observation, and the reward
+    ``R + (w - w_p) dR_dw_p``. The reward is affine in ``w_p`` and the dynamics
+    do not depend on it, so the relabelled transition is one the task could
+    have produced under ``w``: every step trains the critics at many weights
+    (hindsight relabelling of the preference, as in multi-objective RL).
+
+    Parameters
+    ----------
+    w_range : (float, float)
+        Where the new weights are drawn from.
+    fraction : float
+        The fraction of each minibatch relabelled, in ``[0, 1]``.
+    """
+
+    def __init__(self, *args: Any, w_range: tuple[float, float] = (0.1, 0.9), fraction: float = 1.0,
+                 **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        if self.optimize_memory_usage:
+            raise ValueError("WeightRelabelBuffer: optimize_memory_usage is not supported")
+        self.w_range = (float(w_range[0]), float(w_range[1]))
+        self.fraction = float(fraction)
+        self.dr_dw = np.zeros((self.buffer_size, self.n_envs), dtype=np.float32)
+
+    def add(self, obs: np.ndarray, next_obs: np.ndarray, action: np.ndarray, reward: np.ndarray,
+            done: np.ndarray, infos: list[dict[str, Any]]) -> None:
+        self.dr_dw[self.pos] = [info["dR_dw_p"] for info in infos]
+        super().add(obs, next_obs, action, reward, done, infos)
+
+    def _get_samples(self, batch_inds: np.ndarray, env: Any = None) -> ReplayBufferSamples:
+        n = len(batch_inds)
+        env_inds = np.random.randint(0, high=self.n_envs, size=(n,))
+        obs = self.observations[batch_inds, env_inds, :].copy()
+        next_obs = self.next_observations[batch_inds, env_inds, :].copy()
+        rewards = self.rewards[batch_inds, env_inds].copy()
+        k = round(self.fraction * n)
+        if k:
+            w = np.random.uniform(self.w_range[0], self.w_range[1], size=k).astype(obs.dtype)
+            rewards[:k] += (w - obs[:k, -1]) * self.dr_dw[batch_inds[:k], env_inds[:k]]
+            obs[:k, -1] = w
+            next_obs[:k, -1] = w
+        dones = self.dones[batch_inds, env_inds] * (1 - self.timeouts[batch_inds, env_inds])
+        data = (self._normalize_obs(obs, env), self.actions[batch_inds, env_inds, :],
+                self._normalize_obs(next_obs, env), dones.reshape(-1, 1),
+                self._normalize_reward(rewards.reshape(-1, 1), env))
+        return ReplayBufferSamples(*tuple(map(self.to_torch, data)))
+
+
 class PaperSAC(SAC):
     """SB3 SAC with the paper's two learning rates and a faster gradient step.
 
@@ -152,6 +214,10 @@ class PaperSAC(SAC):
             raise TypeError("PaperSAC needs settings")
         self.settings = settings
         kwargs.setdefault("verbose", 0)
+        if settings.relabel > 0:
+            kwargs["replay_buffer_class"] = WeightRelabelBuffer
+            kwargs["replay_buffer_kwargs"] = {"w_range": (settings.w_p_low, settings.w_p_high),
+                                              "fraction": settings.relabel}
         super().__init__(
             PaperSACPolicy, env, learning_rate=settings.actor_lr, buffer_size=settings.buffer_size,
             learning_starts=settings.learning_starts, batch_size=settings.batch_size, tau=settings.tau,

@@ -32,6 +32,7 @@ and writes ``pareto.json``, ``pareto.md`` and ``fig9.png``.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -136,6 +137,7 @@ class Job:
     config: dict[str, Any] = field(default_factory=dict)
     settings: dict[str, Any] = field(default_factory=dict)
     policy: str = ""
+    policy_sha256: str = ""
     episodes: int = 30
     eval_seed: int = 1000
 
@@ -165,7 +167,7 @@ def make_jobs(family: str, weights: Sequence[float], out: str | Path, *, seeds: 
         return [Job("sac", w, str(out), seed=s, steps=int(steps), config=cfg, settings=dict(settings or {}),
                     episodes=episodes, eval_seed=eval_seed) for w in weights for s in seeds]
     if family == "conditioned":
-        from fpctl.policy import PolicyError, load_policy
+        from fpctl.policy import PolicyError, _paths, load_policy
 
         if not policy:
             raise SweepError("--conditioned: the path of a weight-conditioned policy is required")
@@ -176,8 +178,12 @@ def make_jobs(family: str, weights: Sequence[float], out: str | Path, *, seeds: 
         if not desc.get("conditioned"):
             raise SweepError(f"--conditioned: {policy} is not a weight-conditioned policy "
                              "(train one with fpctl train --conditioned)")
+        # The weights' hash is part of the job: a retrained policy at the same path is evaluated again.
+        digest = hashlib.sha256(_paths(policy)[0].read_bytes()).hexdigest()
+    else:
+        digest = ""
     return [Job(family, w, str(out), config=cfg, settings=dict(settings or {}), policy=str(policy),
-                episodes=episodes, eval_seed=eval_seed) for w in weights]
+                policy_sha256=digest, episodes=episodes, eval_seed=eval_seed) for w in weights]
 
 
 def _summary(result: Any) -> dict[str, float | None]:

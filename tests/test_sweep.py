@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import pickle
 import re
 from dataclasses import asdict
 
@@ -79,6 +80,62 @@ def test_reset_option_w_p_sets_the_reward_weights():
         env.reset(options={"w_p": 1.5})
 
 
+def test_reward_derivative_gives_the_reward_under_any_weight():
+    """R(w') = R(w) + (w' - w) dR/dw_p, checked against the env run at w' (both reward branches)."""
+    rng = np.random.default_rng(1)
+    actions = np.clip(np.array([0.4, 0.1]) + 0.3 * rng.standard_normal((150, 2)), -1, 1)
+    env, other = ForcePositionEnv(), ForcePositionEnv()
+    env.reset(seed=5, options={"ee": (0.70, 0.40), "w_p": 0.2})
+    other.reset(seed=5, options={"ee": (0.70, 0.40), "w_p": 0.9})
+    phases = set()
+    for a in actions:
+        _, r, *_, info = env.step(a)
+        _, r_other, *_ = other.step(a)
+        phases.add(info["phase"])
+        assert r + (0.9 - 0.2) * info["dR_dw_p"] == pytest.approx(r_other, rel=1e-12, abs=1e-9)
+    assert phases == {"free", "contact"}
+
+
+def test_relabel_buffer_replays_transitions_under_new_weights():
+    from stable_baselines3.common.buffers import ReplayBuffer
+
+    from fpctl.sac import WeightRelabelBuffer
+
+    env = WeightConditioned(ForcePositionEnv(), (0.1, 0.9))
+    space = env.observation_space
+    buf = WeightRelabelBuffer(300, space, env.action_space, device="cpu", w_range=(0.2, 0.4), fraction=1.0)
+    plain = ReplayBuffer(300, space, env.action_space, device="cpu")
+    obs, _ = env.reset(seed=3, options={"ee": (0.70, 0.40)})
+    rng = np.random.default_rng(2)
+    for _ in range(300):
+        a = np.clip(np.array([0.4, 0.1]) + 0.3 * rng.standard_normal(2), -1, 1).astype(np.float32)
+        nxt, r, term, _, info = env.step(a)
+        for b in (buf, plain):
+            b.add(obs[None], nxt[None], a[None], np.array([r]), np.array([term]), [info])
+        obs = nxt
+    w_old = float(obs[-1])
+    np.random.seed(0)
+    got = buf.sample(256)
+    np.random.seed(0)
+    ref = plain.sample(256)
+    w = got.observations[:, -1].numpy()
+    assert np.all((w >= 0.2) & (w <= 0.4)) and w.std() > 0.03  # uniform on [0.2, 0.4]: 0.058
+    np.testing.assert_array_equal(got.next_observations[:, -1].numpy(), w)
+    np.testing.assert_array_equal(got.observations[:, :9].numpy(), ref.observations[:, :9].numpy())
+    np.testing.assert_array_equal(got.actions.numpy(), ref.actions.numpy())
+    # The relabelled reward is the one the env gives under the new weight (float32 storage).
+    d = buf.dr_dw[:, 0]
+    idx = [int(np.flatnonzero(np.all(buf.actions[:, 0] == a, axis=1))[0]) for a in got.actions.numpy()]
+    expected = ref.rewards.numpy()[:, 0] + (w - w_old) * d[idx]
+    np.testing.assert_allclose(got.rewards.numpy()[:, 0], expected, rtol=1e-5, atol=1e-4)
+    assert not np.allclose(got.rewards.numpy(), ref.rewards.numpy())
+    buf.fraction = 0.5
+    kept = buf.sample(256).observations[:, -1].numpy()
+    assert np.sum(kept == w_old) == 128  # the other half keeps the weight it was played with
+    with pytest.raises(ConfigError, match="relabel: needs conditioned"):
+        SACSettings(relabel=1.0)
+
+
 @pytest.mark.filterwarnings("ignore:.*Box observation space (minimum|maximum) value is:UserWarning")
 @pytest.mark.filterwarnings("ignore:.*is different from the unwrapped version:UserWarning")
 def test_weight_conditioned_observation():
@@ -106,12 +163,16 @@ def test_weight_conditioned_observation():
     check_env(WeightConditioned(ForcePositionEnv(), 0.4), skip_render_check=True)
 
 
-def test_conditioned_training_exports_a_10_input_policy_the_controller_runs(tmp_path):
+@pytest.mark.parametrize("relabel", [0.0, 1.0])
+def test_conditioned_training_exports_a_10_input_policy_the_controller_runs(tmp_path, relabel):
     from fpctl.controllers import make
     from fpctl.train import train
 
-    s = SACSettings(**TINY, conditioned=True)
+    s = SACSettings(**TINY, conditioned=True, relabel=relabel)
     train(tmp_path / "run", seed=0, steps=200, settings=s, progress=False)
+    train(tmp_path / "run", seed=0, steps=300, settings=s, progress=False, resume=True)
+    buffer = type(pickle.loads((tmp_path / "run/checkpoint/replay_buffer.pkl").read_bytes()))  # resumed
+    assert (buffer.__name__ == "WeightRelabelBuffer") == (relabel > 0)
     desc = json.loads((tmp_path / "run" / "policy.json").read_text())
     assert desc["architecture"]["obs_dim"] == 10 and desc["conditioned"] == {"w_p_range": [0.1, 0.9]}
     lo = make("sac", settings={"policy": str(tmp_path / "run" / "policy"), "w_p": 0.1})
@@ -149,6 +210,22 @@ def test_half_finished_sweep_resumes(tmp_path):
     # A changed job (more steps) is not mistaken for the finished one.
     longer = _tiny_jobs(tmp_path, weights=(0.3,), steps=300)
     assert sweep.run_jobs(longer, workers=1)[0]["train_steps"] == 300
+
+
+def test_conditioned_points_are_evaluated_again_when_the_policy_changes(tmp_path):
+    from fpctl.train import train
+
+    s = SACSettings(**TINY, conditioned=True)
+    train(tmp_path / "run", seed=0, steps=150, settings=s, progress=False)
+    policy = tmp_path / "run" / "policy"
+    jobs = sweep.make_jobs("conditioned", (0.4,), tmp_path / "sweep", policy=policy, episodes=1)
+    first = sweep.run_jobs(jobs, workers=1)[0]
+    again = sweep.make_jobs("conditioned", (0.4,), tmp_path / "sweep", policy=policy, episodes=1)
+    assert sweep.run_jobs(again, workers=1)[0]["seconds"] == first["seconds"]  # reused, same file
+    train(tmp_path / "run", seed=0, steps=300, settings=s, progress=False, resume=True)  # same path, new weights
+    retrained = sweep.make_jobs("conditioned", (0.4,), tmp_path / "sweep", policy=policy, episodes=1)
+    assert retrained[0].policy_sha256 != jobs[0].policy_sha256
+    assert sweep.run_jobs(retrained, workers=1)[0]["train_steps"] == 300 and first["train_steps"] == 150
 
 
 def test_local_and_ray_executors_agree(tmp_path):
