@@ -208,7 +208,29 @@ def _finished(job: Job) -> dict[str, Any] | None:
         old = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError):
         return None
-    return old if isinstance(old, dict) and old.get("job") == job.key() else None
+    if not isinstance(old, dict) or not isinstance(old.get("job"), dict):
+        return None
+    return old if _normalised(old["job"]) == _normalised(job.key()) else None
+
+
+def _normalised(key: dict[str, Any]) -> dict[str, Any]:
+    """A job key with the defaults of fields added since it was written filled in.
+
+    So that a result stays reusable when a later version adds a field whose
+    default is the old behaviour (a new SAC setting, a new config entry).
+    """
+    from fpctl.config import ConfigError
+    from fpctl.sac import SACSettings
+
+    d = dict(key)
+    d.setdefault("policy_sha256", "")
+    try:
+        d["config"] = Config.from_dict(d.get("config") or {}).to_dict()
+        if d.get("family") == "sac" and d.get("settings"):
+            d["settings"] = asdict(SACSettings(**d["settings"]))
+    except (ConfigError, TypeError, ValueError):
+        pass  # unreadable: compared as written, so it will not match
+    return d
 
 
 def run_job(job: Job) -> dict[str, Any]:

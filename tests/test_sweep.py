@@ -210,6 +210,17 @@ def test_half_finished_sweep_resumes(tmp_path):
     # A changed job (more steps) is not mistaken for the finished one.
     longer = _tiny_jobs(tmp_path, weights=(0.3,), steps=300)
     assert sweep.run_jobs(longer, workers=1)[0]["train_steps"] == 300
+    # A result written before a field with a default existed (an older fpctl) is still reused ...
+    path = jobs[1].dir / "result.json"
+    old = json.loads(path.read_text())
+    del old["job"]["settings"]["relabel"], old["job"]["policy_sha256"], old["job"]["config"]["reward"]["smooth"]
+    old["seconds"] = -1.0
+    path.write_text(json.dumps(old))
+    assert sweep.run_jobs(jobs[1:], workers=1)[0]["seconds"] == -1.0
+    # ... but not one whose settings differ from this job's.
+    old["job"]["settings"]["batch_size"] = 7
+    path.write_text(json.dumps(old))
+    assert sweep.run_jobs(jobs[1:], workers=1)[0]["seconds"] > 0
 
 
 def test_conditioned_points_are_evaluated_again_when_the_policy_changes(tmp_path):
