@@ -293,3 +293,23 @@ def test_cli_errors_name_the_argument(capsys, tmp_path):
                  "--out", str(tmp_path), "--quiet"])
     assert code == 2
     assert "not a weight-conditioned policy" in capsys.readouterr().err
+
+
+def test_shipped_sweep_report_is_made_from_its_results():
+    """rl/pareto's tables and figure data are the collected results, and the conditioned ones are the shipped policy's."""
+    import hashlib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "rl"
+    data = json.loads((root / "pareto" / "pareto.json").read_text())
+    fronts = json.loads(json.dumps(sweep.collect(root / "pareto")))
+    assert data["fronts"] == fronts
+    assert data["comparison"] == json.loads(json.dumps(sweep.comparison_rows(fronts)))
+    assert set(fronts) == {"sac", "conditioned", "mpc"} and all(len(rows) == 9 for rows in fronts.values())
+    digest = hashlib.sha256((root / "policies" / "sac_conditioned_seed42.safetensors").read_bytes()).hexdigest()
+    shipped = json.loads((root / "policies" / "sac_conditioned_seed42.json").read_text())
+    for p in (root / "pareto" / "conditioned").glob("*/result.json"):
+        r = json.loads(p.read_text())
+        assert r["job"]["policy_sha256"] == digest and r["train_steps"] == shipped["steps"]
+    at_half = next(r for r in fronts["conditioned"] if r["w_p"] == 0.5)
+    assert at_half["pos_error"] == pytest.approx(shipped["metrics"]["pos_error"], rel=1e-6)  # SB3 vs exported net
