@@ -18,6 +18,9 @@ faster :meth:`~PaperSAC.train`: fused Adam, one fused Polyak update
 (``torch._foreach_lerp_``), no gradients into the critics' weights from the
 actor loss (SB3 computes and discards them), and one host synchronisation per
 update for logging. The sequence of updates of each gradient step is SB3's own.
+
+For weight-conditioned training, :class:`WeightRelabelBuffer` (setting
+``relabel``) replays stored transitions under new position weights.
 """
 
 from __future__ import annotations

@@ -220,13 +220,14 @@ def _normalised(key: dict[str, Any]) -> dict[str, Any]:
     default is the old behaviour (a new SAC setting, a new config entry).
     """
     from fpctl.config import ConfigError
-    from fpctl.sac import SACSettings
 
     d = dict(key)
     d.setdefault("policy_sha256", "")
     try:
         d["config"] = Config.from_dict(d.get("config") or {}).to_dict()
         if d.get("family") == "sac" and d.get("settings"):
+            from fpctl.sac import SACSettings  # torch: only for the SAC family
+
             d["settings"] = asdict(SACSettings(**d["settings"]))
     except (ConfigError, TypeError, ValueError):
         pass  # unreadable: compared as written, so it will not match
