@@ -219,8 +219,6 @@ def _normalised(key: dict[str, Any]) -> dict[str, Any]:
     So that a result stays reusable when a later version adds a field whose
     default is the old behaviour (a new SAC setting, a new config entry).
     """
-    from fpctl.config import ConfigError
-
     d = dict(key)
     d.setdefault("policy_sha256", "")
     try:

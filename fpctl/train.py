@@ -59,6 +59,18 @@ def evaluate_greedy(actor_fn: Any, config: Config, episodes: int, seed: int = 10
             "contact_ratio": float(a[3])}
 
 
+def _greedy(model: Any, settings: SACSettings, config: Config) -> Any:
+    """The model's deterministic policy, ``obs -> action``; a conditioned one gets the config's ``w_p``."""
+    w_p = config.reward.w_p
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        if settings.conditioned:
+            obs = np.append(obs, w_p)
+        return model.predict(obs, deterministic=True)[0]
+
+    return act
+
+
 class _CSV:
     """An append-only CSV log that is flushed after every row."""
 
@@ -134,13 +146,7 @@ class _Run:
         self.progress_enabled = progress
         self.last: dict[str, float] = {}
         self.last_eval: dict[str, float] = {}
-        self.model: Any = None
-
-    def greedy(self, obs: np.ndarray) -> np.ndarray:
-        if self.settings.conditioned:  # evaluated at the config's weight
-            obs = np.append(obs, self.config.reward.w_p)
-        action, _ = self.model.predict(obs, deterministic=True)
-        return action
+        self.greedy: Any = None  # the policy being trained, obs -> action (set once the model exists)
 
     def checkpoint(self, model: Any, step: int) -> None:
         tmp = self.out / ".checkpoint.tmp"
@@ -218,7 +224,7 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
         done_steps = int(state["step"])
     else:
         model = PaperSAC(env, s, seed=seed, tensorboard_log=str(out / "tb") if tensorboard else None)
-    run.model = model
+    run.greedy = _greedy(model, s, cfg)
     write_atomic(out / "settings.json", json.dumps({"sac": s.__dict__, "config": cfg.to_dict(), "seed": seed,
                                                    "steps": total}, indent=2))
     keep = done_steps if resume else None
@@ -266,12 +272,7 @@ def export_checkpoint(run_dir: str | Path, out: str | Path, eval_episodes: int |
     s = model.settings
     n = eval_episodes or s.eval_episodes
 
-    def greedy(obs: np.ndarray) -> np.ndarray:
-        if s.conditioned:
-            obs = np.append(obs, cfg.reward.w_p)
-        return model.predict(obs, deterministic=True)[0]
-
-    final = evaluate_greedy(greedy, cfg, n)
+    final = evaluate_greedy(_greedy(model, s, cfg), cfg, n)
     meta = {"training": {"settings": s.__dict__, "config": cfg.to_dict()}, "seed": state["seed"],
             "steps": int(state["step"]), "metrics": final, "metrics_protocol": f"greedy, {n} episodes, seeds 1000.."}
     export_policy(model, out, meta)
