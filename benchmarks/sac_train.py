@@ -24,7 +24,8 @@ from rich.table import Table
 from stable_baselines3 import SAC
 
 from fpctl.env import ForcePositionEnv
-from fpctl.sac import PaperSAC, SACSettings
+from fpctl.learn.sac import PaperSAC
+from fpctl.learn.settings import SACSettings
 
 
 def build(kind: str, warmup: int, bf16: bool = False):  # noqa: ANN201

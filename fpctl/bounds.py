@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import Config
+from fpctl.config import Config
 
 __all__ = ["ContactBound", "contact_ratio_bound", "min_time_to_wall"]
 
@@ -61,7 +61,7 @@ class ContactBound:
 
 
 def _start(config: Config, seed: int) -> np.ndarray:
-    from .env import ForcePositionEnv
+    from fpctl.env import ForcePositionEnv
 
     env = ForcePositionEnv(config=config, backend="pinocchio")
     obs, _ = env.reset(seed=seed)
@@ -105,7 +105,7 @@ def min_time_to_wall(seed: int | None = None, config: Config | None = None, q0: 
     """
     import casadi as ca
 
-    from .env import arm_from_config
+    from fpctl.model import arm_from_config
 
     cfg = config or Config()
     if (seed is None) == (q0 is None):

@@ -1,7 +1,8 @@
 """The evaluation protocol (SPEC §7): every controller, the same starts, the same metrics.
 
-:func:`run_episode` records one episode; :func:`evaluate` runs the protocol
-(episode ``i`` reset with seed ``seed + i``, curriculum off) for one controller;
+:func:`evaluate` runs the protocol (episode ``i`` reset with seed ``seed + i``,
+curriculum off, each episode recorded by :func:`fpctl.rollout.run_episode`) for
+one controller;
 :func:`compare` does it for several and writes the results:
 
 - ``episodes.csv`` — per-episode metrics of every controller;
@@ -27,9 +28,13 @@ import numpy as np
 
 from fpctl._io import write_atomic
 from fpctl.config import Config
-from fpctl.metrics import Aggregate, EpisodeMetrics, Rollout, aggregate, episode_metrics
+from fpctl.controllers import Controller, get_spec, make
+from fpctl.env import ForcePositionEnv
+from fpctl.metrics import Aggregate, EpisodeMetrics, aggregate, aggregate_seeds, episode_metrics
+from fpctl.plots import fig8
+from fpctl.rollout import run_episode
 
-__all__ = ["PAPER", "ControllerResult", "compare", "evaluate", "run_episode", "solve_time_lines"]
+__all__ = ["PAPER", "ControllerResult", "compare", "evaluate", "markdown_table", "solve_time_lines"]
 
 #: The paper's reported greedy results (SPEC §9).
 PAPER = {
@@ -39,26 +44,6 @@ PAPER = {
 
 TABLE_METRICS = ("pos_error", "force_error", "contact_ratio", "ret", "first_contact_time", "peak_force",
                  "safety_steps", "ss_y_error", "ss_force_rms", "mean_torque")
-
-
-def run_episode(env: Any, controller: Any, seed: int, options: dict | None = None) -> Rollout:
-    """Run one episode of ``controller`` on ``env`` (an unwrapped :class:`ForcePositionEnv`)."""
-    obs, info = env.reset(seed=seed, options=options)
-    controller.reset()
-    n = env.config.task.n_steps
-    x, y, fx = np.empty(n), np.empty(n), np.empty(n)
-    rew, tau, q, v = np.empty(n), np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2))
-    vs = env.config.task.velocity_scale
-    for k in range(n):
-        obs, r, terminated, truncated, info = env.step(controller.act(obs))
-        x[k], y[k], fx[k], rew[k] = info["x"], info["y"], info["F_x"], r
-        tau[k] = info["tau"]
-        q[k], v[k] = obs[0:2], obs[2:4] * vs
-    st = np.array(controller.solve_times) if getattr(controller, "optimises", False) else None
-    ro = Rollout(x=x, y=y, F_x=fx, reward=rew, tau=tau, dt=env.config.task.dt, solve_time=st, q=q, v=v)
-    ro.extra["target_y"] = info["target_y"]
-    ro.extra["seed"] = seed
-    return ro
 
 
 @dataclass
@@ -77,12 +62,12 @@ class ControllerResult:
 
 
 def evaluate(name: str, config: Config, episodes: int = 30, seed: int = 1000,
-             settings: Any = None, controller: Any = None,
+             settings: Any = None, controller: Controller | None = None,
              progress: Callable[[], None] | None = None) -> ControllerResult:
-    """The SPEC §7 protocol for one controller: ``episodes`` resets with seeds ``seed + i``."""
-    from fpctl.controllers import make
-    from fpctl.env import ForcePositionEnv
+    """The SPEC §7 protocol for one controller: ``episodes`` resets with seeds ``seed + i``.
 
+    ``controller``, when given, is evaluated instead of a new ``make(name, config, settings)``.
+    """
     env = ForcePositionEnv(config, curriculum=False)
     ctrl = controller if controller is not None else make(name, config, settings=settings)
     seeds = [seed + i for i in range(episodes)]
@@ -92,9 +77,7 @@ def evaluate(name: str, config: Config, episodes: int = 30, seed: int = 1000,
         eps.append(episode_metrics(ro, config, target_y=ro.extra["target_y"]))
         if progress is not None:
             progress()
-    info = {"settings": _plain(getattr(ctrl, "settings", None)), "provenance": getattr(ctrl, "provenance", {})}
-    if hasattr(ctrl, "report"):
-        info.update(ctrl.report())
+    info = {"settings": _plain(ctrl.settings), "provenance": ctrl.provenance} | ctrl.report()
     return ControllerResult(name, eps, seeds, info=info)
 
 
@@ -118,8 +101,6 @@ def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int 
     """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from fpctl.controllers import get_spec
-
     for n in names:
         get_spec(n)  # unknown names fail before any work
     results: dict[str, ControllerResult] = {}
@@ -141,8 +122,6 @@ def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int 
 def _evaluate_seeds(name: str, config: Config, episodes: int, seed: int, train_seeds: list[int],
                     progress: Callable[[], None]) -> ControllerResult:
     from dataclasses import asdict
-
-    from fpctl.metrics import aggregate_seeds
 
     per_seed = {s: evaluate(name, config, episodes, seed, settings={"seed": s}, progress=progress)
                 for s in train_seeds}
@@ -192,6 +171,7 @@ def solve_time_lines(results: dict[str, ControllerResult]) -> list[str]:
 
 
 def markdown_table(results: dict[str, ControllerResult]) -> str:
+    """Table 1 as Markdown, with the solve-time lines below it."""
     rows = table_rows(results)
     lines = ["| " + " | ".join(HEADERS) + " |", "|" + "---|" * len(HEADERS)]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
@@ -228,8 +208,6 @@ def write_results(results: dict[str, ControllerResult], config: Config, out: Pat
     }
     write_atomic(out / "summary.json", json.dumps(_no_nan(summary), indent=2, default=_json_default, allow_nan=False))
     write_atomic(out / "table1.md", markdown_table(results))
-    from fpctl.plots import fig8
-
     fig8(results, out / "fig8.png")
 
 

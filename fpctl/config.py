@@ -1,4 +1,6 @@
-"""The task's configuration: one typed, validated, frozen object.
+"""The task's configuration, and the settings machinery every component uses.
+
+One typed, validated, frozen object describes the task.
 
 Every number of ``SPEC.md`` is a field here, with its unit, default and allowed
 range. The arm's own parameters (lengths, masses, inertias, damping, effort
@@ -21,6 +23,11 @@ fpctl.config.ConfigError: wall.stifness: unknown key; wall has: model, x, stiffn
 
 Unknown keys, wrong types and out-of-range values raise :class:`ConfigError`
 naming the field, its unit and the allowed range.
+
+The same machinery serves every component's own settings (a controller's
+gains, SAC's hyperparameters): a frozen dataclass deriving from
+:class:`Settings` whose fields are declared with :func:`param`, read from TOML
+or a dict by :func:`load_settings`.
 """
 
 from __future__ import annotations
@@ -33,24 +40,34 @@ from typing import Any, get_type_hints
 
 import tomllib
 
+from fpctl.errors import FpctlError
+from fpctl.resources import shipped
+
 __all__ = [
     "ArmConfig",
     "Config",
     "ConfigError",
     "InitConfig",
     "RewardConfig",
+    "Section",
+    "Settings",
     "TaskConfig",
     "WallConfig",
+    "check_keys",
     "describe_fields",
+    "load_settings",
     "load_toml",
+    "param",
+    "range_text",
+    "split_override",
 ]
 
 
-class ConfigError(ValueError):
+class ConfigError(FpctlError, ValueError):
     """A configuration value is unknown, of the wrong type or out of range."""
 
 
-def _f(
+def param(
     default: Any,
     unit: str,
     doc: str,
@@ -76,7 +93,8 @@ def _f(
     return field(default=default, metadata=meta)
 
 
-def _range_text(meta: dataclasses.Field.metadata) -> str:  # type: ignore[name-defined]
+def range_text(meta: dataclasses.Field.metadata) -> str:  # type: ignore[name-defined]
+    """The allowed values of a :func:`param` field, in words (``">= 0 and <= 1"``)."""
     if meta["choices"]:
         return "one of " + ", ".join(repr(c) for c in meta["choices"])
     lo, hi = meta["lo"], meta["hi"]
@@ -88,8 +106,12 @@ def _range_text(meta: dataclasses.Field.metadata) -> str:  # type: ignore[name-d
     return " and ".join(parts) if parts else "any finite number"
 
 
-class _Section:
-    """Validation shared by all sections: types, ranges, choices, pairs."""
+class Section:
+    """Validation shared by every section and settings class: types, ranges, choices, pairs.
+
+    Subclasses are frozen dataclasses whose fields are declared with :func:`param`;
+    ``_name`` is the prefix of their error messages (``wall`` in ``wall.x: ...``).
+    """
 
     _name: str = ""
 
@@ -119,7 +141,7 @@ def _coerce(section: str, f: dataclasses.Field, hint: Any, value: Any) -> Any:
         if not isinstance(value, str):
             raise ConfigError(f"{where}: must be a string, got {value!r}")
         if meta["choices"] and value not in meta["choices"]:
-            raise ConfigError(f"{where}: must be {_range_text(meta)}, got {value!r}")
+            raise ConfigError(f"{where}: must be {range_text(meta)}, got {value!r}")
         return value
     if hint is float:
         return _number(where, meta, value, unit)
@@ -154,59 +176,59 @@ def _in_range(where: str, meta: Any, value: float, unit: str) -> None:
         hi is not None and (value > hi or (meta["hi_open"] and value == hi))
     )
     if bad:
-        raise ConfigError(f"{where}: must be {_range_text(meta)}{unit}, got {value:g}")
+        raise ConfigError(f"{where}: must be {range_text(meta)}{unit}, got {value:g}")
 
 
 @dataclass(frozen=True)
-class ArmConfig(_Section):
+class ArmConfig(Section):
     """The arm: which URDF, which frame, which gravity (SPEC §1)."""
 
     _name = "arm"
-    urdf: str = _f("", "", "Path of the arm's URDF; empty: the shipped urdf/planar_2dof.urdf.")
-    ee_frame: str = _f("ee", "", "Name of the end-effector frame in the URDF.")
-    gravity: float = _f(-9.81, "m/s²", "Gravity along world y (the arm moves in a vertical plane).",
+    urdf: str = param("", "", "Path of the arm's URDF; empty: the shipped urdf/planar_2dof.urdf.")
+    ee_frame: str = param("ee", "", "Name of the end-effector frame in the URDF.")
+    gravity: float = param(-9.81, "m/s²", "Gravity along world y (the arm moves in a vertical plane).",
                         lo=-100.0, hi=100.0, spec="§1 (choice: vertical plane)")
 
 
 @dataclass(frozen=True)
-class WallConfig(_Section):
+class WallConfig(Section):
     """The wall at ``x = x_wall`` and its contact law (SPEC §2)."""
 
     _name = "wall"
-    model: str = _f("paper", "", "Contact law: the paper's linear spring-damper, or Hunt–Crossley.",
+    model: str = param("paper", "", "Contact law: the paper's linear spring-damper, or Hunt–Crossley.",
                     choices=("paper", "hunt_crossley"), spec="§2")
-    x: float = _f(0.72, "m", "Position of the wall plane x = x_wall.", lo=0.0, lo_open=True, hi=10.0, spec="§2")
-    stiffness: float = _f(2000.0, "N/m", "Wall stiffness k_c of the paper's law.", lo=0.0, lo_open=True, spec="§2")
-    damping: float = _f(50.0, "N·s/m", "Wall damping d_c of the paper's law (acts only while pressing in).",
+    x: float = param(0.72, "m", "Position of the wall plane x = x_wall.", lo=0.0, lo_open=True, hi=10.0, spec="§2")
+    stiffness: float = param(2000.0, "N/m", "Wall stiffness k_c of the paper's law.", lo=0.0, lo_open=True, spec="§2")
+    damping: float = param(50.0, "N·s/m", "Wall damping d_c of the paper's law (acts only while pressing in).",
                         lo=0.0, spec="§2")
-    f_max: float = _f(60.0, "N", "Clip of the normal force magnitude F_max.", lo=0.0, lo_open=True, spec="§2")
-    hc_stiffness: float = _f(2000.0, "N/m^n", "Hunt–Crossley stiffness k (extension, off by default).",
+    f_max: float = param(60.0, "N", "Clip of the normal force magnitude F_max.", lo=0.0, lo_open=True, spec="§2")
+    hc_stiffness: float = param(2000.0, "N/m^n", "Hunt–Crossley stiffness k (extension, off by default).",
                              lo=0.0, lo_open=True, spec="§2 (extension)")
-    hc_exponent: float = _f(1.5, "", "Hunt–Crossley exponent n.", lo=1.0, hi=3.0, spec="§2 (extension)")
-    hc_alpha: float = _f(0.2, "s/m", "Hunt–Crossley restitution parameter α in k δ^n (1 + 3/2 α v_n).",
+    hc_exponent: float = param(1.5, "", "Hunt–Crossley exponent n.", lo=1.0, hi=3.0, spec="§2 (extension)")
+    hc_alpha: float = param(0.2, "s/m", "Hunt–Crossley restitution parameter α in k δ^n (1 + 3/2 α v_n).",
                          lo=0.0, spec="§2 (choice of default)")
-    friction: float = _f(0.0, "", "Coulomb friction coefficient μ along the wall (F_y); 0: frictionless.",
+    friction: float = param(0.0, "", "Coulomb friction coefficient μ along the wall (F_y); 0: frictionless.",
                          lo=0.0, hi=1.0, spec="§2 (extension)")
 
 
 @dataclass(frozen=True)
-class TaskConfig(_Section):
+class TaskConfig(Section):
     """Timing, target and contact threshold (SPEC §2, §3, §6)."""
 
     _name = "task"
-    dt: float = _f(0.01, "s", "Control period.", lo=1e-4, hi=1.0, spec="§3")
-    substeps: int = _f(10, "", "Physics sub-steps per control step (semi-implicit Euler).", lo=1, hi=1000, spec="§3")
-    duration: float = _f(5.0, "s", "Episode length; then truncated (no early termination).", lo=0.0, lo_open=True,
+    dt: float = param(0.01, "s", "Control period.", lo=1e-4, hi=1.0, spec="§3")
+    substeps: int = param(10, "", "Physics sub-steps per control step (semi-implicit Euler).", lo=1, hi=1000, spec="§3")
+    duration: float = param(5.0, "s", "Episode length; then truncated (no early termination).", lo=0.0, lo_open=True,
                          hi=3600.0, spec="§3")
-    target_force: float = _f(-15.0, "N", "Target normal force F_x* (negative: the wall pushes back).",
+    target_force: float = param(-15.0, "N", "Target normal force F_x* (negative: the wall pushes back).",
                              lo=-1000.0, hi=0.0, hi_open=True, spec="§2")
-    contact_threshold: float = _f(0.5, "N", "Contact is |F_x| above this.", lo=0.0, spec="§2")
-    target_y: float = _f(0.26, "m", "Target height y* of the end effector.", lo=-10.0, hi=10.0,
+    contact_threshold: float = param(0.5, "N", "Contact is |F_x| above this.", lo=0.0, spec="§2")
+    target_y: float = param(0.26, "m", "Target height y* of the end effector.", lo=-10.0, hi=10.0,
                          spec="§6 (choice: the paper's red star)")
-    randomize_target: bool = _f(False, "", "Draw y* uniformly from target_y_range at each reset.", spec="§6")
-    target_y_range: tuple[float, float] = _f((0.15, 0.40), "m", "Range of y* when randomize_target is on.",
+    randomize_target: bool = param(False, "", "Draw y* uniformly from target_y_range at each reset.", spec="§6")
+    target_y_range: tuple[float, float] = param((0.15, 0.40), "m", "Range of y* when randomize_target is on.",
                                              lo=-10.0, hi=10.0, spec="§6")
-    velocity_scale: float = _f(10.0, "rad/s", "Joint velocities are divided by this in the observation.",
+    velocity_scale: float = param(10.0, "rad/s", "Joint velocities are divided by this in the observation.",
                                lo=0.0, lo_open=True, spec="§4 (choice)")
 
     @property
@@ -221,23 +243,23 @@ class TaskConfig(_Section):
 
 
 @dataclass(frozen=True)
-class RewardConfig(_Section):
+class RewardConfig(Section):
     """The staged reward (SPEC §5, paper Eqs. 5–7). ``w_F = 1 - w_p``."""
 
     _name = "reward"
-    w_p: float = _f(0.5, "", "Weight of the position term; w_F = 1 - w_p weights the force term.",
+    w_p: float = param(0.5, "", "Weight of the position term; w_F = 1 - w_p weights the force term.",
                     lo=0.0, hi=1.0, spec="§5")
-    distance: float = _f(30.0, "1/m²", "Free space: coefficient of -d² (d = distance to the wall).", lo=0.0,
+    distance: float = param(30.0, "1/m²", "Free space: coefficient of -d² (d = distance to the wall).", lo=0.0,
                          spec="§5")
-    progress: float = _f(80.0, "1/m", "Free space: coefficient of the progress Δx towards the wall.", lo=0.0,
+    progress: float = param(80.0, "1/m", "Free space: coefficient of the progress Δx towards the wall.", lo=0.0,
                          spec="§5")
-    force: float = _f(0.05, "1/N²", "Contact: coefficient of -(F_x - F_x*)².", lo=0.0, spec="§5")
-    contact_bonus: float = _f(8.0, "", "Contact: bonus per step in contact.", spec="§5")
-    height: float = _f(15.0, "1/m²", "Always: coefficient of -y_err².", lo=0.0, spec="§5")
-    safety_penalty: float = _f(10.0, "", "Penalty when |F_x| exceeds safety_fraction · F_max.", lo=0.0, spec="§5")
-    safety_fraction: float = _f(0.92, "", "Safety limit as a fraction of F_max.", lo=0.0, lo_open=True, hi=1.0,
+    force: float = param(0.05, "1/N²", "Contact: coefficient of -(F_x - F_x*)².", lo=0.0, spec="§5")
+    contact_bonus: float = param(8.0, "", "Contact: bonus per step in contact.", spec="§5")
+    height: float = param(15.0, "1/m²", "Always: coefficient of -y_err².", lo=0.0, spec="§5")
+    safety_penalty: float = param(10.0, "", "Penalty when |F_x| exceeds safety_fraction · F_max.", lo=0.0, spec="§5")
+    safety_fraction: float = param(0.92, "", "Safety limit as a fraction of F_max.", lo=0.0, lo_open=True, hi=1.0,
                                 spec="§5")
-    smooth: float = _f(0.005, "", "Coefficient of -‖a‖² (normalised action).", lo=0.0, spec="§5")
+    smooth: float = param(0.005, "", "Coefficient of -‖a‖² (normalised action).", lo=0.0, spec="§5")
 
     @property
     def w_F(self) -> float:
@@ -246,23 +268,23 @@ class RewardConfig(_Section):
 
 
 @dataclass(frozen=True)
-class InitConfig(_Section):
+class InitConfig(Section):
     """Initial states and the training curriculum (SPEC §6)."""
 
     _name = "init"
-    x_range: tuple[float, float] = _f((0.35, 0.50), "m", "Start EE x, uniform.", lo=-10.0, hi=10.0, spec="§6")
-    y_range: tuple[float, float] = _f((0.55, 0.70), "m", "Start EE y, uniform.", lo=-10.0, hi=10.0, spec="§6")
-    elbow: str = _f("up", "", "Elbow of the start pose: 'up' is q2 < 0.", choices=("up", "down"),
+    x_range: tuple[float, float] = param((0.35, 0.50), "m", "Start EE x, uniform.", lo=-10.0, hi=10.0, spec="§6")
+    y_range: tuple[float, float] = param((0.55, 0.70), "m", "Start EE y, uniform.", lo=-10.0, hi=10.0, spec="§6")
+    elbow: str = param("up", "", "Elbow of the start pose: 'up' is q2 < 0.", choices=("up", "down"),
                     spec="§6 (choice)")
-    curriculum_prob: float = _f(0.4, "", "Training only: probability of a near-wall start.", lo=0.0, hi=1.0,
+    curriculum_prob: float = param(0.4, "", "Training only: probability of a near-wall start.", lo=0.0, hi=1.0,
                                 spec="§6")
-    near_wall_d_range: tuple[float, float] = _f((0.005, 0.03), "m", "Near-wall start: distance to the wall.",
+    near_wall_d_range: tuple[float, float] = param((0.005, 0.03), "m", "Near-wall start: distance to the wall.",
                                                 lo=0.0, hi=10.0, spec="§6")
-    near_wall_y_range: tuple[float, float] = _f((0.20, 0.50), "m", "Near-wall start: EE y.", lo=-10.0, hi=10.0,
+    near_wall_y_range: tuple[float, float] = param((0.20, 0.50), "m", "Near-wall start: EE y.", lo=-10.0, hi=10.0,
                                                 spec="§6")
 
 
-_SECTIONS: dict[str, type[_Section]] = {
+_SECTIONS: dict[str, type[Section]] = {
     "arm": ArmConfig,
     "wall": WallConfig,
     "task": TaskConfig,
@@ -297,10 +319,7 @@ class Config:
             if not isinstance(values, dict):
                 raise ConfigError(f"{name}: must be a table of fields, got {values!r}")
             section = _SECTIONS[name]
-            known = [f.name for f in fields(section)]
-            for key in values:
-                if key not in known:
-                    raise ConfigError(f"{name}.{key}: unknown key; {name} has: {', '.join(known)}")
+            check_keys(name, values, [f.name for f in fields(section)])
             kwargs[name] = section(**values)
         return cls(**kwargs)
 
@@ -323,7 +342,7 @@ class Config:
         Values are parsed as TOML (``5000``, ``true``, ``[0.1, 0.2]``, ``"paper"``);
         a bare word that is not TOML is taken as a string.
         """
-        items = overrides.items() if isinstance(overrides, dict) else (_split_override(o) for o in overrides)
+        items = overrides.items() if isinstance(overrides, dict) else (split_override(o) for o in overrides)
         data = self.to_dict()
         for key, value in items:
             section, _, name = key.partition(".")
@@ -331,13 +350,13 @@ class Config:
                 raise ConfigError(
                     f"{key}: overrides are section.field=value with section one of {', '.join(_SECTIONS)}"
                 )
-            if name not in data[section]:
-                raise ConfigError(f"{key}: unknown key; {section} has: {', '.join(data[section])}")
+            check_keys(section, [name], list(data[section]))
             data[section][name] = value
         return Config.from_dict(data)
 
 
-def _split_override(text: str) -> tuple[str, Any]:
+def split_override(text: str) -> tuple[str, Any]:
+    """``"key=value"`` as ``(key, value)``, the value parsed as TOML (a bare word as a string)."""
     key, sep, raw = text.partition("=")
     if not sep or not key.strip():
         raise ConfigError(f"override {text!r}: expected section.field=value")
@@ -347,6 +366,20 @@ def _split_override(text: str) -> tuple[str, Any]:
     except tomllib.TOMLDecodeError:
         value = raw
     return key.strip(), value
+
+
+def check_keys(section: str, given: Any, known: list[str], what: str = "key") -> None:
+    """Refuse any name of ``given`` that is not in ``known``: one :class:`ConfigError` naming it.
+
+    >>> check_keys("wall", {"x": 1}, ["x", "stiffness"])
+    >>> check_keys("wall", ["stifness"], ["x", "stiffness"])
+    Traceback (most recent call last):
+    ...
+    fpctl.config.ConfigError: wall.stifness: unknown key; wall has: x, stiffness
+    """
+    for key in given:
+        if key not in known:
+            raise ConfigError(f"{section}.{key}: unknown {what}; {section} has: {', '.join(known)}")
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:
@@ -376,8 +409,57 @@ def describe_fields() -> list[dict[str, Any]]:
                 "type": getattr(hints[f.name], "__name__", str(hints[f.name])),
                 "default": f.default,
                 "unit": f.metadata["unit"],
-                "range": _range_text(f.metadata),
+                "range": range_text(f.metadata),
                 "doc": f.metadata["doc"],
                 "spec": f.metadata["spec"],
             })
     return rows
+
+
+@dataclass(frozen=True)
+class Settings(Section):
+    """Base of every component's own settings (a controller's, SAC's): validated like the task config.
+
+    A controller without settings of its own uses this (no fields).
+    """
+
+
+def load_settings(cls: type[Settings], source: Any, name: str) -> tuple[Settings, dict[str, Any]]:
+    """Validated settings of type ``cls`` and their provenance.
+
+    Parameters
+    ----------
+    cls : type
+        A :class:`Settings` subclass.
+    source : None, str, path, dict or Settings
+        ``None``: the shipped ``baselines/<name>.toml`` when it exists, else the
+        defaults. A path: a TOML file with a ``[settings]`` table (and optionally
+        ``[provenance]``). A dict: the settings fields.
+    name : str
+        The component's name, the prefix of error messages.
+
+    Raises
+    ------
+    ConfigError
+        An unknown table or setting, or a value out of range.
+    """
+    if isinstance(source, cls):
+        return source, {}
+    provenance: dict[str, Any] = {}
+    if source is None:
+        path = shipped("baselines", f"{name}.toml")
+        if not path.is_file():
+            return cls(), {"method": "built-in defaults"}
+        source = path
+    if isinstance(source, (str, Path)):
+        data = load_toml(source)
+        unknown = set(data) - {"settings", "provenance"}
+        if unknown:
+            raise ConfigError(f"{source}: unknown table(s) {sorted(unknown)}; expected [settings] and [provenance]")
+        provenance = dict(data.get("provenance", {}))
+        provenance.setdefault("file", str(source))
+        source = data.get("settings", {})
+    if not isinstance(source, dict):
+        raise ConfigError(f"{name} settings must be a table, got {type(source).__name__}")
+    check_keys(name, source, [f.name for f in fields(cls)], what="setting")
+    return cls(**source), provenance

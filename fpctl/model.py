@@ -62,15 +62,20 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from fpctl.errors import FpctlError
+from fpctl.resources import shipped
+
 if TYPE_CHECKING:  # pragma: no cover
     import casadi
 
-__all__ = ["ArmModel", "CasadiArm", "ModelError", "default_urdf"]
+    from fpctl.config import Config
+
+__all__ = ["ArmModel", "CasadiArm", "ModelError", "arm_from_config", "default_urdf"]
 
 _AXES = "xyz"
 
 
-class ModelError(ValueError):
+class ModelError(FpctlError, ValueError):
     """The robot description cannot be used by fpctl (bad file, joints, frame or input)."""
 
 
@@ -80,10 +85,9 @@ def default_urdf() -> Path:
     Looks inside the installed package first (wheels carry a copy), then in the
     source checkout.
     """
-    here = Path(__file__).resolve().parent
-    for candidate in (here / "_urdf" / "planar_2dof.urdf", here.parent / "urdf" / "planar_2dof.urdf"):
-        if candidate.is_file():
-            return candidate
+    path = shipped("urdf", "planar_2dof.urdf")
+    if path.is_file():
+        return path
     raise ModelError("cannot find planar_2dof.urdf: neither in the package (fpctl/_urdf) nor in the checkout (urdf/)")
 
 
@@ -403,6 +407,11 @@ class ArmModel:
 
     def __repr__(self) -> str:
         return f"ArmModel(source={self.source!r}, nq={self.nq}, ee_frame={self.ee_frame!r})"
+
+
+def arm_from_config(config: Config) -> ArmModel:
+    """A fresh :class:`ArmModel` (its own ``pin.Data``) for ``config.arm``: URDF, end-effector frame, gravity."""
+    return ArmModel(config.arm.urdf or None, gravity=(0.0, config.arm.gravity, 0.0), ee_frame=config.arm.ee_frame)
 
 
 def _load_example_robot(name: str) -> Any:

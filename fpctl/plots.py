@@ -1,7 +1,9 @@
-"""Drawings of the task: the environment's ``rgb_array`` frame, and figures.
+"""Figures of the paper (Figs. 1–9) and animations, drawn from plain data.
 
-matplotlib is imported only by the figure functions; the environment's frame is
-drawn with Pillow, fast enough to record videos.
+Every function takes what it draws (rollouts, per-episode metrics, logs, fronts)
+and a path, and writes the file atomically; none runs an experiment. matplotlib
+is imported only when a figure is drawn; animations reuse the environment's
+frame (:func:`fpctl.env.render.render_arm`).
 """
 
 from __future__ import annotations
@@ -15,48 +17,9 @@ import numpy as np
 from fpctl._io import write_atomic
 
 if TYPE_CHECKING:  # pragma: no cover
-    from fpctl.config import Config
-    from fpctl.model import ArmModel
+    from collections.abc import Mapping, Sequence
 
-__all__ = ["fig6", "fig7", "fig8", "fig9", "gif", "render_arm", "training_figures"]
-
-_SIZE = 480
-_HALF = 1.0  # the frame shows [-1, 1] m in x and y
-
-
-def _px(x: float, y: float) -> tuple[float, float]:
-    s = _SIZE / (2 * _HALF)
-    return ((x + _HALF) * s, (_HALF - y) * s)
-
-
-def render_arm(arm: ArmModel, q: np.ndarray, f_x: float, config: Config, target_y: float) -> np.ndarray:
-    """An RGB frame (H, W, 3, uint8) of the arm, the wall, the target and the wall force.
-
-    The force arrow is drawn at the end effector, 1 cm per newton.
-    """
-    from PIL import Image, ImageDraw
-
-    img = Image.new("RGB", (_SIZE, _SIZE), (250, 250, 250))
-    draw = ImageDraw.Draw(img)
-    xw = config.wall.x
-    # Wall.
-    draw.rectangle([_px(xw, _HALF), _px(_HALF, -_HALF)], fill=(200, 200, 210))
-    draw.line([_px(xw, _HALF), _px(xw, -_HALF)], fill=(90, 90, 110), width=2)
-    # Target point p* = (x_wall, y*).
-    tx, ty = _px(xw, target_y)
-    draw.ellipse([tx - 6, ty - 6, tx + 6, ty + 6], outline=(210, 40, 40), width=2)
-    # Links: joint origins then the end effector.
-    pix = [_px(x, y) for x, y in arm.points(q)]
-    draw.line(pix, fill=(40, 80, 160), width=8, joint="curve")
-    for x, y in pix[:-1]:
-        draw.ellipse([x - 7, y - 7, x + 7, y + 7], fill=(30, 30, 30))
-    ex, ey = pix[-1]
-    draw.ellipse([ex - 5, ey - 5, ex + 5, ey + 5], fill=(240, 140, 0))
-    if f_x != 0.0:
-        length = 0.01 * f_x * _SIZE / (2 * _HALF)
-        draw.line([(ex, ey), (ex + length, ey)], fill=(0, 150, 60), width=4)
-    draw.text((8, 8), f"F_x = {f_x:6.1f} N", fill=(0, 0, 0))
-    return np.asarray(img, dtype=np.uint8)
+__all__ = ["fig6", "fig7", "fig8", "fig9", "gif", "training_figures"]
 
 
 def _plt():
@@ -143,9 +106,11 @@ def gif(arm, rollout, config, path, fps: int = 25) -> None:
     """An animation of the arm (every 4th control step at 25 fps = real time)."""
     from PIL import Image
 
+    from fpctl.env.render import render_arm
+
     step = max(1, int(round(1.0 / (fps * rollout.dt))))
-    frames = [Image.fromarray(render_arm(arm, rollout.q[k], float(rollout.F_x[k]), config,
-                                         rollout.extra.get("target_y", config.task.target_y)))
+    target_y = rollout.extra.get("target_y", config.task.target_y)
+    frames = [Image.fromarray(render_arm(arm.points(rollout.q[k]), float(rollout.F_x[k]), config.wall.x, target_y))
               for k in range(0, len(rollout.x), step)]
     buf = io.BytesIO()
     frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0)
@@ -204,25 +169,40 @@ def training_figures(runs: list, out) -> list:
     return written
 
 
-def fig9(fronts, path) -> None:
+def fig9(fronts: Mapping[str, Sequence[dict]], path, *, knees: Mapping[str, int],
+         paper_range: Mapping[str, tuple[float, float]], labels: Mapping[str, str] | None = None) -> None:
     """Fig. 9: the position–force Pareto fronts, coloured by ``w_p``, knees marked.
 
-    ``fronts`` is :func:`fpctl.sweep.collect`'s output. The paper's reported range
-    is the shaded box. Both axes are logarithmic: the families differ by orders of
-    magnitude.
+    Parameters
+    ----------
+    fronts : dict
+        ``{family: [{"w_p", "pos_error", "force_error", ...}, ...]}``, as
+        :func:`fpctl.sweep.collect` gives them.
+    path : path
+        Where to write the figure.
+    knees : dict
+        ``{family: index of its knee in fronts[family]}`` (:func:`fpctl.sweep.knee`).
+    paper_range : dict
+        ``{"pos_error": (low, high), "force_error": (low, high)}``: the paper's
+        reported range, drawn as a shaded box.
+    labels : dict, optional
+        The legend's name of each family (default: the family's key).
+
+    Notes
+    -----
+    Both axes are logarithmic: the families differ by orders of magnitude.
     """
     from matplotlib.colors import Normalize
     from matplotlib.patches import Rectangle
 
-    from fpctl.sweep import LABELS, PAPER_RANGE, knee
-
+    labels = labels or {}
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7.5, 5.2))
     norm = Normalize(0.0, 1.0)
     markers = {"sac": "o", "conditioned": "s", "mpc": "^"}
     lines = {"sac": "tab:blue", "conditioned": "tab:orange", "mpc": "0.4"}
     styles = {"sac": "-", "conditioned": "--", "mpc": ":"}
-    (p0, p1), (f0, f1) = PAPER_RANGE["pos_error"], PAPER_RANGE["force_error"]
+    (p0, p1), (f0, f1) = paper_range["pos_error"], paper_range["force_error"]
     ax.add_patch(Rectangle((p0, f0), p1 - p0, f1 - f0, color="tab:red", alpha=0.25, label="paper's range"))
     sc = None
     for family, rows in fronts.items():
@@ -231,8 +211,8 @@ def fig9(fronts, path) -> None:
         w = np.array([r["w_p"] for r in rows])
         ax.plot(pos, force, ls=styles.get(family, "-"), color=lines.get(family, "0.5"), lw=1.2, zorder=1)
         sc = ax.scatter(pos, force, c=w, cmap="viridis", norm=norm, marker=markers.get(family, "o"), s=60,
-                        edgecolors="k", linewidths=0.5, zorder=2, label=LABELS.get(family, family))
-        k = knee(rows)
+                        edgecolors="k", linewidths=0.5, zorder=2, label=labels.get(family, family))
+        k = knees[family]
         ax.scatter([pos[k]], [force[k]], s=260, facecolors="none", edgecolors="tab:red", linewidths=1.8, zorder=3)
         ax.annotate(f"knee ({family}) w_p={w[k]:g}", (pos[k], force[k]),
                     xytext=(-10, -18) if family == "conditioned" else (8, 8), textcoords="offset points",

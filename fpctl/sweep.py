@@ -45,7 +45,12 @@ from typing import Any
 import numpy as np
 
 from fpctl._io import write_atomic
-from fpctl.config import Config, ConfigError
+from fpctl.compare import evaluate
+from fpctl.config import Config, ConfigError, load_settings
+from fpctl.controllers import Controller, make
+from fpctl.errors import FpctlError
+from fpctl.learn.settings import SACSettings
+from fpctl.plots import fig9
 
 __all__ = [
     "FAMILIES",
@@ -68,7 +73,7 @@ PAPER_RANGE = {"pos_error": (0.046, 0.052), "force_error": (0.453, 0.493)}
 METRICS = ("pos_error", "force_error", "contact_ratio", "ret", "safety_steps", "first_contact_time")
 
 
-class SweepError(ValueError):
+class SweepError(FpctlError, ValueError):
     """A sweep argument is invalid (names the argument and the allowed values)."""
 
 
@@ -167,7 +172,7 @@ def make_jobs(family: str, weights: Sequence[float], out: str | Path, *, seeds: 
         return [Job("sac", w, str(out), seed=s, steps=int(steps), config=cfg, settings=dict(settings or {}),
                     episodes=episodes, eval_seed=eval_seed) for w in weights for s in seeds]
     if family == "conditioned":
-        from fpctl.policy import PolicyError, _paths, load_policy
+        from fpctl.learn.policy import PolicyError, load_policy, policy_paths
 
         if not policy:
             raise SweepError("--conditioned: the path of a weight-conditioned policy is required")
@@ -179,7 +184,7 @@ def make_jobs(family: str, weights: Sequence[float], out: str | Path, *, seeds: 
             raise SweepError(f"--conditioned: {policy} is not a weight-conditioned policy "
                              "(train one with fpctl train --conditioned)")
         # The weights' hash is part of the job: a retrained policy at the same path is evaluated again.
-        digest = hashlib.sha256(_paths(policy)[0].read_bytes()).hexdigest()
+        digest = hashlib.sha256(policy_paths(policy)[0].read_bytes()).hexdigest()
     else:
         digest = ""
     return [Job(family, w, str(out), config=cfg, settings=dict(settings or {}), policy=str(policy),
@@ -224,12 +229,48 @@ def _normalised(key: dict[str, Any]) -> dict[str, Any]:
     try:
         d["config"] = Config.from_dict(d.get("config") or {}).to_dict()
         if d.get("family") == "sac" and d.get("settings"):
-            from fpctl.sac import SACSettings  # torch: only for the SAC family
-
             d["settings"] = asdict(SACSettings(**d["settings"]))
     except (ConfigError, TypeError, ValueError):
         pass  # unreadable: compared as written, so it will not match
     return d
+
+
+def _sac_point(job: Job, cfg: Config) -> tuple[Controller, dict[str, Any]]:
+    """Train (or resume) one SAC with the job's weight in its reward; the controller of its policy."""
+    from fpctl.train import train
+
+    train_cfg = cfg.with_overrides([f"reward.w_p={job.w_p!r}"])
+    settings = SACSettings(**job.settings)
+    resume = (job.dir / "checkpoint" / "state.json").is_file()
+    meta = train(job.dir, seed=job.seed, steps=job.steps, config=train_cfg, settings=settings,
+                 resume=resume, progress=False)
+    ctrl = make("sac", cfg, settings={"policy": str(job.dir / "policy")})
+    return ctrl, {"train_steps": meta["steps"], "resumed": resume}
+
+
+def _conditioned_point(job: Job, cfg: Config) -> tuple[Controller, dict[str, Any]]:
+    """The weight-conditioned policy, told the job's weight."""
+    ctrl = make("sac", cfg, settings={"policy": job.policy, "w_p": job.w_p})
+    if not ctrl.conditioned:
+        raise SweepError(f"--conditioned: {job.policy} is not a weight-conditioned policy "
+                         "(train one with fpctl train --conditioned)")
+    return ctrl, {"train_steps": int(ctrl.description.get("steps", 0)),
+                  "policy_seed": int(ctrl.description.get("seed", 0))}
+
+
+def _mpc_point(job: Job, cfg: Config) -> tuple[Controller, dict[str, Any]]:
+    """The MPC with its tuned cost weights rescaled to the job's weight (0.5: the shipped tuning)."""
+    from fpctl.controllers.mpc import MPCSettings
+
+    base, _ = load_settings(MPCSettings, job.settings or None, "mpc")
+    scaled = asdict(base) | {"w_y": base.w_y * job.w_p / 0.5, "w_F": base.w_F * (1.0 - job.w_p) / 0.5}
+    return make("mpc", cfg, settings=scaled), {"w_y": scaled["w_y"], "w_F": scaled["w_F"]}
+
+
+#: How each family makes the controller of one point (and what it adds to the result).
+_POINTS: dict[str, Callable[[Job, Config], tuple[Controller, dict[str, Any]]]] = {
+    "sac": _sac_point, "conditioned": _conditioned_point, "mpc": _mpc_point,
+}
 
 
 def run_job(job: Job) -> dict[str, Any]:
@@ -240,48 +281,20 @@ def run_job(job: Job) -> dict[str, Any]:
     on the task with its configured weights, so that returns are comparable
     across the front (SPEC §7: the return uses the default weights).
     """
-    from fpctl.compare import evaluate
-    from fpctl.controllers import make
-
     old = _finished(job)
     if old is not None:
         return old
     job.dir.mkdir(parents=True, exist_ok=True)
     cfg = Config.from_dict(job.config)
     t0 = time.perf_counter()
-    extra: dict[str, Any] = {}
-    if job.family == "sac":
-        from fpctl.sac import SACSettings
-        from fpctl.train import train
-
-        train_cfg = cfg.with_overrides([f"reward.w_p={job.w_p!r}"])
-        settings = SACSettings(**job.settings)
-        resume = (job.dir / "checkpoint" / "state.json").is_file()
-        meta = train(job.dir, seed=job.seed, steps=job.steps, config=train_cfg, settings=settings,
-                     resume=resume, progress=False)
-        extra = {"train_steps": meta["steps"], "resumed": resume}
-        ctrl = make("sac", cfg, settings={"policy": str(job.dir / "policy")})
-    elif job.family == "conditioned":
-        ctrl = make("sac", cfg, settings={"policy": job.policy, "w_p": job.w_p})
-        if not ctrl.conditioned:
-            raise SweepError(f"--conditioned: {job.policy} is not a weight-conditioned policy "
-                             "(train one with fpctl train --conditioned)")
-        extra = {"train_steps": int(ctrl.description.get("steps", 0)),
-                 "policy_seed": int(ctrl.description.get("seed", 0))}
-    else:
-        from fpctl.controllers.base import load_settings
-        from fpctl.controllers.mpc import MPCSettings
-
-        base, _ = load_settings(MPCSettings, job.settings or None, "mpc")
-        scaled = asdict(base) | {"w_y": base.w_y * job.w_p / 0.5, "w_F": base.w_F * (1.0 - job.w_p) / 0.5}
-        ctrl = make("mpc", cfg, settings=scaled)
-        extra = {"w_y": scaled["w_y"], "w_F": scaled["w_F"]}
+    ctrl, extra = _POINTS[job.family](job, cfg)
     res = evaluate(job.family, cfg, episodes=job.episodes, seed=job.eval_seed, controller=ctrl)
     result = {"job": job.key(), "family": job.family, "w_p": job.w_p, "seed": job.seed,
               "metrics": _summary(res), "seconds": time.perf_counter() - t0} | extra
-    if hasattr(ctrl, "report"):
-        result["report"] = {k: v for k, v in ctrl.report().items()
-                            if isinstance(v, str) or (isinstance(v, (int, float)) and math.isfinite(v))}
+    report = {k: v for k, v in ctrl.report().items()
+              if isinstance(v, str) or (isinstance(v, (int, float)) and math.isfinite(v))}
+    if report:
+        result["report"] = report
     _save_result(job, result)
     return result
 
@@ -290,6 +303,9 @@ def _save_result(job: Job, result: dict[str, Any]) -> None:
     path = job.dir / "result.json"
     job.dir.mkdir(parents=True, exist_ok=True)
     write_atomic(path, json.dumps(result, indent=2, default=float, allow_nan=False))
+
+
+_Done = Callable[[int, dict[str, Any]], None]
 
 
 def run_jobs(jobs: Sequence[Job], executor: str = "local", *, workers: int | None = None,
@@ -325,47 +341,60 @@ def run_jobs(jobs: Sequence[Job], executor: str = "local", *, workers: int | Non
         if on_done:
             on_done(jobs[i], result)
 
-    if todo and executor == "local":
-        n = max(1, min(workers or os.cpu_count() or 1, len(todo)))
-        if n == 1:
-            for i in todo:
-                done(i, run_job(jobs[i]))
-        else:
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor, as_completed
-
-            with ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn")) as pool:
-                futures = {pool.submit(run_job, jobs[i]): i for i in todo}
-                for fut in as_completed(futures):
-                    done(futures[fut], fut.result())
-    elif todo:
-        try:
-            import ray
-        except ImportError:
-            raise SweepError("--executor ray needs Ray: pip install 'fpctl[ray]'") from None
-        started = not ray.is_initialized()
-        if started:
-            kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
-            if address:
-                kwargs["address"] = address
-            elif workers:
-                kwargs["num_cpus"] = workers
-            try:
-                ray.init(**kwargs)
-            except (ConnectionError, RuntimeError, ValueError) as exc:
-                where = f"the Ray cluster at {address}" if address else "a local Ray instance"
-                raise SweepError(f"--executor ray: cannot start or reach {where}: {exc}") from None
-        try:
-            remote = ray.remote(num_cpus=1)(run_job)
-            refs = {remote.remote(jobs[i]): i for i in todo}
-            while refs:
-                ready, _ = ray.wait(list(refs), num_returns=1)
-                for ref in ready:
-                    done(refs.pop(ref), ray.get(ref))
-        finally:
-            if started:
-                ray.shutdown()
+    if todo:
+        run = _run_local if executor == "local" else _run_ray
+        run(jobs, todo, done, workers=workers, address=address)
     return [results[i] for i in range(len(jobs))]
+
+
+def _run_local(jobs: Sequence[Job], todo: list[int], done: _Done, *, workers: int | None, address: str | None) -> None:
+    """The jobs ``todo`` in this process (one worker) or a pool of spawned processes."""
+    n = max(1, min(workers or os.cpu_count() or 1, len(todo)))
+    if n == 1:
+        for i in todo:
+            done(i, run_job(jobs[i]))
+        return
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn")) as pool:
+        futures = {pool.submit(run_job, jobs[i]): i for i in todo}
+        for fut in as_completed(futures):
+            done(futures[fut], fut.result())
+
+
+def _run_ray(jobs: Sequence[Job], todo: list[int], done: _Done, *, workers: int | None, address: str | None) -> None:
+    """The jobs ``todo`` as Ray tasks of 1 CPU each; a Ray instance started here is shut down after."""
+    try:
+        import ray
+    except ImportError:
+        raise SweepError("--executor ray needs Ray: pip install 'fpctl[ray]'") from None
+    started = not ray.is_initialized()
+    if started:
+        _start_ray(ray, workers, address)
+    try:
+        remote = ray.remote(num_cpus=1)(run_job)
+        refs = {remote.remote(jobs[i]): i for i in todo}
+        while refs:
+            ready, _ = ray.wait(list(refs), num_returns=1)
+            for ref in ready:
+                done(refs.pop(ref), ray.get(ref))
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _start_ray(ray: Any, workers: int | None, address: str | None) -> None:
+    kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+    if address:
+        kwargs["address"] = address
+    elif workers:
+        kwargs["num_cpus"] = workers
+    try:
+        ray.init(**kwargs)
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        where = f"the Ray cluster at {address}" if address else "a local Ray instance"
+        raise SweepError(f"--executor ray: cannot start or reach {where}: {exc}") from None
 
 
 def collect(out: str | Path) -> dict[str, list[dict[str, Any]]]:
@@ -477,17 +506,16 @@ def markdown(fronts: dict[str, list[dict[str, Any]]]) -> str:
 
 def write_report(out: str | Path) -> dict[str, list[dict[str, Any]]]:
     """Gather every family under ``out``; write ``pareto.json``, ``pareto.md`` and ``fig9.png``."""
-    from fpctl.plots import fig9
-
     out = Path(out)
     fronts = collect(out)
     if not fronts:
         raise SweepError(f"no sweep results under {out}")
-    write_atomic(out / "pareto.json", json.dumps({"fronts": fronts, "knees": {f: knee(r) for f, r in fronts.items()},
+    knees = {f: knee(r) for f, r in fronts.items()}
+    write_atomic(out / "pareto.json", json.dumps({"fronts": fronts, "knees": knees,
                                                   "comparison": comparison_rows(fronts),
                                                   "paper_range": PAPER_RANGE}, indent=2))
     write_atomic(out / "pareto.md", markdown(fronts))
-    fig9(fronts, out / "fig9.png")
+    fig9(fronts, out / "fig9.png", knees=knees, paper_range=PAPER_RANGE, labels=LABELS)
     return fronts
 
 

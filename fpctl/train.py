@@ -9,7 +9,7 @@
 - ``checkpoint/`` — model with its optimisers, the replay buffer, and the step
   count, every ``checkpoint_every`` steps (atomically); ``--resume`` continues
   from it and loses at most the steps since (the episode in progress restarts);
-- ``policy.safetensors`` + ``policy.json`` — the exported actor (:mod:`fpctl.policy`);
+- ``policy.safetensors`` + ``policy.json`` — the exported actor (:mod:`fpctl.learn.policy`);
 - ``settings.json`` — the resolved SAC settings and task config.
 """
 
@@ -28,31 +28,33 @@ import numpy as np
 
 from fpctl._io import write_atomic
 from fpctl.config import Config
-from fpctl.metrics import Rollout, episode_metrics
-from fpctl.sac import SACSettings
+from fpctl.env import ForcePositionEnv, WeightConditioned
+from fpctl.errors import FpctlError
+from fpctl.learn.settings import SACSettings, load_sac_settings
+from fpctl.metrics import episode_metrics
+from fpctl.rollout import Recorder, record
 
-__all__ = ["evaluate_greedy", "train"]
+__all__ = ["CheckpointNotFound", "TrainError", "evaluate_greedy", "export_checkpoint", "train"]
 
 EPISODE_FIELDS = ["step", "episode", "return", "pos_error", "force_error", "contact_ratio", "near_wall"]
 EVAL_FIELDS = ["step", "return", "pos_error", "force_error", "contact_ratio"]
 
 
+class TrainError(FpctlError, ValueError):
+    """A run folder cannot be resumed or exported (another seed's checkpoint, say)."""
+
+
+class CheckpointNotFound(TrainError, FileNotFoundError):
+    """A run folder has no checkpoint to resume or export."""
+
+
 def evaluate_greedy(actor_fn: Any, config: Config, episodes: int, seed: int = 1000) -> dict[str, float]:
     """Mean metrics of the deterministic policy ``actor_fn(obs) -> action`` (SPEC §7 starts)."""
-    from fpctl.env import ForcePositionEnv
-
     env = ForcePositionEnv(config)
     rows = []
     for i in range(episodes):
-        obs, info = env.reset(seed=seed + i)
-        rec: dict[str, list] = {k: [] for k in ("x", "y", "F_x", "reward", "tau")}
-        for _ in range(config.task.n_steps):
-            obs, r, _, _, info = env.step(actor_fn(obs))
-            for k in ("x", "y", "F_x", "tau"):
-                rec[k].append(info[k])
-            rec["reward"].append(r)
-        m = episode_metrics(Rollout(**{k: np.asarray(v) for k, v in rec.items()}, dt=config.task.dt), config,
-                            target_y=info["target_y"])
+        ro = record(env, actor_fn, seed=seed + i)
+        m = episode_metrics(ro, config, target_y=ro.extra["target_y"])
         rows.append((m.ret, m.pos_error, m.force_error, m.contact_ratio))
     a = np.mean(rows, axis=0)
     return {"return": float(a[0]), "pos_error": float(a[1]), "force_error": float(a[2]),
@@ -106,27 +108,15 @@ def _callback_class() -> type:
         def __init__(self, run: _Run) -> None:
             super().__init__()
             self.run = run
-            self._reset_episode()
-
-        def _reset_episode(self) -> None:
-            self.ep = {k: [] for k in ("x", "y", "F_x", "reward", "tau")}
+            self.episode = Recorder(run.config.task.dt)
 
         def _on_step(self) -> bool:
             run = self.run
             info = self.locals["infos"][0]
-            for k in ("x", "y", "F_x", "tau"):
-                self.ep[k].append(info[k])
-            self.ep["reward"].append(float(self.locals["rewards"][0]))
+            self.episode.add(float(self.locals["rewards"][0]), info)
             step = self.num_timesteps
             if self.locals["dones"][0]:
-                m = episode_metrics(Rollout(**{k: np.asarray(v) for k, v in self.ep.items()},
-                                            dt=run.config.task.dt), run.config, target_y=info["target_y"])
-                near = bool(self.ep["x"] and run.config.wall.x - self.ep["x"][0] < 0.05)
-                run.episodes.write({"step": step, "episode": run.episodes.n + 1, "return": m.ret,
-                                    "pos_error": m.pos_error, "force_error": m.force_error,
-                                    "contact_ratio": m.contact_ratio, "near_wall": int(near)})
-                run.last = {"return": m.ret, "contact": m.contact_ratio}
-                self._reset_episode()
+                self._end_episode(step, info)
             if step % run.settings.eval_every == 0:
                 ev = evaluate_greedy(run.greedy, run.config, run.settings.eval_episodes)
                 run.evals.write({"step": step} | ev)
@@ -136,17 +126,30 @@ def _callback_class() -> type:
             run.tick(step)
             return True
 
+        def _end_episode(self, step: int, info: dict[str, Any]) -> None:
+            run, ep = self.run, self.episode
+            m = episode_metrics(ep.rollout(), run.config, target_y=info["target_y"])
+            near = bool(ep.x and run.config.wall.x - ep.x[0] < 0.05)
+            run.episodes.write({"step": step, "episode": run.episodes.n + 1, "return": m.ret,
+                                "pos_error": m.pos_error, "force_error": m.force_error,
+                                "contact_ratio": m.contact_ratio, "near_wall": int(near)})
+            run.last = {"return": m.ret, "contact": m.contact_ratio}
+            ep.clear()
+
     return TrainingLog
 
 
 class _Run:
-    def __init__(self, out: Path, config: Config, settings: SACSettings, seed: int, progress: bool) -> None:
+    """One training run's folder: its logs, checkpoints and progress display."""
+
+    def __init__(self, out: Path, config: Config, settings: SACSettings, seed: int) -> None:
         self.out, self.config, self.settings, self.seed = out, config, settings, seed
         self.ckpt = out / "checkpoint"
-        self.progress_enabled = progress
         self.last: dict[str, float] = {}
         self.last_eval: dict[str, float] = {}
         self.greedy: Any = None  # the policy being trained, obs -> action (set once the model exists)
+        self.bar: Any = None
+        self.task: Any = None
 
     def checkpoint(self, model: Any, step: int) -> None:
         tmp = self.out / ".checkpoint.tmp"
@@ -162,6 +165,26 @@ class _Run:
         os.replace(tmp, self.ckpt)
         shutil.rmtree(old, ignore_errors=True)
 
+    def resume_step(self) -> int:
+        """The step count of the folder's checkpoint, which must be of this run's seed."""
+        state_file = self.ckpt / "state.json"
+        if not state_file.is_file():
+            raise CheckpointNotFound(f"--resume: no checkpoint in {self.ckpt}")
+        state = json.loads(state_file.read_text())
+        if state["seed"] != self.seed:
+            raise TrainError(f"--resume: the checkpoint is of seed {state['seed']}, not {self.seed}")
+        return int(state["step"])
+
+    def open_logs(self, resumed_at: int | None) -> None:
+        """The CSV logs; on resume, their rows up to the checkpoint are kept."""
+        keep = resumed_at if resumed_at is not None else -1
+        self.episodes = _CSV(self.out / "episodes.csv", EPISODE_FIELDS, keep)
+        self.evals = _CSV(self.out / "evals.csv", EVAL_FIELDS, keep)
+
+    def close_logs(self) -> None:
+        self.episodes.close()
+        self.evals.close()
+
     def tick(self, step: int) -> None:
         if self.bar is not None:
             desc = ""
@@ -171,8 +194,52 @@ class _Run:
                 desc += f"  | eval pos {self.last_eval['pos_error']:.4f} m contact {self.last_eval['contact_ratio']:.3f}"
             self.bar.update(self.task, completed=step, info=desc)
 
-    bar: Any = None
-    task: Any = None
+
+def _load_model(path: Path, env: Any = None) -> Any:
+    """A checkpoint's model; the policy class is given, not read from the file's pickled class path."""
+    from fpctl.learn.sac import PaperSAC, PaperSACPolicy
+
+    return PaperSAC.load(path, env=env, device="cpu", custom_objects={"policy_class": PaperSACPolicy})
+
+
+def _training_env(config: Config, s: SACSettings) -> Any:
+    """The training environment: the task with the curriculum, weight-conditioned if asked, monitored."""
+    from stable_baselines3.common.monitor import Monitor
+
+    base = ForcePositionEnv(config, curriculum=s.curriculum)
+    return Monitor(WeightConditioned(base, (s.w_p_low, s.w_p_high)) if s.conditioned else base)
+
+
+def _learn(run: _Run, model: Any, total: int, done_steps: int, resume: bool, progress: bool) -> None:
+    """SB3's learning loop from ``done_steps`` to ``total``, logged, evaluated and checkpointed as it goes."""
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    cb = _callback_class()(run)
+    with Progress(TextColumn(f"seed {run.seed}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  TimeRemainingColumn(), TextColumn("{task.fields[info]}"), disable=not progress) as bar:
+        run.bar, run.task = bar, bar.add_task("train", total=total, completed=done_steps, info="")
+        if total > done_steps:
+            model.learn(total - done_steps, callback=cb, reset_num_timesteps=not resume, progress_bar=False)
+
+
+def _export(model: Any, out: Path, config: Config, seed: int, steps: int, episodes: int,
+            extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Evaluate the model greedily and export its actor to ``out`` (.safetensors + .json); the metadata."""
+    from fpctl.learn.policy import export_policy
+
+    s = model.settings
+    final = evaluate_greedy(_greedy(model, s, config), config, episodes)
+    meta = {"training": {"settings": s.__dict__, "config": config.to_dict()}, "seed": seed, "steps": steps,
+            "metrics": final, "metrics_protocol": f"greedy, {episodes} episodes, seeds 1000.."} | (extra or {})
+    export_policy(model, out, meta)
+    return meta
 
 
 def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Config | None = None,
@@ -186,21 +253,17 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
         Run folder (created). With ``resume=True`` it must hold a checkpoint.
     steps : int, optional
         Total environment steps (default ``settings.steps``, the paper's 300,000).
+
+    Raises
+    ------
+    CheckpointNotFound
+        ``resume=True`` and the folder has no checkpoint.
+    TrainError
+        ``resume=True`` and the checkpoint is of another seed.
     """
     import torch as th
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-    from stable_baselines3.common.monitor import Monitor
 
-    from fpctl.env import ForcePositionEnv, WeightConditioned
-    from fpctl.policy import export_policy
-    from fpctl.sac import PaperSAC, load_sac_settings
+    from fpctl.learn.sac import PaperSAC
 
     cfg = config or Config()
     s = settings or load_sac_settings()
@@ -208,48 +271,28 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     th.set_num_threads(s.threads)
-    run = _Run(out, cfg, s, seed, progress)
-    base = ForcePositionEnv(cfg, curriculum=s.curriculum)
-    env = Monitor(WeightConditioned(base, (s.w_p_low, s.w_p_high)) if s.conditioned else base)
-    done_steps = 0
+    run = _Run(out, cfg, s, seed)
+    env = _training_env(cfg, s)
     if resume:
-        state_file = run.ckpt / "state.json"
-        if not state_file.is_file():
-            raise FileNotFoundError(f"--resume: no checkpoint in {run.ckpt}")
-        state = json.loads(state_file.read_text())
-        if state["seed"] != seed:
-            raise ValueError(f"--resume: the checkpoint is of seed {state['seed']}, not {seed}")
-        model = PaperSAC.load(run.ckpt / "model.zip", env=env, device="cpu")
+        done_steps = run.resume_step()
+        model = _load_model(run.ckpt / "model.zip", env)
         model.load_replay_buffer(run.ckpt / "replay_buffer.pkl")
-        done_steps = int(state["step"])
     else:
+        done_steps = 0
         model = PaperSAC(env, s, seed=seed, tensorboard_log=str(out / "tb") if tensorboard else None)
     run.greedy = _greedy(model, s, cfg)
     write_atomic(out / "settings.json", json.dumps({"sac": s.__dict__, "config": cfg.to_dict(), "seed": seed,
                                                    "steps": total}, indent=2))
-    keep = done_steps if resume else None
-    run.episodes = _CSV(out / "episodes.csv", EPISODE_FIELDS, keep if resume else -1)
-    run.evals = _CSV(out / "evals.csv", EVAL_FIELDS, keep if resume else -1)
+    run.open_logs(done_steps if resume else None)
     t0 = time.perf_counter()
-    cb = _callback_class()(run)
-    with Progress(TextColumn(f"seed {seed}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                  TimeRemainingColumn(), TextColumn("{task.fields[info]}"), disable=not progress) as bar:
-        run.bar, run.task = bar, bar.add_task("train", total=total, completed=done_steps, info="")
-        if total > done_steps:
-            model.learn(total - done_steps, callback=cb, reset_num_timesteps=not resume, progress_bar=False)
+    _learn(run, model, total, done_steps, resume, progress)
     elapsed = time.perf_counter() - t0
-    run.episodes.close()
-    run.evals.close()
+    run.close_logs()
     # The last checkpoint of the loop was written before the last gradient step: write the final model,
     # so that the checkpoint, its export and policy.* below are the same network.
     run.checkpoint(model, model.num_timesteps)
-    final = evaluate_greedy(run.greedy, cfg, s.eval_episodes)
-    meta = {"training": {"settings": s.__dict__, "config": cfg.to_dict()}, "seed": seed,
-            "steps": int(model.num_timesteps), "metrics": final,
-            "metrics_protocol": f"greedy, {s.eval_episodes} episodes, seeds 1000..",
-            "steps_per_second": (model.num_timesteps - done_steps) / max(elapsed, 1e-9)}
-    export_policy(model, out / "policy", meta)
-    return meta
+    speed = {"steps_per_second": (model.num_timesteps - done_steps) / max(elapsed, 1e-9)}
+    return _export(model, out / "policy", cfg, seed, int(model.num_timesteps), s.eval_episodes, speed)
 
 
 def export_checkpoint(run_dir: str | Path, out: str | Path, eval_episodes: int | None = None) -> dict[str, Any]:
@@ -257,23 +300,19 @@ def export_checkpoint(run_dir: str | Path, out: str | Path, eval_episodes: int |
 
     Evaluates it greedily first (``eval_episodes``, default the run's setting) and
     records those metrics and the step count in the JSON description.
-    """
-    from fpctl.policy import export_policy
-    from fpctl.sac import PaperSAC
 
+    Raises
+    ------
+    CheckpointNotFound
+        The folder has no checkpoint.
+    """
     run_dir = Path(run_dir)
     ckpt = run_dir / "checkpoint"
     if not (ckpt / "model.zip").is_file():
-        raise FileNotFoundError(f"no checkpoint in {ckpt}")
+        raise CheckpointNotFound(f"no checkpoint in {ckpt}")
     state = json.loads((ckpt / "state.json").read_text())
     info = json.loads((run_dir / "settings.json").read_text())
     cfg = Config.from_dict(info["config"])
-    model = PaperSAC.load(ckpt / "model.zip", device="cpu")
-    s = model.settings
-    n = eval_episodes or s.eval_episodes
-
-    final = evaluate_greedy(_greedy(model, s, cfg), cfg, n)
-    meta = {"training": {"settings": s.__dict__, "config": cfg.to_dict()}, "seed": state["seed"],
-            "steps": int(state["step"]), "metrics": final, "metrics_protocol": f"greedy, {n} episodes, seeds 1000.."}
-    export_policy(model, out, meta)
-    return meta
+    model = _load_model(ckpt / "model.zip")
+    n = eval_episodes or model.settings.eval_episodes
+    return _export(model, Path(out), cfg, int(state["seed"]), int(state["step"]), n)

@@ -30,7 +30,12 @@ from typing import Any
 import numpy as np
 
 from fpctl._io import write_atomic
+from fpctl.compare import PAPER, evaluate
 from fpctl.config import Config
+from fpctl.controllers import ControllerError, get_spec
+from fpctl.controllers._taskspace import TaskSpaceController
+from fpctl.controllers.base import State
+from fpctl.resources import shipped
 
 __all__ = ["design_force_loop", "design_y_loop", "nominal_Lambda", "tune"]
 
@@ -49,9 +54,6 @@ def design_y_loop(q_weight: float = 1e4, r_weight: float = 1.0, v_weight: float 
 
 def nominal_Lambda(config: Config) -> np.ndarray:
     """Operational-space inertia (kg) at the nominal contact pose ``(x_wall, y*)``, at rest."""
-    from fpctl.controllers._taskspace import TaskSpaceController
-    from fpctl.controllers.base import State
-
     ctrl = TaskSpaceController(config)
     q = ctrl.arm.ik(config.wall.x, config.task.target_y, config.init.elbow)
     return ctrl.kinematics(State(q, np.zeros(2), 0.0, 0.0, 0.0, 0.0, True)).Lambda
@@ -91,8 +93,6 @@ def objective(metrics: dict[str, float]) -> float:
 
 
 def _mean_metrics(name: str, config: Config, settings: Any, n: int) -> dict[str, float]:
-    from fpctl.compare import evaluate
-
     res = evaluate(name, config, episodes=n, seed=0, settings=settings)
     return {m: a.mean for m, a in res.aggregates.items()}
 
@@ -105,9 +105,6 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
     -------
     (settings, provenance)
     """
-    from fpctl.controllers import ControllerError, get_spec
-    from fpctl.controllers.base import baselines_dir
-
     cfg = config or Config()
     cls = get_spec(name).load()
     base = cls.Settings()
@@ -137,7 +134,7 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
                           "fpctl.controllers.mpc.MPCSettings")
     else:
         raise ControllerError(f"fpctl tune knows pid, impedance, hybrid and mpc, not {name!r}")
-    path = out or (baselines_dir() / f"{name}.toml")
+    path = out or shipped("baselines", f"{name}.toml")
     write_settings(path, settings, prov)
     return settings, prov
 
@@ -188,7 +185,6 @@ def _search(name: str, cfg: Config, start: Any, n_train: int, maxiter: int, prog
 
 
 def _tune_pid(cfg: Config, n_train: int) -> tuple[Any, dict]:
-    from fpctl.compare import PAPER
     from fpctl.controllers.pid import PIDSettings
 
     paper = PAPER["pid"]

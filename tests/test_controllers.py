@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fpctl.compare import evaluate, run_episode
+from fpctl.compare import evaluate
 from fpctl.config import Config, ConfigError
 from fpctl.controllers import Controller, ControllerError, make, names, register
 from fpctl.env import ForcePositionEnv
+from fpctl.rollout import run_episode
 
 CLASSICAL = ["pid", "impedance", "hybrid"]
 

@@ -32,8 +32,7 @@ from scipy.integrate import solve_ivp
 
 from fpctl.config import Config
 from fpctl.contact import ContactLaw
-from fpctl.env import arm_from_config
-from fpctl.model import ArmModel, default_urdf
+from fpctl.model import ArmModel, arm_from_config, default_urdf
 from fpctl.physics import CompiledStepper, PinocchioStepper, make_stepper
 
 DT = 0.01  # SPEC §3 control period (s)

@@ -12,8 +12,9 @@ import torch as th
 from torch import nn
 
 from fpctl.env import ForcePositionEnv
-from fpctl.policy import PolicyError, load_policy
-from fpctl.sac import PaperSAC, SACSettings, load_sac_settings
+from fpctl.learn.policy import PolicyError, load_policy
+from fpctl.learn.sac import PaperSAC
+from fpctl.learn.settings import SACSettings, load_sac_settings
 from fpctl.train import export_checkpoint, train
 
 TINY = dict(hidden1=16, hidden2=16, hidden3=8, learning_starts=200, buffer_size=5000, eval_every=500,
@@ -107,7 +108,7 @@ def test_exported_policy_matches_the_sb3_actor(tmp_path):
     env = ForcePositionEnv(curriculum=True)
     model = PaperSAC(env, SACSettings(**TINY), seed=5)
     model.learn(300)
-    from fpctl.policy import export_policy
+    from fpctl.learn.policy import export_policy
 
     export_policy(model, tmp_path / "p", {"seed": 5, "steps": 300})
     net, desc = load_policy(tmp_path / "p")
@@ -122,7 +123,7 @@ def test_exported_policy_matches_the_sb3_actor(tmp_path):
 def test_loading_refuses_bad_files(tmp_path):
     env = ForcePositionEnv()
     model = PaperSAC(env, SACSettings(**TINY), seed=0)
-    from fpctl.policy import export_policy
+    from fpctl.learn.policy import export_policy
 
     w, j = export_policy(model, tmp_path / "p", {})
     with pytest.raises(PolicyError, match="not found"):

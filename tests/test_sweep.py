@@ -15,7 +15,7 @@ from fpctl import sweep
 from fpctl.cli import main
 from fpctl.config import Config, ConfigError
 from fpctl.env import ForcePositionEnv, ResetOptionError, WeightConditioned
-from fpctl.sac import SACSettings
+from fpctl.learn.settings import SACSettings
 
 TINY = dict(hidden1=16, hidden2=16, hidden3=8, learning_starts=100, buffer_size=2000, eval_every=100,
             eval_episodes=1, checkpoint_every=100)
@@ -99,7 +99,7 @@ def test_reward_derivative_gives_the_reward_under_any_weight():
 def test_relabel_buffer_replays_transitions_under_new_weights():
     from stable_baselines3.common.buffers import ReplayBuffer
 
-    from fpctl.sac import WeightRelabelBuffer
+    from fpctl.learn.buffer import WeightRelabelBuffer
 
     env = WeightConditioned(ForcePositionEnv(), (0.1, 0.9))
     space = env.observation_space

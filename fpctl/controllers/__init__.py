@@ -24,9 +24,10 @@ import importlib
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from fpctl.controllers.base import Controller, ControllerError, load_settings
+from fpctl.config import Config
+from fpctl.controllers.base import Controller, ControllerError
 
-__all__ = ["Controller", "ControllerError", "load_settings", "make", "names", "register", "get_spec"]
+__all__ = ["Controller", "ControllerError", "ControllerSpec", "get_spec", "make", "names", "register"]
 
 
 @dataclass(frozen=True)
@@ -93,8 +94,6 @@ def make(name: str, config: Any = None, settings: Any = None, **kwargs: Any) -> 
         The controller's own settings: a TOML path, a dict, or None for the shipped
         ``baselines/<name>.toml`` (or built-in defaults).
     """
-    from fpctl.config import Config
-
     return get_spec(name).load()(config or Config(), settings=settings, **kwargs)
 
 

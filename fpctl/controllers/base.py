@@ -4,71 +4,20 @@ from __future__ import annotations
 
 import functools
 import time
-from dataclasses import dataclass, fields
-from pathlib import Path
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
 
-from fpctl.config import Config, ConfigError, _Section, load_toml
+from fpctl.config import Config, Settings, load_settings
+from fpctl.errors import FpctlError
+from fpctl.model import ArmModel, arm_from_config
 
-__all__ = ["Controller", "ControllerError", "Settings", "State", "baselines_dir", "load_settings"]
+__all__ = ["Controller", "ControllerError", "State"]
 
 
-class ControllerError(ValueError):
+class ControllerError(FpctlError, ValueError):
     """A controller is unknown, misconfigured, or produced an invalid action."""
-
-
-@dataclass(frozen=True)
-class Settings(_Section):
-    """Base of every controller's settings: frozen dataclasses validated like the task config.
-
-    A controller without settings of its own uses this (no fields).
-    """
-
-
-def baselines_dir() -> Path:
-    """The folder of shipped controller settings: ``baselines/`` of the checkout or package."""
-    here = Path(__file__).resolve().parent.parent
-    for cand in (here / "_baselines", here.parent / "baselines"):
-        if cand.is_dir():
-            return cand
-    return here.parent / "baselines"
-
-
-def load_settings(cls: type[Settings], source: Any, name: str) -> tuple[Settings, dict[str, Any]]:
-    """Validated settings of type ``cls`` and their provenance.
-
-    Parameters
-    ----------
-    source : None, str, path, dict or Settings
-        ``None``: ``baselines/<name>.toml`` when it exists, else the defaults. A path:
-        a TOML file with a ``[settings]`` table (and optionally ``[provenance]``).
-        A dict: the settings fields.
-    """
-    if isinstance(source, cls):
-        return source, {}
-    provenance: dict[str, Any] = {}
-    if source is None:
-        path = baselines_dir() / f"{name}.toml"
-        if not path.is_file():
-            return cls(), {"method": "built-in defaults"}
-        source = path
-    if isinstance(source, (str, Path)):
-        data = load_toml(source)
-        unknown = set(data) - {"settings", "provenance"}
-        if unknown:
-            raise ConfigError(f"{source}: unknown table(s) {sorted(unknown)}; expected [settings] and [provenance]")
-        provenance = dict(data.get("provenance", {}))
-        provenance.setdefault("file", str(source))
-        source = data.get("settings", {})
-    if not isinstance(source, dict):
-        raise ConfigError(f"{name} settings must be a table, got {type(source).__name__}")
-    known = [f.name for f in fields(cls)]
-    for key in source:
-        if key not in known:
-            raise ConfigError(f"{name}.{key}: unknown setting; {name} has: {', '.join(known)}")
-    return cls(**source), provenance
 
 
 @dataclass(frozen=True)
@@ -98,7 +47,7 @@ class Controller:
     config : Config
         The task (wall, targets, timing); the arm comes from its URDF.
     settings : None, path, dict or Settings
-        The controller's own settings (:func:`load_settings`).
+        The controller's own settings (:func:`fpctl.config.load_settings`).
     """
 
     name: ClassVar[str] = "controller"
@@ -113,10 +62,8 @@ class Controller:
         self._reset()  # usable before the first reset()
 
     @functools.cached_property
-    def arm(self) -> Any:
+    def arm(self) -> ArmModel:
         """This controller's own :class:`~fpctl.model.ArmModel` (its own ``pin.Data``)."""
-        from fpctl.env import arm_from_config
-
         return arm_from_config(self.config)
 
     @functools.cached_property
@@ -130,6 +77,14 @@ class Controller:
 
     def _reset(self) -> None:
         """Clear the subclass's state (nothing by default)."""
+
+    def report(self) -> dict[str, Any]:
+        """What the controller counted over its episodes, for the comparison's summary.
+
+        Entries named ``count_*`` are printed by ``fpctl compare``; the base class
+        counts nothing.
+        """
+        return {}
 
     def act(self, obs: Any) -> np.ndarray:
         """The action for observation ``obs`` (9 numbers), in ``[-1, 1]²``."""

@@ -26,9 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fpctl.config import _f
+from fpctl.config import Settings, param
 from fpctl.controllers._taskspace import TaskSpaceController
-from fpctl.controllers.base import Settings
 
 
 @dataclass(frozen=True)
@@ -36,17 +35,17 @@ class HybridSettings(Settings):
     """Gains of the hybrid controller (see ``baselines/hybrid.toml`` for how they were obtained)."""
 
     _name = "hybrid"
-    v_max: float = _f(2.0, "m/s", "Approach: top speed towards the wall.", lo=0.0, lo_open=True, hi=10.0)
-    v_impact: float = _f(0.3, "m/s", "Approach: speed at which the wall is met.", lo=0.0, hi=1.1)
-    a_brake: float = _f(8.0, "m/s²", "Approach: braking deceleration of the profile.", lo=0.0, lo_open=True)
-    k_v: float = _f(40.0, "1/s", "Approach: gain of the speed loop along x.", lo=0.0)
-    kp_y: float = _f(100.0, "1/s²", "Position loop along y: stiffness per unit mass.", lo=0.0)
-    kd_y: float = _f(20.0, "1/s", "Position loop along y: damping per unit mass.", lo=0.0)
-    v_y_max: float = _f(1.5, "m/s", "Speed limit of the y motion.", lo=0.0, lo_open=True)
-    k_fp: float = _f(0.5, "", "Force loop: proportional gain on the force error.", lo=0.0)
-    k_fi: float = _f(20.0, "1/s", "Force loop: integral gain on the force error.", lo=0.0)
-    k_fd: float = _f(60.0, "N s/m", "Force loop: active damping along x.", lo=0.0)
-    release_distance: float = _f(0.01, "m", "Back to approach if the EE is this far from the wall.", lo=0.0)
+    v_max: float = param(2.0, "m/s", "Approach: top speed towards the wall.", lo=0.0, lo_open=True, hi=10.0)
+    v_impact: float = param(0.3, "m/s", "Approach: speed at which the wall is met.", lo=0.0, hi=1.1)
+    a_brake: float = param(8.0, "m/s²", "Approach: braking deceleration of the profile.", lo=0.0, lo_open=True)
+    k_v: float = param(40.0, "1/s", "Approach: gain of the speed loop along x.", lo=0.0)
+    kp_y: float = param(100.0, "1/s²", "Position loop along y: stiffness per unit mass.", lo=0.0)
+    kd_y: float = param(20.0, "1/s", "Position loop along y: damping per unit mass.", lo=0.0)
+    v_y_max: float = param(1.5, "m/s", "Speed limit of the y motion.", lo=0.0, lo_open=True)
+    k_fp: float = param(0.5, "", "Force loop: proportional gain on the force error.", lo=0.0)
+    k_fi: float = param(20.0, "1/s", "Force loop: integral gain on the force error.", lo=0.0)
+    k_fd: float = param(60.0, "N s/m", "Force loop: active damping along x.", lo=0.0)
+    release_distance: float = param(0.01, "m", "Back to approach if the EE is this far from the wall.", lo=0.0)
 
 
 class Hybrid(TaskSpaceController):

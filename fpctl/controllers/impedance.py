@@ -25,9 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fpctl.config import _f
+from fpctl.config import Settings, param
 from fpctl.controllers._taskspace import TaskSpaceController
-from fpctl.controllers.base import Settings
 
 
 @dataclass(frozen=True)
@@ -35,17 +34,17 @@ class ImpedanceSettings(Settings):
     """Gains of the impedance controller (see ``baselines/impedance.toml``)."""
 
     _name = "impedance"
-    k_x: float = _f(1500.0, "N/m", "Impedance stiffness along x.", lo=0.0, lo_open=True)
-    d_x: float = _f(110.0, "N s/m", "Impedance damping along x.", lo=0.0)
-    k_y: float = _f(400.0, "N/m", "Impedance stiffness along y.", lo=0.0, lo_open=True)
-    d_y: float = _f(60.0, "N s/m", "Impedance damping along y.", lo=0.0)
-    v_max: float = _f(2.0, "m/s", "Reference: top speed towards the wall.", lo=0.0, lo_open=True, hi=10.0)
-    v_impact: float = _f(0.3, "m/s", "Reference: speed at which it meets the wall.", lo=0.0, hi=1.1)
-    a_brake: float = _f(8.0, "m/s²", "Reference: braking deceleration.", lo=0.0, lo_open=True)
-    v_y_max: float = _f(1.5, "m/s", "Reference: speed limit along y.", lo=0.0, lo_open=True)
-    k_wall_nominal: float = _f(2500.0, "N/m", "Assumed wall stiffness for the initial set-point.", lo=0.0,
+    k_x: float = param(1500.0, "N/m", "Impedance stiffness along x.", lo=0.0, lo_open=True)
+    d_x: float = param(110.0, "N s/m", "Impedance damping along x.", lo=0.0)
+    k_y: float = param(400.0, "N/m", "Impedance stiffness along y.", lo=0.0, lo_open=True)
+    d_y: float = param(60.0, "N s/m", "Impedance damping along y.", lo=0.0)
+    v_max: float = param(2.0, "m/s", "Reference: top speed towards the wall.", lo=0.0, lo_open=True, hi=10.0)
+    v_impact: float = param(0.3, "m/s", "Reference: speed at which it meets the wall.", lo=0.0, hi=1.1)
+    a_brake: float = param(8.0, "m/s²", "Reference: braking deceleration.", lo=0.0, lo_open=True)
+    v_y_max: float = param(1.5, "m/s", "Reference: speed limit along y.", lo=0.0, lo_open=True)
+    k_wall_nominal: float = param(2500.0, "N/m", "Assumed wall stiffness for the initial set-point.", lo=0.0,
                                lo_open=True)
-    k_a: float = _f(0.002, "m/(N s)", "Force-tracking adaptation rate of the set-point.", lo=0.0)
+    k_a: float = param(0.002, "m/(N s)", "Force-tracking adaptation rate of the set-point.", lo=0.0)
 
 
 class Impedance(TaskSpaceController):

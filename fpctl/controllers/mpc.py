@@ -57,8 +57,8 @@ from typing import Any
 
 import numpy as np
 
-from fpctl.config import _f
-from fpctl.controllers.base import Controller, Settings
+from fpctl.config import Settings, param
+from fpctl.controllers.base import Controller
 
 __all__ = ["MPC", "MPCSettings", "smooth_wall_force"]
 
@@ -70,32 +70,32 @@ class MPCSettings(Settings):
     """Horizon, weights and solver of the NMPC (see ``baselines/mpc.toml``)."""
 
     _name = "mpc"
-    horizon: int = _f(10, "steps", "Prediction horizon, in control periods.", lo=2, hi=200)
-    substeps: int = _f(2, "", "Semi-implicit Euler steps per interval of the prediction model.", lo=1, hi=20)
-    beta: float = _f(2000.0, "1/m", "Sharpness of the smooth penetration (softplus width 1/beta).", lo=10.0)
-    beta_v: float = _f(2000.0, "s/m", "Sharpness of the smooth max(v_n, 0); its value at rest, "
+    horizon: int = param(10, "steps", "Prediction horizon, in control periods.", lo=2, hi=200)
+    substeps: int = param(2, "", "Semi-implicit Euler steps per interval of the prediction model.", lo=1, hi=20)
+    beta: float = param(2000.0, "1/m", "Sharpness of the smooth penetration (softplus width 1/beta).", lo=10.0)
+    beta_v: float = param(2000.0, "s/m", "Sharpness of the smooth max(v_n, 0); its value at rest, "
                        "d_c log(2) / beta_v, is a force bias (0.017 N at the default).", lo=1.0)
-    v_impact: float = _f(0.6, "m/s", "Speed envelope towards the wall: allowed at contact.", lo=0.0, hi=1.1)
-    envelope_rate: float = _f(38.0, "1/s", "Speed envelope: allowed speed grows by this per metre of distance.",
+    v_impact: float = param(0.6, "m/s", "Speed envelope towards the wall: allowed at contact.", lo=0.0, hi=1.1)
+    envelope_rate: float = param(38.0, "1/s", "Speed envelope: allowed speed grows by this per metre of distance.",
                               lo=0.0)
-    w_y: float = _f(2400.0, "1/m²", "Weight of the height error.", lo=0.0)
-    w_F: float = _f(1.7, "1/N²", "Weight of the force error in contact.", lo=0.0)
-    w_d: float = _f(1000.0, "1/m²", "Weight of the distance to the wall (approach).", lo=0.0)
-    w_v: float = _f(5.0, "s²/m²", "Weight of the normal velocity in contact.", lo=0.0)
-    w_tau: float = _f(0.05, "", "Weight of the change of the normalised torque per step.", lo=0.0)
-    backup_qp: str = _f("none", "", "QP solver tried when the first one fails ('none': fall back at once).",
+    w_y: float = param(2400.0, "1/m²", "Weight of the height error.", lo=0.0)
+    w_F: float = param(1.7, "1/N²", "Weight of the force error in contact.", lo=0.0)
+    w_d: float = param(1000.0, "1/m²", "Weight of the distance to the wall (approach).", lo=0.0)
+    w_v: float = param(5.0, "s²/m²", "Weight of the normal velocity in contact.", lo=0.0)
+    w_tau: float = param(0.05, "", "Weight of the change of the normalised torque per step.", lo=0.0)
+    backup_qp: str = param("none", "", "QP solver tried when the first one fails ('none': fall back at once).",
                         choices=("qpoases", "qrqp", "none"))
-    qp_max_iter: int = _f(100, "", "Iteration limit of the QP solver (a QP that hits it counts as a failure).",
+    qp_max_iter: int = param(100, "", "Iteration limit of the QP solver (a QP that hits it counts as a failure).",
                           lo=1, hi=100000)
-    levenberg: float = _f(1e-2, "", "Levenberg–Marquardt regularisation mu of the Gauss–Newton Hessian.", lo=0.0)
-    w_slack: float = _f(1e6, "", "Weight of the squared slack of the force and envelope constraints.", lo=0.0)
-    safety_fraction: float = _f(0.92, "", "Constraint |F_x| <= safety_fraction F_max on the plan.", lo=0.1, hi=1.0)
-    solver: str = _f("rti_qpoases", "", "Gauss–Newton SQP (real-time iterations) with the qpOASES, qrqp or "
+    levenberg: float = param(1e-2, "", "Levenberg–Marquardt regularisation mu of the Gauss–Newton Hessian.", lo=0.0)
+    w_slack: float = param(1e6, "", "Weight of the squared slack of the force and envelope constraints.", lo=0.0)
+    safety_fraction: float = param(0.92, "", "Constraint |F_x| <= safety_fraction F_max on the plan.", lo=0.1, hi=1.0)
+    solver: str = param("rti_qpoases", "", "Gauss–Newton SQP (real-time iterations) with the qpOASES, qrqp or "
                      "OSQP QP solver, or IPOPT on the full NLP.", choices=SOLVERS)
-    max_iter: int = _f(1, "", "SQP iterations per control step (1: real-time iteration).", lo=1, hi=1000)
-    first_iter: int = _f(30, "", "Iterations of the first, cold solve of an episode.", lo=1, hi=1000)
-    max_cpu_time: float = _f(0.05, "s", "Solver time limit per step (ipopt).", lo=1e-4)
-    codegen: bool = _f(True, "", "Compile the linearisation to C (cached on disk; about 7 s the first time, "
+    max_iter: int = param(1, "", "SQP iterations per control step (1: real-time iteration).", lo=1, hi=1000)
+    first_iter: int = param(30, "", "Iterations of the first, cold solve of an episode.", lo=1, hi=1000)
+    max_cpu_time: float = param(0.05, "s", "Solver time limit per step (ipopt).", lo=1e-4)
+    codegen: bool = param(True, "", "Compile the linearisation to C (cached on disk; about 7 s the first time, "
                        "3x faster per call); falls back to CasADi's virtual machine without a C compiler.")
 
 
@@ -135,6 +135,27 @@ class MPC(Controller):
     # -- the optimisation problem, built once ---------------------------------
 
     def _build(self) -> None:
+        """The problem, once: the prediction model, its transcription over the horizon, the solvers."""
+        step, out = self._prediction_model()
+        self.step_fn, self.out_fn = step, out  # the prediction model, for inspection and tests
+        w, P, r, gg = self._transcription(step, out)
+        g = self.settings
+        if g.solver == "ipopt":
+            import casadi as ca
+
+            nlp = {"x": w, "p": P, "f": ca.sumsqr(r), "g": gg}
+            self._solvers = {it: self._ipopt(nlp, it) for it in sorted({g.max_iter, g.first_iter})}
+        else:
+            rti = self._gauss_newton_step(w, P, r, gg, g.solver[4:])
+            self._solvers = {it: _Iterate(rti, it)
+                             for it in sorted({g.max_iter, g.first_iter})}
+
+    def _prediction_model(self) -> tuple[Any, Any]:
+        """One control period of the arm against the smooth wall, and the outputs at a state.
+
+        Returns ``mpc_step(x, u) -> (x_next, F_x at every sub-step)`` (semi-implicit
+        Euler, like the plant) and ``mpc_out(x) -> (p, ṗ, F_x, gate)``.
+        """
         import casadi as ca
 
         from fpctl.contact import ContactLaw
@@ -142,7 +163,7 @@ class MPC(Controller):
         g, cfg = self.settings, self.config
         sym = self.arm.casadi()
         law = ContactLaw(cfg.wall)
-        n, N = self.arm.nq, g.horizon
+        n = self.arm.nq
         h = cfg.task.dt / g.substeps
         tau_max = self.tau_max
         x = ca.SX.sym("x", 2 * n)
@@ -167,7 +188,20 @@ class MPC(Controller):
         step = ca.Function("mpc_step", [x, u], [ca.vertcat(q, v), ca.vertcat(*forces)])
         p_, pd_, fx_, gate_ = ee(x[:n], x[n:])
         out = ca.Function("mpc_out", [x], [p_, pd_, fx_, gate_])
+        return step, out
 
+    def _transcription(self, step: Any, out: Any) -> tuple[Any, Any, Any, Any]:
+        """Multiple shooting over the horizon: decision variables, parameters, residuals, constraints.
+
+        Returns ``(w, P, r, g)``: the decision vector (states, torques, slacks), the
+        parameters (state now, target height, last torque), the least-squares
+        residuals whose sum of squares is the cost, and the constraint vector; the
+        bounds of ``w`` and ``g`` are stored on the controller.
+        """
+        import casadi as ca
+
+        g, cfg = self.settings, self.config
+        n, N = self.arm.nq, g.horizon
         X = ca.SX.sym("X", 2 * n, N + 1)
         U = ca.SX.sym("U", n, N)
         # Slacks of the inequality constraints (force at each sub-step, speed envelope at each node): the
@@ -204,20 +238,12 @@ class MPC(Controller):
             ubg.append(g.v_impact)
         res.append(np.sqrt(g.w_slack) * S)
         w = ca.vertcat(ca.vec(X), ca.vec(U), S)
-        r, gg = ca.vertcat(*res), ca.vertcat(*cons)
         self._nx, self._nu, self._nw = X.numel(), U.numel(), w.numel()
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)
         self._lbw = np.concatenate([np.full(self._nx, -np.inf), np.full(U.numel(), -1.0), np.zeros(S.numel())])
         self._ubw = np.concatenate([np.full(self._nx, np.inf), np.full(U.numel(), 1.0), np.full(S.numel(), np.inf)])
-        self.step_fn, self.out_fn = step, out  # the prediction model, for inspection and tests
         self._N, self._n = N, n
-        if g.solver == "ipopt":
-            nlp = {"x": w, "p": P, "f": ca.sumsqr(r), "g": gg}
-            self._solvers = {it: self._ipopt(nlp, it) for it in sorted({g.max_iter, g.first_iter})}
-        else:
-            rti = self._gauss_newton_step(w, P, r, gg, g.solver[4:])
-            self._solvers = {it: _Iterate(rti, it)
-                             for it in sorted({g.max_iter, g.first_iter})}
+        return w, P, ca.vertcat(*res), ca.vertcat(*cons)
 
     def _gauss_newton_step(self, w: Any, P: Any, r: Any, gg: Any, qp_plugin: str) -> Any:
         """One Gauss–Newton SQP iteration as one CasADi function: linearise, solve the QP, take the step.

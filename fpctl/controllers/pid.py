@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fpctl.config import _f
-from fpctl.controllers.base import Controller, Settings
+from fpctl.config import Settings, param
+from fpctl.controllers.base import Controller
 
 
 @dataclass(frozen=True)
@@ -26,12 +26,12 @@ class PIDSettings(Settings):
     """Gains of the Cartesian PID (the paper gives none; see ``baselines/pid.toml``)."""
 
     _name = "pid"
-    kp_x: float = _f(60.0, "N/m", "Proportional gain along x.", lo=0.0)
-    kp_y: float = _f(60.0, "N/m", "Proportional gain along y.", lo=0.0)
-    ki_x: float = _f(5.0, "N/(m s)", "Integral gain along x.", lo=0.0)
-    ki_y: float = _f(5.0, "N/(m s)", "Integral gain along y.", lo=0.0)
-    kd_x: float = _f(8.0, "N s/m", "Derivative gain along x (on the measured velocity).", lo=0.0)
-    kd_y: float = _f(8.0, "N s/m", "Derivative gain along y (on the measured velocity).", lo=0.0)
+    kp_x: float = param(60.0, "N/m", "Proportional gain along x.", lo=0.0)
+    kp_y: float = param(60.0, "N/m", "Proportional gain along y.", lo=0.0)
+    ki_x: float = param(5.0, "N/(m s)", "Integral gain along x.", lo=0.0)
+    ki_y: float = param(5.0, "N/(m s)", "Integral gain along y.", lo=0.0)
+    kd_x: float = param(8.0, "N s/m", "Derivative gain along x (on the measured velocity).", lo=0.0)
+    kd_y: float = param(8.0, "N s/m", "Derivative gain along y (on the measured velocity).", lo=0.0)
 
 
 class PID(Controller):

@@ -11,8 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from fpctl.config import _f
-from fpctl.controllers.base import Controller, ControllerError, Settings
+from fpctl.config import Settings, param
+from fpctl.controllers.base import Controller, ControllerError
+from fpctl.resources import shipped
 
 __all__ = ["SACController", "SACControllerSettings", "shipped_policy"]
 
@@ -20,12 +21,8 @@ __all__ = ["SACController", "SACControllerSettings", "shipped_policy"]
 def shipped_policy(seed: int = 42, conditioned: bool = False) -> Path:
     """Path of a shipped policy: ``rl/policies/sac_seed{seed}``, or with ``conditioned``
     the weight-conditioned ``rl/policies/sac_conditioned_seed{seed}``."""
-    here = Path(__file__).resolve().parent.parent
     name = f"sac_conditioned_seed{seed}" if conditioned else f"sac_seed{seed}"
-    for root in (here / "_rl", here.parent / "rl"):
-        if (root / "policies").is_dir():
-            return root / "policies" / name
-    return here.parent / "rl" / "policies" / name
+    return shipped("rl", "policies") / name
 
 
 @dataclass(frozen=True)
@@ -33,9 +30,9 @@ class SACControllerSettings(Settings):
     """Which policy the ``sac`` controller runs."""
 
     _name = "sac"
-    policy: str = _f("", "", "Path of a policy (NAME.safetensors + NAME.json); empty: the shipped seed.")
-    seed: int = _f(42, "", "Training seed of the shipped policy used when policy is empty.", lo=0)
-    w_p: float = _f(0.5, "", "Position weight given to a weight-conditioned policy (ignored by the paper's "
+    policy: str = param("", "", "Path of a policy (NAME.safetensors + NAME.json); empty: the shipped seed.")
+    seed: int = param(42, "", "Training seed of the shipped policy used when policy is empty.", lo=0)
+    w_p: float = param(0.5, "", "Position weight given to a weight-conditioned policy (ignored by the paper's "
                     "9-observation policies).", lo=0.0, hi=1.0)
 
 
@@ -48,7 +45,7 @@ class SACController(Controller):
 
     def __init__(self, config=None, settings=None) -> None:  # type: ignore[no-untyped-def]
         super().__init__(config, settings)
-        from fpctl.policy import PolicyError, load_policy
+        from fpctl.learn.policy import PolicyError, load_policy
 
         path = self.settings.policy or shipped_policy(self.settings.seed)
         try:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -11,23 +12,36 @@ from gymnasium import spaces
 
 from fpctl.config import Config, ConfigError
 from fpctl.contact import ContactLaw
-from fpctl.model import ArmModel
+from fpctl.errors import FpctlError
+from fpctl.model import arm_from_config
 from fpctl.physics import make_stepper
 
-__all__ = ["ENV_ID", "ForcePositionEnv", "ResetOptionError", "WeightConditioned", "arm_from_config"]
-
-from fpctl import ENV_ID
+__all__ = ["ForcePositionEnv", "ResetOptionError"]
 
 _OPTION_KEYS = ("q", "v", "target_y", "ee", "w_p")
 
 
-class ResetOptionError(ValueError):
+class ResetOptionError(FpctlError, ValueError):
     """A ``reset(options=...)`` entry is unknown or invalid."""
 
 
-def arm_from_config(config: Config) -> ArmModel:
-    """A fresh :class:`~fpctl.model.ArmModel` (own ``pin.Data``) for ``config.arm``."""
-    return ArmModel(config.arm.urdf or None, gravity=(0.0, config.arm.gravity, 0.0), ee_frame=config.arm.ee_frame)
+@dataclass(frozen=True, slots=True)
+class _StepConstants:
+    """The numbers one control step needs, unpacked from the config once (and again when ``w_p`` changes)."""
+
+    x_wall: float  # m
+    f_max: float  # N, the observation's force scale
+    f_star: float  # N, the target force F_x*
+    f_contact: float  # N, |F_x| above this is contact
+    inv_velocity_scale: float  # s/rad
+    k_distance: float  # free space: coefficient of -d²
+    k_progress: float  # free space: coefficient of the progress
+    k_force: float  # contact: w_F times the coefficient of -(F_x - F_x*)²
+    contact_bonus: float
+    k_height: float  # w_p times the coefficient of -y_err²
+    safety_penalty: float
+    f_safe: float  # N, |F_x| above this is penalised
+    k_smooth: float  # coefficient of -‖a‖²
 
 
 class ForcePositionEnv(gym.Env):
@@ -158,10 +172,11 @@ class ForcePositionEnv(gym.Env):
         """Unpack the step's constants once, with the position weight ``w_p``."""
         config, t, r = self.config, self.config.task, self.config.reward
         self.w_p = float(w_p)
-        self._c = (
-            config.wall.x, config.wall.f_max, t.target_force, t.contact_threshold, 1.0 / t.velocity_scale,
-            r.distance, r.progress, (1.0 - self.w_p) * r.force, r.contact_bonus, self.w_p * r.height,
-            r.safety_penalty, r.safety_fraction * config.wall.f_max, r.smooth,
+        self._c = _StepConstants(
+            x_wall=config.wall.x, f_max=config.wall.f_max, f_star=t.target_force, f_contact=t.contact_threshold,
+            inv_velocity_scale=1.0 / t.velocity_scale, k_distance=r.distance, k_progress=r.progress,
+            k_force=(1.0 - self.w_p) * r.force, contact_bonus=r.contact_bonus, k_height=self.w_p * r.height,
+            safety_penalty=r.safety_penalty, f_safe=r.safety_fraction * config.wall.f_max, k_smooth=r.smooth,
         )
         self._k_height, self._k_force = r.height, r.force
 
@@ -194,25 +209,25 @@ class ForcePositionEnv(gym.Env):
         st = self._stepper
         st.step(self._tau)
         self._t += 1
-        (x_wall, _, f_star, f_thr, _, k_d, k_prog, k_f, bonus, k_y, pen, f_safe, k_s) = self._c
+        c = self._c
         fx = float(st.force[0])
         x, y = float(st.p[0]), float(st.p[1])
-        d = x_wall - x
+        d = c.x_wall - x
         d = max(d, 0.0)
         ey = self._target_y - y
         # dR/dw_p: the reward is affine in w_p (w_F = 1 - w_p), so R(w') = R(w_p) + (w' - w_p) dR/dw_p.
         dr_dw = -self._k_height * ey * ey
-        if abs(fx) > f_thr:
-            e = fx - f_star
-            r_x = -k_f * e * e + bonus
+        if abs(fx) > c.f_contact:
+            e = fx - c.f_star
+            r_x = -c.k_force * e * e + c.contact_bonus
             dr_dw += self._k_force * e * e
         else:
-            r_x = -k_d * d * d + k_prog * (self._d_prev - d)
+            r_x = -c.k_distance * d * d + c.k_progress * (self._d_prev - d)
         self._d_prev = d
-        r_y = -k_y * ey * ey
-        r_safe = -pen if abs(fx) > f_safe else 0.0
+        r_y = -c.k_height * ey * ey
+        r_safe = -c.safety_penalty if abs(fx) > c.f_safe else 0.0
         a0, a1 = float(a[0]), float(a[1])
-        r_smooth = -k_s * (a0 * a0 + a1 * a1)
+        r_smooth = -c.k_smooth * (a0 * a0 + a1 * a1)
         reward = r_x + r_y + r_safe + r_smooth
         self._write_obs()
         truncated = self._t >= self._n_steps
@@ -221,25 +236,25 @@ class ForcePositionEnv(gym.Env):
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
-        from fpctl.plots import render_arm
+        from fpctl.env.render import render_arm
 
-        return render_arm(self.arm, np.array(self._stepper.q), float(self._stepper.force[0]), self.config,
-                          self._target_y)
+        return render_arm(self.arm.points(np.array(self._stepper.q)), float(self._stepper.force[0]),
+                          self.config.wall.x, self._target_y)
 
     # -- internals -------------------------------------------------------------
 
     def _write_obs(self) -> None:
-        st, o = self._stepper, self._obs
-        x_wall, f_max, _, f_thr, inv_vs = self._c[:5]
+        st, o, c = self._stepper, self._obs, self._c
+        inv_vs = c.inv_velocity_scale
         o[0], o[1] = st.q[0], st.q[1]
         o[2], o[3] = st.v[0] * inv_vs, st.v[1] * inv_vs
         fx, fy = float(st.force[0]), float(st.force[1])
-        o[4], o[5] = fx / f_max, fy / f_max
+        o[4], o[5] = fx / c.f_max, fy / c.f_max
         ey = self._target_y - float(st.p[1])
         o[6] = -1.0 if ey < -1.0 else (min(ey, 1.0))
-        dw = x_wall - float(st.p[0])
+        dw = c.x_wall - float(st.p[0])
         o[7] = 0.0 if dw < 0.0 else (min(dw, 1.0))
-        o[8] = 1.0 if abs(fx) > f_thr else 0.0
+        o[8] = 1.0 if abs(fx) > c.f_contact else 0.0
 
     def _info(self, r_x: float, r_y: float, r_safe: float, r_smooth: float, dr_dw: float) -> dict[str, Any]:
         st = self._stepper
@@ -323,57 +338,6 @@ class ForcePositionEnv(gym.Env):
         self._tau[:] = state["tau"]
         self._np_random = state["np_random"]
         self._write_obs()
-
-
-class WeightConditioned(gym.Wrapper):
-    """The task with the reward's position weight ``w_p`` as a 10th observation.
-
-    An extension of the paper's 9-number observation (SPEC §4) for one policy
-    that covers the whole position–force trade-off: the observation is
-    ``[obs, w_p]`` and the reward is the SPEC's with that episode's ``w_p`` (and
-    ``w_F = 1 - w_p``).
-
-    Parameters
-    ----------
-    env : ForcePositionEnv
-        The task (possibly inside Gymnasium's wrappers).
-    w_p : float or (float, float)
-        A fixed weight (evaluation), or a range ``(low, high)`` from which a
-        weight is drawn uniformly at every reset (training). The draws come from
-        a generator of their own, seeded by the first ``reset(seed=...)``, so
-        the start states are the same as without the wrapper.
-
-    Notes
-    -----
-    ``reset(options={"w_p": w})`` overrides the weight of one episode.
-    """
-
-    def __init__(self, env: gym.Env, w_p: float | tuple[float, float] = (0.1, 0.9)) -> None:
-        super().__init__(env)
-        lo, hi = (float(w_p), float(w_p)) if np.isscalar(w_p) else (float(w_p[0]), float(w_p[1]))
-        if not (0.0 <= lo <= hi <= 1.0):
-            raise ConfigError(f"w_p: the position weight (or range) must lie in [0, 1] with low <= high, "
-                              f"got {w_p!r}")
-        self.w_range = (lo, hi)
-        base = env.observation_space
-        self.observation_space = spaces.Box(np.append(base.low, 0.0), np.append(base.high, 1.0), dtype=np.float64)
-        self._w_rng = np.random.default_rng()
-        self.w_p = lo
-
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
-        if seed is not None:
-            self._w_rng = np.random.default_rng([int(seed), 0x5EED])
-        options = dict(options or {})
-        if "w_p" not in options:
-            lo, hi = self.w_range
-            options["w_p"] = lo if lo == hi else float(self._w_rng.uniform(lo, hi))
-        obs, info = self.env.reset(seed=seed, options=options)
-        self.w_p = float(info["w_p"])
-        return np.append(obs, self.w_p), info
-
-    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
-        obs, r, term, trunc, info = self.env.step(action)
-        return np.append(obs, self.w_p), r, term, trunc, info
 
 
 def _finite_vector(value: Any, name: str, unit: str) -> np.ndarray:

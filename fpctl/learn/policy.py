@@ -4,12 +4,8 @@ A policy is two files side by side, ``NAME.safetensors`` (the actor's weights,
 nothing else) and ``NAME.json`` (architecture, observation and action
 conventions, training settings and config, seed, steps, metrics). Loading runs
 no pickle and no code from either file; a corrupt or mismatched file is a
-:class:`PolicyError` that says what is wrong.
-
->>> from fpctl.policy import PolicyNet
->>> net = PolicyNet(9, 2, (256, 256, 128))
->>> sorted(net.state_dict())[:2]
-['latent.0.bias', 'latent.0.weight']
+:class:`PolicyError` that says what is wrong. The network is
+:class:`~fpctl.learn.nets.PolicyNet`.
 """
 
 from __future__ import annotations
@@ -18,73 +14,50 @@ import json
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch as th
-from torch import nn
 
-__all__ = ["FORMAT", "PolicyError", "PolicyNet", "export_policy", "load_policy"]
+from fpctl._io import write_atomic
+from fpctl.errors import FpctlError
+from fpctl.learn.nets import PolicyNet, hidden
+
+__all__ = ["FORMAT", "PolicyError", "export_policy", "load_policy", "policy_paths"]
 
 FORMAT = "fpctl-sac-actor"
 VERSION = 1
 
 
-class PolicyError(ValueError):
+class PolicyError(FpctlError, ValueError):
     """A policy file is missing, corrupt, or does not match its description."""
 
 
-class PolicyNet(nn.Module):
-    """The paper's actor without stable-baselines3: trunk, ``μ`` head; the action is ``tanh(μ)``."""
-
-    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, int, int]) -> None:
-        super().__init__()
-        h1, h2, h3 = hidden
-        self.latent = nn.Sequential(
-            nn.Linear(obs_dim, h1), nn.LayerNorm(h1), nn.ReLU(),
-            nn.Linear(h1, h2), nn.LayerNorm(h2), nn.ReLU(),
-            nn.Linear(h2, h3), nn.ReLU(),
-        )
-        self.mu = nn.Linear(h3, act_dim)
-        self.obs_dim, self.act_dim, self.hidden = obs_dim, act_dim, tuple(hidden)
-
-    def forward(self, obs: th.Tensor) -> th.Tensor:
-        return th.tanh(self.mu(self.latent(obs)))
-
-    @th.no_grad()
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        """Deterministic action in ``[-1, 1]`` for one observation (numpy in, numpy out)."""
-        x = th.as_tensor(np.asarray(obs, dtype=np.float32)).reshape(1, -1)
-        return self.forward(x)[0].numpy().astype(np.float64)
-
-
-def _paths(path: str | Path) -> tuple[Path, Path]:
+def policy_paths(path: str | Path) -> tuple[Path, Path]:
+    """The two files of the policy at ``path`` (with or without a suffix): weights, description."""
     p = Path(path)
     base = p.with_suffix("") if p.suffix in (".safetensors", ".json") else p
     return base.with_suffix(".safetensors"), base.with_suffix(".json")
 
 
 def export_policy(model: Any, path: str | Path, meta: dict[str, Any]) -> tuple[Path, Path]:
-    """Write the actor of a trained :class:`fpctl.sac.PaperSAC` as safetensors + JSON.
+    """Write the actor of a trained :class:`fpctl.learn.sac.PaperSAC` as safetensors + JSON.
 
     Returns the two paths. Both are written atomically.
     """
     from safetensors.torch import save
 
-    from fpctl._io import write_atomic
-
     actor = model.actor
     s = model.settings
-    hidden = (s.hidden1, s.hidden2, s.hidden3)
-    net = PolicyNet(int(actor.observation_space.shape[0]), int(actor.action_space.shape[0]), hidden)
+    widths = hidden(s)
+    net = PolicyNet(int(actor.observation_space.shape[0]), int(actor.action_space.shape[0]), widths)
     state = {f"latent.{k}": v for k, v in actor.latent_pi.state_dict().items()}
     state |= {f"mu.{k}": v for k, v in actor.mu.state_dict().items()}
     net.load_state_dict(state)  # checks that the two architectures agree
-    w_path, j_path = _paths(path)
+    w_path, j_path = policy_paths(path)
     tensors = {k: v.detach().contiguous().float() for k, v in net.state_dict().items()}
     write_atomic(w_path, save(tensors))
     desc = {
         "format": FORMAT,
         "version": VERSION,
-        "architecture": {"obs_dim": net.obs_dim, "act_dim": net.act_dim, "hidden": list(hidden),
+        "architecture": {"obs_dim": net.obs_dim, "act_dim": net.act_dim, "hidden": list(widths),
                          "layers": "Linear-LayerNorm-ReLU, Linear-LayerNorm-ReLU, Linear-ReLU, Linear (mu)",
                          "output": "tanh(mu)"},
         "observation": "the environment's 9 numbers, as is (SPEC §4)",
@@ -112,7 +85,7 @@ def load_policy(path: str | Path) -> tuple[PolicyNet, dict[str, Any]]:
     from safetensors import SafetensorError
     from safetensors.torch import load_file
 
-    w_path, j_path = _paths(path)
+    w_path, j_path = policy_paths(path)
     for p in (w_path, j_path):
         if not p.is_file():
             raise PolicyError(f"policy file not found: {p}")

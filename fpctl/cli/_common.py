@@ -1,0 +1,75 @@
+"""What every command shares: user errors, the task config from the command line, name lists."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+import numpy as np
+
+from fpctl.config import Config, split_override
+from fpctl.errors import FpctlError
+
+__all__ = ["CLIError", "add_config_args", "config_from", "controller_names", "floats", "sac_settings"]
+
+
+class CLIError(FpctlError):
+    """A user error in the command line itself: printed as one line, exit status 2."""
+
+
+def floats(text: str, n: int, name: str) -> np.ndarray:
+    """``n`` finite numbers from ``"a,b"`` (or space-separated); the option's ``name`` in the error."""
+    try:
+        vals = [float(t) for t in text.replace(",", " ").split()]
+    except ValueError:
+        raise CLIError(f"{name}: expected {n} numbers separated by commas, got {text!r}") from None
+    if len(vals) != n or not np.all(np.isfinite(vals)):
+        raise CLIError(f"{name}: expected {n} finite numbers, got {text!r}")
+    return np.array(vals)
+
+
+def config_from(args: argparse.Namespace) -> Config:
+    """The task config of ``--config`` and ``--set`` (SPEC's defaults without them)."""
+    cfg = Config.from_toml(args.config) if getattr(args, "config", None) else Config()
+    if getattr(args, "set", None):
+        cfg = cfg.with_overrides(args.set)
+    return cfg
+
+
+def add_config_args(p: argparse.ArgumentParser) -> None:
+    """The options ``--config FILE`` and ``--set SECTION.FIELD=VALUE`` of every command that runs the task."""
+    p.add_argument("--config", metavar="FILE", help="task configuration (TOML); default: SPEC's defaults")
+    p.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", default=[],
+                   help="override one config field, e.g. --set wall.stiffness=5000 (repeatable)")
+
+
+def controller_names(text: str) -> list[str]:
+    """Registered controller names from ``"a,b"``; an unknown one lists the known ones."""
+    from fpctl.controllers import get_spec
+
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise CLIError("--controllers: give at least one name")
+    for n in names:
+        get_spec(n)
+    return names
+
+
+
+def sac_settings(args: argparse.Namespace) -> Any:
+    """SAC settings from ``--sac-settings`` and ``--sac-set`` (validated)."""
+    from dataclasses import asdict
+
+    from fpctl.learn.settings import load_sac_settings
+
+    settings = load_sac_settings(args.sac_settings)
+    conditioned = getattr(args, "conditioned", None) is True  # `fpctl train --conditioned`
+    if args.sac_set or conditioned:
+        data = asdict(settings)
+        for item in args.sac_set:
+            key, value = split_override(item)
+            data[key] = value
+        if conditioned:
+            data["conditioned"] = True
+        settings = load_sac_settings(data)
+    return settings

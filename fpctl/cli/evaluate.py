@@ -1,0 +1,131 @@
+"""Commands that evaluate controllers: ``fpctl compare``, ``fpctl rollout``, ``fpctl tune``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from fpctl.cli._common import CLIError, add_config_args, config_from, controller_names
+
+__all__ = ["add_parsers"]
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from fpctl.compare import HEADERS, compare, solve_time_lines, table_rows
+
+    cfg = config_from(args)
+    names = controller_names(args.controllers)
+    if args.episodes < 1:
+        raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
+    out = Path(args.out) if args.out else Path("results") / ("compare__" + "_".join(names) + f"__seed{args.seed}")
+    sac_seeds = None
+    if args.sac_seeds:
+        try:
+            sac_seeds = [int(t) for t in args.sac_seeds.split(",") if t.strip()]
+        except ValueError:
+            raise CLIError(f"--sac-seeds: expected comma-separated integers, got {args.sac_seeds!r}") from None
+    results = compare(names, cfg, episodes=args.episodes, seed=args.seed, out=out, show_progress=not args.quiet,
+                      sac_seeds=sac_seeds)
+    table = Table(title=f"{args.episodes} episodes, seeds {args.seed}..{args.seed + args.episodes - 1} "
+                        "(mean ± std; the paper's values in their own rows)")
+    for h in HEADERS:
+        table.add_column(h, justify="right")
+    for row in table_rows(results):
+        table.add_row(*row, style="dim" if row[0].endswith("(paper)") else None)
+    con = Console()
+    if not con.is_terminal:
+        con = Console(width=180)  # a pipe or a log: do not squeeze the table into 80 columns
+    con.print(table)
+    for line in solve_time_lines(results):
+        con.print(line)
+    if "sac" in results and "over_seeds" in results["sac"].info:
+        over = results["sac"].info["over_seeds"]
+        con.print("sac over training seeds " + ",".join(map(str, results["sac"].info["train_seeds"]))
+                  + " (mean of per-seed means, 95 % bootstrap interval): "
+                  + "; ".join(f"{m} {over[m]['mean']:.4g} [{over[m]['low']:.4g}, {over[m]['high']:.4g}]"
+                              for m in ("pos_error", "force_error", "contact_ratio", "ret")))
+    for n, r in results.items():
+        for key, val in r.info.items():
+            if key.startswith("count_"):
+                con.print(f"{n}: {key[6:]} = {val}")
+    con.print(f"results in {out}/ (episodes.csv, summary.json, table1.md, fig8.png)")
+    return 0
+
+
+def _cmd_rollout(args: argparse.Namespace) -> int:
+    from fpctl.controllers import make
+    from fpctl.env import ForcePositionEnv
+    from fpctl.metrics import episode_metrics
+    from fpctl.plots import fig6, fig7, gif
+    from fpctl.rollout import run_episode
+
+    cfg = config_from(args)
+    (name,) = controller_names(args.controller)
+    env = ForcePositionEnv(cfg)
+    ctrl = make(name, cfg)
+    ro = run_episode(env, ctrl, args.seed)
+    m = episode_metrics(ro, cfg, target_y=ro.extra["target_y"])
+    out = Path(args.out) if args.out else Path("results") / f"rollout__{name}__seed{args.seed}"
+    title = f"{name}, seed {args.seed}: pos err {m.pos_error:.4f} m, force err {m.force_error:.3f} N, " \
+            f"contact {m.contact_ratio:.3f}"
+    fig6(env.arm, ro, cfg, out / "fig6.png", title)
+    fig7(ro, cfg, out / "fig7.png", title)
+    files = ["fig6.png", "fig7.png"]
+    if args.gif:
+        gif(env.arm, ro, cfg, out / "rollout.gif")
+        files.append("rollout.gif")
+    print(title)
+    print(f"written to {out}/: {', '.join(files)}")
+    return 0
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from fpctl.tune import tune
+
+    cfg = config_from(args)
+    settings, prov = tune(args.name, cfg, n_train=args.train_episodes, maxiter=args.maxiter,
+                          out=Path(args.out) if args.out else None)
+    print(settings)
+    print(json.dumps(prov.get("training_metrics", {}), indent=2))
+    return 0
+
+
+def add_parsers(sub: Any) -> None:
+    """``compare``, ``rollout`` and ``tune``."""
+    from fpctl.controllers import names
+
+    known = ", ".join(names())
+    p = sub.add_parser("compare", help="run the evaluation protocol (SPEC §7) for several controllers",
+                       description="Every controller on the same starts; prints Table 1 and writes per-episode "
+                                   "CSV, summary JSON, table1.md and Fig. 8 to --out.")
+    p.add_argument("--controllers", default=",".join(names()),
+                   help=f"comma-separated, from: {known} (default: all of them)")
+    p.add_argument("--episodes", type=int, default=30, help="episodes (default 30)")
+    p.add_argument("--seed", type=int, default=1000, help="seed of episode 0; episode i uses seed+i (default 1000)")
+    p.add_argument("--out", help="output folder (default results/compare__NAMES__seedS)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--sac-seeds", help="evaluate the shipped SAC policy of each of these training seeds "
+                                       "(e.g. 42,43,44) and aggregate over seeds; default: seed 42 only")
+    add_config_args(p)
+    p.set_defaults(func=_cmd_compare)
+
+    p = sub.add_parser("rollout", help="run one episode of a controller and draw Figs. 6 and 7")
+    p.add_argument("--controller", required=True, help=f"one of: {known}")
+    p.add_argument("--seed", type=int, default=1000, help="reset seed (default 1000)")
+    p.add_argument("--out", help="output folder (default results/rollout__NAME__seedS)")
+    p.add_argument("--gif", action="store_true", help="also write an animation of the arm")
+    add_config_args(p)
+    p.set_defaults(func=_cmd_rollout)
+
+    p = sub.add_parser("tune", help="derive a classical controller's gains and write baselines/NAME.toml")
+    p.add_argument("name", help="pid, impedance, hybrid or mpc")
+    p.add_argument("--train-episodes", type=int, default=8, help="training starts (seeds 0..n-1) per evaluation")
+    p.add_argument("--maxiter", type=int, default=6, help="generations of the differential evolution")
+    p.add_argument("--out", help="where to write the TOML (default baselines/NAME.toml)")
+    add_config_args(p)
+    p.set_defaults(func=_cmd_tune)

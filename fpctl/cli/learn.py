@@ -1,0 +1,170 @@
+"""Commands that learn: ``fpctl train``, ``fpctl sweep``, ``fpctl export``, ``fpctl plot``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from fpctl.cli._common import CLIError, add_config_args, config_from, sac_settings
+
+__all__ = ["add_parsers"]
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from fpctl.train import train
+
+    cfg = config_from(args)
+    settings = sac_settings(args)
+    if args.steps is not None and args.steps < 1:
+        raise CLIError(f"--steps must be >= 1, got {args.steps}")
+    out = Path(args.out) if args.out else Path("runs") / f"sac_seed{args.seed}"
+    meta = train(out, seed=args.seed, steps=args.steps, config=cfg, settings=settings, resume=args.resume,
+                 progress=not args.quiet, tensorboard=args.tensorboard)
+    print(f"trained {meta['steps']} steps ({meta['steps_per_second']:.1f} steps/s); "
+          f"{meta['metrics_protocol']}: {json.dumps(meta['metrics'])}")
+    print(f"policy: {out / 'policy.safetensors'} + policy.json; logs: {out}/episodes.csv, evals.csv")
+    return 0
+
+
+def _sweep_jobs(args: argparse.Namespace) -> list[Any]:
+    """The jobs of ``fpctl sweep pareto``: one family (per-weight SAC, conditioned policy or MPC) over the weights."""
+    from dataclasses import asdict
+
+    from fpctl import sweep
+
+    cfg = config_from(args)
+    sweep.check_config(cfg)
+    weights = sweep.parse_weights(args.weights)
+    seeds = sweep.parse_seeds(args.seeds)
+    if args.conditioned and args.controller:
+        raise CLIError("--conditioned and --controller: give one of them (or neither, to train one SAC "
+                       "per weight)")
+    if args.workers is not None and args.workers < 1:
+        raise CLIError(f"--workers: must be >= 1, got {args.workers}")
+    out = _sweep_out(args)
+    if args.conditioned:
+        return sweep.make_jobs("conditioned", weights, out, policy=args.conditioned, config=cfg,
+                               episodes=args.episodes)
+    if args.controller:
+        if args.controller != "mpc":
+            raise CLIError(f"--controller: only mpc has a weighted front so far, got {args.controller!r}")
+        return sweep.make_jobs("mpc", weights, out, config=cfg, episodes=args.episodes)
+    settings = sac_settings(args)
+    steps = args.steps if args.steps is not None else settings.steps
+    return sweep.make_jobs("sac", weights, out, seeds=seeds, steps=steps, config=cfg,
+                           settings=asdict(settings), episodes=args.episodes)
+
+
+def _sweep_out(args: argparse.Namespace) -> Path:
+    return Path(args.out) if args.out else Path("runs") / "pareto"
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from fpctl import sweep
+
+    jobs = _sweep_jobs(args)
+    out = _sweep_out(args)
+    console = Console(stderr=True)
+    with Progress(TextColumn(f"pareto {jobs[0].family}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  console=console, disable=args.quiet) as bar:
+        task = bar.add_task("jobs", total=len(jobs))
+
+        def done(job: Any, r: dict[str, Any]) -> None:
+            m = r["metrics"]
+            bar.console.print(f"w_p={job.w_p:g} seed={job.seed}: pos {m['pos_error']:.4f} m, "
+                              f"force {m['force_error']:.3f} N, contact {m['contact_ratio']:.4f}, "
+                              f"return {m['ret']:.1f}")
+            bar.advance(task)
+
+        sweep.run_jobs(jobs, args.executor, workers=args.workers, address=args.address, on_done=done)
+    sweep.write_report(out)
+    print((out / "pareto.md").read_text())
+    print(f"wrote {out / 'pareto.md'}, {out / 'pareto.json'}, {out / 'fig9.png'}")
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from fpctl.train import export_checkpoint
+
+    meta = export_checkpoint(args.run, args.out, args.episodes)
+    print(f"exported step {meta['steps']} of seed {meta['seed']} to {args.out}.safetensors/.json; "
+          f"{meta['metrics_protocol']}: {json.dumps(meta['metrics'])}")
+    return 0
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from fpctl.plots import training_figures
+
+    runs = [Path(r) for r in args.runs]
+    for r in runs:
+        for f in ("episodes.csv", "evals.csv"):
+            if not (r / f).is_file():
+                raise CLIError(f"{r}: no {f} (is it a run folder of fpctl train, or rl/logs/seedN?)")
+    out = Path(args.out) if args.out else Path("results") / "training"
+    for p in training_figures(runs, out):
+        print(p)
+    return 0
+
+
+def add_parsers(sub: Any) -> None:
+    """``train``, ``sweep``, ``export`` and ``plot``."""
+    p = sub.add_parser("train", help="train the paper's SAC (checkpoints, resume, logs, exported policy)")
+    p.add_argument("--seed", type=int, default=42, help="training seed (default 42)")
+    p.add_argument("--steps", type=int, help="environment steps (default rl/sac.toml's, the paper's 300000)")
+    p.add_argument("--out", help="run folder (default runs/sac_seedS)")
+    p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
+    p.add_argument("--sac-settings", metavar="FILE", help="SAC hyperparameters (TOML; default rl/sac.toml)")
+    p.add_argument("--sac-set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override one SAC hyperparameter, e.g. --sac-set batch_size=128")
+    p.add_argument("--tensorboard", action="store_true", help="also log to TensorBoard (needs tensorboard)")
+    p.add_argument("--conditioned", action="store_true",
+                   help="weight-conditioned: w_p appended to the observation, drawn per episode from "
+                        "[w_p_low, w_p_high] (same as --sac-set conditioned=true); add --sac-set relabel=1 to "
+                        "replay every transition under new weights")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_config_args(p)
+    p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser("sweep", help="`fpctl sweep pareto`: the position-force front (Fig. 9)",
+                       description="Evaluate a family at several position weights w_p (w_F = 1 - w_p): by default "
+                                   "train one SAC per weight and seed; --conditioned POLICY evaluates one "
+                                   "weight-conditioned policy at every weight; --controller mpc rescales the "
+                                   "MPC's cost weights. Finished points are kept and skipped when run again. "
+                                   "Writes pareto.md, pareto.json and fig9.png (every family found in --out).")
+    p.add_argument("what", choices=("pareto",), help="pareto: the position-force front")
+    p.add_argument("--weights", default="0.1:0.9:0.1", help="start:stop:step or w1,w2,... in [0, 1] "
+                                                           "(default 0.1:0.9:0.1)")
+    p.add_argument("--seeds", default="42", help="training seeds, comma-separated (default 42)")
+    p.add_argument("--steps", type=int, help="training steps per point (default rl/sac.toml's, 300000)")
+    p.add_argument("--executor", choices=("local", "ray"), default="local",
+                   help="local: parallel processes on this machine; ray: a Ray cluster (pip install 'fpctl[ray]')")
+    p.add_argument("--workers", type=int, help="local: parallel processes (default: CPU cores); ray without "
+                                               "--address: CPUs of the local instance")
+    p.add_argument("--address", help="ray: cluster address (default: start a local Ray instance)")
+    p.add_argument("--conditioned", metavar="POLICY", help="evaluate this weight-conditioned policy (no training)")
+    p.add_argument("--controller", help="evaluate a classical controller's front instead (mpc)")
+    p.add_argument("--episodes", type=int, default=30, help="evaluation episodes per point (default 30)")
+    p.add_argument("--out", help="sweep folder (default runs/pareto)")
+    p.add_argument("--sac-settings", metavar="FILE", help="SAC hyperparameters (TOML; default rl/sac.toml)")
+    p.add_argument("--sac-set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override one SAC hyperparameter")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_config_args(p)
+    p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser("export", help="export the policy of a training run's latest checkpoint")
+    p.add_argument("run", help="run folder of fpctl train")
+    p.add_argument("--out", required=True, help="policy path without suffix, e.g. rl/policies/sac_seed42")
+    p.add_argument("--episodes", type=int, help="greedy evaluation episodes recorded in the JSON")
+    p.set_defaults(func=_cmd_export)
+
+    p = sub.add_parser("plot", help="figures from logs: `fpctl plot training RUN [RUN ...]` draws Figs. 1-5")
+    p.add_argument("what", choices=("training",), help="training: Figs. 1-5 from training logs")
+    p.add_argument("runs", nargs="+", help="run folders (episodes.csv and evals.csv)")
+    p.add_argument("--out", help="output folder (default results/training)")
+    p.set_defaults(func=_cmd_plot)

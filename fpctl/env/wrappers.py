@@ -1,0 +1,64 @@
+"""Wrappers of the task that change what the agent sees."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from fpctl.config import ConfigError
+
+__all__ = ["WeightConditioned"]
+
+
+class WeightConditioned(gym.Wrapper):
+    """The task with the reward's position weight ``w_p`` as a 10th observation.
+
+    An extension of the paper's 9-number observation (SPEC §4) for one policy
+    that covers the whole position–force trade-off: the observation is
+    ``[obs, w_p]`` and the reward is the SPEC's with that episode's ``w_p`` (and
+    ``w_F = 1 - w_p``).
+
+    Parameters
+    ----------
+    env : ForcePositionEnv
+        The task (possibly inside Gymnasium's wrappers).
+    w_p : float or (float, float)
+        A fixed weight (evaluation), or a range ``(low, high)`` from which a
+        weight is drawn uniformly at every reset (training). The draws come from
+        a generator of their own, seeded by the first ``reset(seed=...)``, so
+        the start states are the same as without the wrapper.
+
+    Notes
+    -----
+    ``reset(options={"w_p": w})`` overrides the weight of one episode.
+    """
+
+    def __init__(self, env: gym.Env, w_p: float | tuple[float, float] = (0.1, 0.9)) -> None:
+        super().__init__(env)
+        lo, hi = (float(w_p), float(w_p)) if np.isscalar(w_p) else (float(w_p[0]), float(w_p[1]))
+        if not (0.0 <= lo <= hi <= 1.0):
+            raise ConfigError(f"w_p: the position weight (or range) must lie in [0, 1] with low <= high, "
+                              f"got {w_p!r}")
+        self.w_range = (lo, hi)
+        base = env.observation_space
+        self.observation_space = spaces.Box(np.append(base.low, 0.0), np.append(base.high, 1.0), dtype=np.float64)
+        self._w_rng = np.random.default_rng()
+        self.w_p = lo
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        if seed is not None:
+            self._w_rng = np.random.default_rng([int(seed), 0x5EED])
+        options = dict(options or {})
+        if "w_p" not in options:
+            lo, hi = self.w_range
+            options["w_p"] = lo if lo == hi else float(self._w_rng.uniform(lo, hi))
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.w_p = float(info["w_p"])
+        return np.append(obs, self.w_p), info
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        obs, r, term, trunc, info = self.env.step(action)
+        return np.append(obs, self.w_p), r, term, trunc, info

@@ -1,0 +1,14 @@
+"""Learning the task: the paper's SAC (not to be confused with the checkout's ``rl/`` folder of results).
+
+Bottom to top:
+
+- :mod:`fpctl.learn.settings` — :class:`~fpctl.learn.settings.SACSettings`, the
+  hyperparameters of ``rl/sac.toml`` (no torch needed);
+- :mod:`fpctl.learn.nets` — the paper's trunk and the exported actor,
+  :class:`~fpctl.learn.nets.PolicyNet` (torch);
+- :mod:`fpctl.learn.policy` — policy files: safetensors weights and a JSON description;
+- :mod:`fpctl.learn.buffer` — the weight-relabelling replay buffer (stable-baselines3);
+- :mod:`fpctl.learn.sac` — :class:`~fpctl.learn.sac.PaperSAC`, the algorithm (stable-baselines3).
+
+Nothing is imported here, so that reading a policy needs torch alone.
+"""
