@@ -40,9 +40,9 @@ def config_tables() -> str:
 def settings_table(cls: type, title: str) -> str:
     from dataclasses import fields
 
-    from fpctl.config import _range_text
+    from fpctl.config import range_text
 
-    rows = [[f"``{f.name}``", f"``{f.default!r}``", _esc(f.metadata["unit"]), _range_text(f.metadata),
+    rows = [[f"``{f.name}``", f"``{f.default!r}``", _esc(f.metadata["unit"]), range_text(f.metadata),
              _esc(f.metadata["doc"])] for f in fields(cls)]
     return f"{title}\n{'^' * len(title)}\n\n" + _rst_table(["setting", "default", "unit", "allowed", "meaning"],
                                                            rows) + "\n"
@@ -99,7 +99,7 @@ def generate(dest: Path) -> None:
     from fpctl.controllers.impedance import ImpedanceSettings
     from fpctl.controllers.mpc import MPCSettings
     from fpctl.controllers.pid import PIDSettings
-    from fpctl.sac import SACSettings
+    from fpctl.learn.settings import SACSettings
 
     dest.mkdir(parents=True, exist_ok=True)
     root = Path(__file__).resolve().parent.parent

@@ -14,8 +14,8 @@ from pathlib import Path
 
 from fpctl.compare import evaluate
 from fpctl.config import Config
-from fpctl.policy import load_policy
-from fpctl.sac import SACSettings
+from fpctl.learn.policy import load_policy
+from fpctl.learn.settings import SACSettings
 from fpctl.train import train
 
 out = Path(tempfile.mkdtemp()) / "run"

@@ -11,10 +11,10 @@ time of every step.
 import matplotlib.pyplot as plt
 import numpy as np
 
-from fpctl.compare import run_episode
 from fpctl.controllers import make
 from fpctl.env import ForcePositionEnv
 from fpctl.metrics import episode_metrics
+from fpctl.rollout import run_episode
 
 env = ForcePositionEnv()
 mpc = make("mpc")

@@ -46,10 +46,10 @@ for path in training_figures([root / f"seed{s}" for s in (42, 43, 44)], "trainin
 
 # %%
 # Figs. 6–7: one greedy rollout of the seed-42 policy.
-from fpctl.compare import run_episode
 from fpctl.controllers import make
 from fpctl.env import ForcePositionEnv
 from fpctl.plots import fig6, fig7
+from fpctl.rollout import run_episode
 
 env = ForcePositionEnv()
 ro = run_episode(env, make("sac"), 1000)
