@@ -195,13 +195,6 @@ class _Run:
             self.bar.update(self.task, completed=step, info=desc)
 
 
-def _load_model(path: Path, env: Any = None) -> Any:
-    """A checkpoint's model; the policy class is given, not read from the file's pickled class path."""
-    from fpctl.learn.sac import PaperSAC, PaperSACPolicy
-
-    return PaperSAC.load(path, env=env, device="cpu", custom_objects={"policy_class": PaperSACPolicy})
-
-
 def _training_env(config: Config, s: SACSettings) -> Any:
     """The training environment: the task with the curriculum, weight-conditioned if asked, monitored."""
     from stable_baselines3.common.monitor import Monitor
@@ -275,8 +268,12 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
     env = _training_env(cfg, s)
     if resume:
         done_steps = run.resume_step()
-        model = _load_model(run.ckpt / "model.zip", env)
-        model.load_replay_buffer(run.ckpt / "replay_buffer.pkl")
+        model = PaperSAC.load_checkpoint(run.ckpt / "model.zip", env)
+        try:
+            model.load_replay_buffer(run.ckpt / "replay_buffer.pkl")
+        except ModuleNotFoundError as exc:  # a buffer class pickled under a module path that has moved
+            raise TrainError(f"--resume: the replay buffer in {run.ckpt} was written by an older fpctl "
+                             f"({exc}); start a new run or export the checkpoint's policy") from None
     else:
         done_steps = 0
         model = PaperSAC(env, s, seed=seed, tensorboard_log=str(out / "tb") if tensorboard else None)
@@ -313,6 +310,8 @@ def export_checkpoint(run_dir: str | Path, out: str | Path, eval_episodes: int |
     state = json.loads((ckpt / "state.json").read_text())
     info = json.loads((run_dir / "settings.json").read_text())
     cfg = Config.from_dict(info["config"])
-    model = _load_model(ckpt / "model.zip")
+    from fpctl.learn.sac import PaperSAC
+
+    model = PaperSAC.load_checkpoint(ckpt / "model.zip")
     n = eval_episodes or model.settings.eval_episodes
     return _export(model, Path(out), cfg, int(state["seed"]), int(state["step"]), n)

@@ -166,6 +166,41 @@ def test_export_of_a_checkpoint(tmp_path):
     assert all(th.equal(v, b.state_dict()[k]) for k, v in a.state_dict().items())
 
 
+def test_a_checkpoint_loads_when_its_pickled_class_paths_no_longer_import(tmp_path):
+    """Checkpoints name the policy, settings and buffer classes by module path; fpctl supplies them instead."""
+    import base64
+    import pickle
+    import zipfile
+
+    out = tmp_path / "run"
+    train(out, seed=5, settings=SACSettings(steps=300, **TINY), progress=False)
+    moved = base64.b64encode(pickle.dumps(_Missing())).decode()  # unpickles to an import of a module that is gone
+    src, dst = out / "checkpoint" / "model.zip", tmp_path / "model.zip"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            raw = zin.read(item.filename)
+            if item.filename == "data":
+                data = json.loads(raw)
+                for key in ("policy_class", "settings", "replay_buffer_class"):
+                    data[key][":serialized:"] = moved
+                raw = json.dumps(data).encode()
+            zout.writestr(item, raw)
+    with pytest.raises(ModuleNotFoundError):
+        PaperSAC.load(dst, device="cpu")  # what stable-baselines3 alone would do
+    model = PaperSAC.load_checkpoint(dst)
+    assert model.settings == SACSettings(steps=300, **TINY)
+    original = PaperSAC.load_checkpoint(src)
+    for k, v in original.actor.state_dict().items():
+        assert th.equal(v, model.actor.state_dict()[k]), k
+
+
+class _Missing:
+    def __reduce__(self):
+        import importlib
+
+        return (importlib.import_module, ("fpctl_module_that_moved",))
+
+
 def test_sac_controller_refuses_a_missing_policy():
     from fpctl.controllers import ControllerError, make
 

@@ -25,7 +25,10 @@ For weight-conditioned training, :class:`~fpctl.learn.buffer.WeightRelabelBuffer
 
 from __future__ import annotations
 
+import json
+import zipfile
 from dataclasses import asdict
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -110,6 +113,24 @@ class PaperSAC(SAC):
             target_entropy=settings.target_entropy, seed=seed, device="cpu",
             policy_kwargs={"sac_settings": asdict(settings)}, **kwargs,
         )
+
+    @classmethod
+    def load_checkpoint(cls, path: str | Path, env: Any = None) -> PaperSAC:
+        """A saved model (``model.zip``) with its optimisers, on the CPU.
+
+        The classes stable-baselines3 would unpickle by their module path (the
+        policy, the settings, the replay buffer's class) are given here instead,
+        the settings rebuilt from the plain copy in the file's policy arguments:
+        a checkpoint stays loadable when fpctl's modules move.
+        """
+        from stable_baselines3.common.buffers import ReplayBuffer
+
+        with zipfile.ZipFile(path) as zf:
+            data = json.loads(zf.read("data"))
+        settings = SACSettings(**data["policy_kwargs"]["sac_settings"])
+        custom = {"policy_class": PaperSACPolicy, "settings": settings,
+                  "replay_buffer_class": WeightRelabelBuffer if settings.relabel > 0 else ReplayBuffer}
+        return cls.load(path, env=env, device="cpu", custom_objects=custom)
 
     def _setup_model(self) -> None:
         super()._setup_model()
