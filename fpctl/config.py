@@ -44,12 +44,14 @@ from fpctl.errors import FpctlError
 from fpctl.resources import shipped
 
 __all__ = [
+    "ActuatorConfig",
     "ArmConfig",
     "Config",
     "ConfigError",
     "InitConfig",
     "RewardConfig",
     "Section",
+    "SensorConfig",
     "Settings",
     "TaskConfig",
     "WallConfig",
@@ -181,13 +183,19 @@ def _in_range(where: str, meta: Any, value: float, unit: str) -> None:
 
 @dataclass(frozen=True)
 class ArmConfig(Section):
-    """The arm: which URDF, which frame, which gravity (SPEC §1)."""
+    """The arm: which URDF, which frame, which gravity (SPEC §1), and how the real one differs from it."""
 
     _name = "arm"
     urdf: str = param("", "", "Path of the arm's URDF; empty: the shipped urdf/planar_2dof.urdf.")
     ee_frame: str = param("ee", "", "Name of the end-effector frame in the URDF.")
     gravity: float = param(-9.81, "m/s²", "Gravity along world y (the arm moves in a vertical plane).",
                         lo=-100.0, hi=100.0, spec="§1 (choice: vertical plane)")
+    payload: float = param(0.0, "kg", "A point mass at the end-effector frame, added to the URDF's model.",
+                           lo=0.0, hi=100.0, spec="extension (robustness)")
+    mass_scale: float = param(1.0, "", "Every link's mass and inertia times this.", lo=0.0, lo_open=True,
+                              hi=10.0, spec="extension (robustness)")
+    damping_scale: float = param(1.0, "", "Every joint's viscous damping times this.", lo=0.0, hi=100.0,
+                                 spec="extension (robustness)")
 
 
 @dataclass(frozen=True)
@@ -284,18 +292,49 @@ class InitConfig(Section):
                                                 spec="§6")
 
 
+@dataclass(frozen=True)
+class SensorConfig(Section):
+    """What the arm's sensors add to the observation (the reward and the metrics use the true state).
+
+    Gaussian noise, drawn from the episode's own generator at every step.
+    """
+
+    _name = "sensor"
+    force_noise: float = param(0.0, "N", "Standard deviation of the noise on the measured F_x and F_y.", lo=0.0,
+                               hi=100.0, spec="extension (robustness)")
+    force_bias: float = param(0.0, "N", "Constant offset of the measured F_x and F_y.", lo=-100.0, hi=100.0,
+                              spec="extension (robustness)")
+    q_noise: float = param(0.0, "rad", "Standard deviation of the noise on the measured joint angles.", lo=0.0,
+                           hi=1.0, spec="extension (robustness)")
+    v_noise: float = param(0.0, "rad/s", "Standard deviation of the noise on the measured joint velocities.",
+                           lo=0.0, hi=10.0, spec="extension (robustness)")
+
+
+@dataclass(frozen=True)
+class ActuatorConfig(Section):
+    """How the applied torque differs from the commanded one."""
+
+    _name = "actuator"
+    delay: int = param(0, "steps", "Whole control steps between a command and its torque (zero torque before "
+                       "the first command arrives).", lo=0, hi=3, spec="extension (robustness)")
+    torque_noise: float = param(0.0, "", "Standard deviation of Gaussian torque noise, as a fraction of each "
+                                "joint's effort limit.", lo=0.0, hi=1.0, spec="extension (robustness)")
+
+
 _SECTIONS: dict[str, type[Section]] = {
     "arm": ArmConfig,
     "wall": WallConfig,
     "task": TaskConfig,
     "reward": RewardConfig,
     "init": InitConfig,
+    "sensor": SensorConfig,
+    "actuator": ActuatorConfig,
 }
 
 
 @dataclass(frozen=True)
 class Config:
-    """The whole task configuration: arm, wall, task, reward and initial states.
+    """The whole task configuration: arm, wall, task, reward, initial states, sensors and actuators.
 
     Build it with :meth:`from_dict`, :meth:`from_toml` and :meth:`with_overrides`;
     every value is checked once, here.
@@ -306,6 +345,8 @@ class Config:
     task: TaskConfig = field(default_factory=TaskConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
     init: InitConfig = field(default_factory=InitConfig)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Config:

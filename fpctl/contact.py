@@ -38,7 +38,10 @@ from typing import Any
 
 from fpctl.config import WallConfig
 
-__all__ = ["ContactLaw"]
+__all__ = ["WALL_PARAMETERS", "ContactLaw"]
+
+#: The wall's numbers that the compiled physics takes as inputs (the law, ``model``, is compiled in).
+WALL_PARAMETERS = ("x", "stiffness", "damping", "f_max", "hc_stiffness", "hc_exponent", "hc_alpha", "friction")
 
 
 class _FloatOps:
@@ -104,13 +107,25 @@ class ContactLaw:
             return 0.0, 0.0
         return self._law(x, vx, vy, _FloatOps)
 
-    def symbolic(self, x: Any, vx: Any, vy: Any) -> tuple[Any, Any]:
-        """The same law on CasADi expressions: ``(F_x, F_y)`` as ``casadi.SX``/``MX``."""
-        return self._law(x, vx, vy, _CasadiOps())
+    def symbolic(self, x: Any, vx: Any, vy: Any, parameters: Any = None) -> tuple[Any, Any]:
+        """The same law on CasADi expressions: ``(F_x, F_y)`` as ``casadi.SX``/``MX``.
 
-    def _law(self, x: Any, vx: Any, vy: Any, ops: Any) -> tuple[Any, Any]:
+        With ``parameters`` (a CasADi vector in the order of :data:`WALL_PARAMETERS`),
+        the wall's numbers are those symbols instead of this law's values: one
+        expression serves every wall of the same law (:meth:`parameters` gives the values).
+        """
+        wall = self.wall
+        if parameters is not None:
+            wall = _SymbolicWall(self.wall.model, *(parameters[i] for i in range(len(WALL_PARAMETERS))))
+        return self._law(x, vx, vy, _CasadiOps(), wall)
+
+    def parameters(self) -> list[float]:
+        """This wall's numbers in the order of :data:`WALL_PARAMETERS`."""
+        return [float(getattr(self.wall, name)) for name in WALL_PARAMETERS]
+
+    def _law(self, x: Any, vx: Any, vy: Any, ops: Any, w: Any = None) -> tuple[Any, Any]:
         """The one definition of the law, for floats and for CasADi expressions alike."""
-        w = self.wall
+        w = self.wall if w is None else w
         delta = x - w.x
         pen = ops.fmax(delta, 0.0)
         if w.model == "paper":
@@ -118,5 +133,21 @@ class ContactLaw:
         else:
             mag = ops.fmax(w.hc_stiffness * ops.pow(pen, w.hc_exponent) * (1.0 + 1.5 * w.hc_alpha * vx), 0.0)
         mag = ops.where(delta >= 0.0, ops.fmin(mag, w.f_max), 0.0)
-        fy = -w.friction * mag * ops.sign(vy) if w.friction > 0.0 else 0.0 * mag
+        frictionless = isinstance(w.friction, (int, float)) and w.friction <= 0.0
+        fy = 0.0 * mag if frictionless else -w.friction * mag * ops.sign(vy)
         return -mag, fy
+
+
+@dataclass(frozen=True)
+class _SymbolicWall:
+    """A wall whose numbers are CasADi symbols (the law is fixed)."""
+
+    model: str
+    x: Any
+    stiffness: Any
+    damping: Any
+    f_max: Any
+    hc_stiffness: Any
+    hc_exponent: Any
+    hc_alpha: Any
+    friction: Any

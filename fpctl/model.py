@@ -70,7 +70,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from fpctl.config import Config
 
-__all__ = ["ArmModel", "CasadiArm", "ModelError", "arm_from_config", "default_urdf"]
+__all__ = ["ArmModel", "CasadiArm", "ModelError", "arm_from_config", "default_urdf", "inertial_parameters"]
 
 _AXES = "xyz"
 
@@ -390,11 +390,66 @@ class ArmModel:
             self._casadi = CasadiArm.from_model(self)
         return self._casadi
 
+    # -- a real arm that differs from its description ------------------------------
+
+    #: How this model differs from its URDF: ``(payload, mass_scale, damping_scale)``.
+    perturbation: tuple[float, float, float] = (0.0, 1.0, 1.0)
+
+    def perturbed(self, payload: float = 0.0, mass_scale: float = 1.0, damping_scale: float = 1.0) -> ArmModel:
+        """A copy of this arm with a payload, scaled inertias and scaled damping (its own ``pin.Data``).
+
+        Parameters
+        ----------
+        payload : float
+            A point mass (kg) rigidly attached at the end-effector frame, added to
+            the inertia of the joint that carries the frame.
+        mass_scale : float
+            Every link's mass and rotational inertia times this (the centres of mass stay).
+        damping_scale : float
+            Every joint's viscous damping times this.
+
+        Returns
+        -------
+        ArmModel
+            ``self`` when nothing changes, else a new model; the perturbation is
+            applied to this model's current parameters.
+
+        Examples
+        --------
+        >>> arm = ArmModel()
+        >>> heavy = arm.perturbed(payload=1.0)
+        >>> q = arm.ik(0.6, 0.3)
+        >>> bool(np.all(np.abs(heavy.G(q)) > np.abs(arm.G(q))))
+        True
+        """
+        if (payload, mass_scale, damping_scale) == (0.0, 1.0, 1.0):
+            return self
+        if not (payload >= 0.0 and mass_scale > 0.0 and damping_scale >= 0.0):
+            raise ModelError(f"perturbation needs payload >= 0, mass_scale > 0 and damping_scale >= 0, got "
+                             f"{payload!r}, {mass_scale!r}, {damping_scale!r}")
+        out = object.__new__(ArmModel)
+        out.__dict__.update({k: v for k, v in self.__dict__.items() if k != "_casadi"})
+        model = pin.Model(self.model)
+        for i in range(1, model.njoints):
+            inertia = model.inertias[i]
+            model.inertias[i] = pin.Inertia(inertia.mass * mass_scale, inertia.lever, inertia.inertia * mass_scale)
+        if payload > 0.0:
+            frame = model.frames[self.ee_id]
+            point = pin.Inertia(payload, np.zeros(3), np.zeros((3, 3)))
+            model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + frame.placement.act(point)
+        model.damping = np.asarray(model.damping) * damping_scale
+        out.model, out.data = model, model.createData()
+        out.damping = np.array(model.damping, dtype=float)
+        p0, s0, d0 = self.perturbation
+        out.perturbation = (p0 + payload, s0 * mass_scale, d0 * damping_scale)
+        return out
+
     def __getstate__(self) -> dict[str, Any]:
         return {
             "source": self.source,
             "gravity": np.array(self.model.gravity.linear),
             "ee_frame": self.ee_frame,
+            "perturbation": self.perturbation,
         }
 
     def __setstate__(self, state: dict[str, Any]) -> None:
@@ -404,14 +459,23 @@ class ArmModel:
         else:
             kw = {"urdf": src}
         self.__init__(**kw, gravity=state["gravity"], ee_frame=state["ee_frame"])  # type: ignore[misc]
+        payload, mass_scale, damping_scale = state.get("perturbation", (0.0, 1.0, 1.0))
+        if (payload, mass_scale, damping_scale) != (0.0, 1.0, 1.0):
+            self.__dict__.update(self.perturbed(payload, mass_scale, damping_scale).__dict__)
 
     def __repr__(self) -> str:
         return f"ArmModel(source={self.source!r}, nq={self.nq}, ee_frame={self.ee_frame!r})"
 
 
 def arm_from_config(config: Config) -> ArmModel:
-    """A fresh :class:`ArmModel` (its own ``pin.Data``) for ``config.arm``: URDF, end-effector frame, gravity."""
-    return ArmModel(config.arm.urdf or None, gravity=(0.0, config.arm.gravity, 0.0), ee_frame=config.arm.ee_frame)
+    """A fresh :class:`ArmModel` (its own ``pin.Data``) for ``config.arm``.
+
+    The URDF, end-effector frame and gravity, with the configured payload and
+    mass and damping scales (:meth:`ArmModel.perturbed`).
+    """
+    a = config.arm
+    arm = ArmModel(a.urdf or None, gravity=(0.0, a.gravity, 0.0), ee_frame=a.ee_frame)
+    return arm.perturbed(a.payload, a.mass_scale, a.damping_scale)
 
 
 def _load_example_robot(name: str) -> Any:
@@ -473,11 +537,43 @@ class CasadiArm:
         """
         import casadi as ca
 
+        inertias = [(float(i.mass), ca.DM(np.array(i.lever)), ca.DM(np.array(i.inertia)))
+                    for i in (arm.model.inertias[j] for j in range(1, arm.model.njoints))]
+        return cls._build(arm, inertias, ca.DM(arm.damping))
+
+    @classmethod
+    def parametric_fd(cls, arm: ArmModel) -> Any:
+        """Forward dynamics with the inertial parameters and the damping as inputs.
+
+        Returns ``fd(q, v, tau, f, theta) -> a`` (a ``casadi.Function``): the
+        kinematics are ``arm``'s, the dynamics those of any arm with the same joint
+        placements whose :func:`inertial_parameters` are ``theta``. The physics
+        compiles this once and runs any payload or mass and damping scale.
+        """
+        import casadi as ca
+
+        n = arm.nq
+        theta = ca.SX.sym("theta", 11 * n)
+        inertias = []
+        for i in range(n):
+            m, c, (xx, xy, yy, xz, yz, zz) = theta[10 * i], theta[10 * i + 1:10 * i + 4], ca.vertsplit(
+                theta[10 * i + 4:10 * i + 10])
+            inertias.append((m, c, ca.blockcat([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])))
+        return cls._build(arm, inertias, theta[10 * n:], extra_inputs=theta)
+
+    @classmethod
+    def _build(cls, arm: ArmModel, inertias: list, damping: Any, extra_inputs: Any = None) -> Any:
+        """The twin for ``inertias`` (``(m, c, I_c)`` per link, numbers or symbols) and ``damping``.
+
+        With ``extra_inputs`` (the symbols the inertias and damping are made of), only
+        the forward dynamics, as a function of them too.
+        """
+        import casadi as ca
+
         model, n = arm.model, arm.nq
         q, v, a = ca.SX.sym("q", n), ca.SX.sym("v", n), ca.SX.sym("a", n)
         tau, f = ca.SX.sym("tau", n), ca.SX.sym("f", 2)
         placements = [model.jointPlacements[i] for i in range(1, model.njoints)]
-        inertias = [model.inertias[i] for i in range(1, model.njoints)]
         g = np.array(model.gravity.linear)
         frame = model.frames[arm.ee_id]
         ee_joint = int(frame.parentJoint)
@@ -527,9 +623,7 @@ class CasadiArm:
             f_lin_next, f_ang_next = None, None
             for i in reversed(range(n)):
                 vl, w, al, aw = kin[i]
-                m = float(inertias[i].mass)
-                c = ca.DM(np.array(inertias[i].lever))
-                Ic = ca.DM(np.array(inertias[i].inertia))
+                m, c, Ic = inertias[i]
                 # h = I v : linear m (v - c x w), angular Ic w + c x lin
                 h_lin = m * (vl - ca.cross(c, w))
                 h_ang = Ic @ w + ca.cross(c, h_lin)
@@ -556,12 +650,14 @@ class CasadiArm:
         nle_expr, _ = rnea(q, v, zero)
         M_expr = ca.jacobian(tau_rnea, a)
         J_expr = ca.jacobian(p_plane, q)
-        damping = ca.DM(arm.damping)
         fd_expr = ca.solve(M_expr, tau - damping * v + J_expr.T @ f - nle_expr)
         # M was taken with v and gravity present; it does not depend on them, but
         # substitute zeros so the function's inputs are q only.
         M_q = ca.substitute(M_expr, ca.vertcat(v, a), ca.DM.zeros(2 * n))
         fd_expr = ca.substitute(fd_expr, a, ca.DM.zeros(n))
+        if extra_inputs is not None:  # parametric: only fd, with the parameters as a further input
+            return ca.Function("fd_p", [q, v, tau, f, extra_inputs], [fd_expr], ["q", "v", "tau", "f", "theta"],
+                               ["a"])
         return cls(
             M=ca.Function("M", [q], [M_q], ["q"], ["M"]),
             C=ca.Function("C", [q, v], [nle_expr - G_expr], ["q", "v"], ["C"]),
@@ -572,3 +668,14 @@ class CasadiArm:
             rnea=ca.Function("rnea", [q, v, a], [tau_rnea], ["q", "v", "a"], ["tau"]),
             nq=n,
         )
+
+
+def inertial_parameters(arm: ArmModel) -> np.ndarray:
+    """``theta`` of :meth:`CasadiArm.parametric_fd`: per link ``m, c, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz``
+    (kg, m, kg m²; ``I`` about the centre of mass, in the link frame), then the joints' damping."""
+    rows = []
+    for j in range(1, arm.model.njoints):
+        inertia = arm.model.inertias[j]
+        I = np.array(inertia.inertia)
+        rows.append([inertia.mass, *np.array(inertia.lever), I[0, 0], I[0, 1], I[1, 1], I[0, 2], I[1, 2], I[2, 2]])
+    return np.concatenate([np.ravel(rows), arm.damping])

@@ -45,8 +45,8 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from fpctl.contact import ContactLaw
-from fpctl.model import ArmModel
+from fpctl.contact import WALL_PARAMETERS, ContactLaw
+from fpctl.model import ArmModel, CasadiArm, inertial_parameters
 
 __all__ = ["BACKENDS", "CompiledStepper", "PinocchioStepper", "make_stepper", "cache_dir"]
 
@@ -95,6 +95,14 @@ class PinocchioStepper:
         self.q[:] = q
         self.v[:] = v
         self._measure()
+
+    def set_plant(self, arm: ArmModel, law: ContactLaw) -> None:
+        """Simulate another arm of the same kinematics (a payload, other masses or damping) and wall.
+
+        The state is kept; call :meth:`set_state` next.
+        """
+        self.arm, self.law = arm, law
+        self._x_view = arm.data.oMf[arm.ee_id].translation
 
     def step(self, tau: np.ndarray) -> None:
         """Advance one control period under the joint torque ``tau`` (N m), held constant."""
@@ -179,67 +187,88 @@ def compile_function(fn: Any, name: str) -> Path:
 class CompiledStepper(PinocchioStepper):
     """The same control step, compiled to C from the CasADi twin (fast backend).
 
-    Same interface and state as :class:`PinocchioStepper`. The library is built
-    on first use and cached (:func:`cache_dir`).
+    Same interface and state as :class:`PinocchioStepper`. The arm's inertial
+    parameters and damping and the wall's numbers are inputs of the compiled
+    step, so one library serves every plant of the same kinematics and contact
+    law (:meth:`set_plant` costs nothing). The library is built on first use and
+    cached (:func:`cache_dir`); each contact law has its own.
     """
 
     name = "compiled"
 
     def __init__(self, arm: ArmModel, law: ContactLaw, dt: float, substeps: int) -> None:
         super().__init__(arm, law, dt, substeps)
-        fn = self._symbolic_step(arm, law, self.h, substeps)
-        self._lib = ctypes.CDLL(str(compile_function(fn, "fpctl_step")))
-        self._fn = self._lib.fpctl_step
-        self._fn.restype = ctypes.c_int
         n = arm.nq
-        sz = [ctypes.c_longlong() for _ in range(4)]
-        self._lib.fpctl_step_work(*(ctypes.byref(s) for s in sz))
-        self._iw = np.zeros(max(sz[2].value, 1), dtype=np.int64)
-        self._w = np.zeros(max(sz[3].value, 1))
+        self._libs: dict[str, Any] = {}
         # Ping-pong state buffers: inputs from one, outputs into the other, then swap.
         self._bufs = [np.zeros(2 * n), np.zeros(2 * n)]
         self._out = np.zeros(6)  # p (2), pdot (2), force (2) at the end state
         self._tau_in = np.zeros(n)
+        self._theta = np.zeros(11 * n)
+        self._wall = np.zeros(len(WALL_PARAMETERS))
+        self._cur = 0
+        self._n = n
+        self.set_plant(arm, law)
+        self._bind()
+
+    def set_plant(self, arm: ArmModel, law: ContactLaw) -> None:
+        super().set_plant(arm, law)
+        self._theta[:] = inertial_parameters(arm)
+        self._wall[:] = law.parameters()
+        if law.wall.model not in self._libs:
+            self._libs[law.wall.model] = self._load(law)
+        self._fn, self._calls, self._iw_p, self._w_p = self._libs[law.wall.model]
+
+    def _load(self, law: ContactLaw) -> tuple[Any, list, Any, Any]:
+        """The compiled step of ``law``'s contact model, with its work arrays and argument pointers."""
+        fn = self._symbolic_step(self.arm, law, self.h, self.substeps)
+        lib = ctypes.CDLL(str(compile_function(fn, "fpctl_step")))
+        call = lib.fpctl_step
+        call.restype = ctypes.c_int
+        sz = [ctypes.c_longlong() for _ in range(4)]
+        lib.fpctl_step_work(*(ctypes.byref(s) for s in sz))
+        iw = np.zeros(max(sz[2].value, 1), dtype=np.int64)
+        w = np.zeros(max(sz[3].value, 1))
         dp = ctypes.POINTER(ctypes.c_double)
 
         def ptr(a: np.ndarray) -> Any:
             return a.ctypes.data_as(dp)
 
-        self._calls = []
+        calls = []
         for i in (0, 1):
-            args = (dp * 2)(ptr(self._bufs[i]), ptr(self._tau_in))
+            args = (dp * 4)(ptr(self._bufs[i]), ptr(self._tau_in), ptr(self._theta), ptr(self._wall))
             res = (dp * 2)(ptr(self._bufs[1 - i]), ptr(self._out))
-            self._calls.append((args, res))
-        self._iw_p = self._iw.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong))
-        self._w_p = ptr(self._w)
-        self._cur = 0
-        self._n = n
-        self._bind()
+            calls.append((args, res))
+        self._keep = getattr(self, "_keep", []) + [lib, iw, w]  # the library and work arrays live with self
+        return call, calls, iw.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)), ptr(w)
 
     @staticmethod
     def _symbolic_step(arm: ArmModel, law: ContactLaw, h: float, substeps: int) -> Any:
         import casadi as ca
 
         sym = arm.casadi()
+        fd = CasadiArm.parametric_fd(arm)
         n = arm.nq
         s = ca.SX.sym("s", 2 * n)
         tau = ca.SX.sym("tau", n)
+        theta = ca.SX.sym("theta", 11 * n)
+        wall = ca.SX.sym("wall", len(WALL_PARAMETERS))
 
         def ee(q: Any, v: Any) -> tuple[Any, Any, Any]:
             p = sym.fk(q)
             pdot = sym.J(q) @ v
-            fx, fy = law.symbolic(p[0], pdot[0], pdot[1])
+            fx, fy = law.symbolic(p[0], pdot[0], pdot[1], wall)
             return p, pdot, ca.vertcat(fx, fy)
 
         q, v = s[:n], s[n:]
         for _ in range(substeps):
             _, _, f = ee(q, v)
-            a = sym.fd(q, v, tau, f)
+            a = fd(q, v, tau, f, theta)
             v = v + h * a
             q = q + h * v
         p, pdot, f = ee(q, v)
-        return ca.Function("fpctl_step", [s, tau], [ca.vertcat(q, v), ca.vertcat(p, pdot, f)], ["s", "tau"],
-                           ["s_next", "ee"])
+        return ca.Function("fpctl_step", [s, tau, theta, wall], [ca.vertcat(q, v), ca.vertcat(p, pdot, f)],
+                           ["s", "tau", "theta", "wall"], ["s_next", "ee"])
 
     def _bind(self) -> None:
         """Point q, v, p, pdot, force at the current buffers (views, no copies)."""

@@ -433,3 +433,25 @@ def test_double_pendulum_ik_fails_cleanly() -> None:
     dp = ArmModel(robot="double_pendulum")
     with pytest.raises(ModelError):
         dp.ik(0.0, 0.05)
+
+
+def test_perturbed_arm_against_closed_form():
+    """A payload m at the EE adds m J^T J to M and m g J^T e_y to G; a mass scale s scales M, C and G;
+    a damping scale scales the damping; the URDF's model is left as it was."""
+    arm = ArmModel()
+    q, v = arm.ik(0.55, 0.35), np.array([0.7, -1.1])
+    m = 0.8
+    heavy = arm.perturbed(payload=m)
+    J = arm.J(q)
+    np.testing.assert_allclose(heavy.M(q), arm.M(q) + m * J.T @ J, atol=1e-12)
+    np.testing.assert_allclose(heavy.G(q), arm.G(q) + m * 9.81 * J.T @ np.array([0.0, 1.0]), atol=1e-12)
+    scaled = arm.perturbed(mass_scale=1.7, damping_scale=3.0)
+    np.testing.assert_allclose(scaled.M(q), 1.7 * arm.M(q), atol=1e-12)
+    np.testing.assert_allclose(scaled.C(q, v), 1.7 * arm.C(q, v), atol=1e-12)
+    np.testing.assert_allclose(scaled.damping, 3.0 * arm.damping)
+    assert arm.perturbed() is arm and arm.perturbation == (0.0, 1.0, 1.0)
+    assert scaled.perturbation == (0.0, 1.7, 3.0)
+    np.testing.assert_allclose(pickle.loads(pickle.dumps(heavy)).M(q), heavy.M(q), atol=1e-12)
+    np.testing.assert_allclose(arm.M(q), ArmModel().M(q), atol=0)  # the original is untouched
+    with pytest.raises(ModelError, match="mass_scale"):
+        arm.perturbed(mass_scale=0.0)

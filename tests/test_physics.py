@@ -415,3 +415,40 @@ def test_compiled_matches_pinocchio_over_an_episode(law_name: str) -> None:
             np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), rtol=0, atol=1e-9, err_msg=name)
         contact += ref.force[0] < 0
     assert contact > 20
+
+
+def test_one_compiled_step_serves_every_plant_of_the_same_kinematics() -> None:
+    """The compiled step takes the plant's inertias, damping and wall as inputs: switching a nominal
+    stepper to a heavier, more damped arm against a shifted, stiffer Hunt-Crossley wall with friction
+    agrees with a Pinocchio stepper built on that plant (1e-9 over 200 steps), and switching back
+    gives the nominal trajectory again."""
+    nominal = Config()
+    plant = nominal.with_overrides(["arm.payload=0.8", "arm.mass_scale=1.3", "arm.damping_scale=2.0",
+                                    "wall.x=0.74", "wall.model=hunt_crossley", "wall.hc_stiffness=5000",
+                                    "wall.friction=0.3"])
+    fast = _stepper("compiled", nominal)
+    assert isinstance(fast, CompiledStepper)
+    arm_p, law_p = arm_from_config(plant), ContactLaw(plant.wall)
+    fast.set_plant(arm_from_config(plant), law_p)
+    ref = _stepper("pinocchio", plant)
+    nominal_ref = _stepper("compiled", nominal)
+
+    def run(steppers, seed):
+        q0 = arm_p.ik(0.735, 0.30)
+        for st in steppers:
+            st.set_state(q0, np.zeros(2))
+        rng = np.random.default_rng(seed)
+        contact = 0
+        for _ in range(200):
+            tau = (rng.uniform(-0.3, 0.3, 2) + [0.3, 0.2]) * arm_p.effort_limit
+            for st in steppers:
+                st.step(tau)
+            a, b = steppers
+            for name in ("q", "v", "p", "pdot", "force"):
+                np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=1e-9, err_msg=name)
+            contact += a.force[0] < 0
+        return contact
+
+    assert run((fast, ref), 3) > 20
+    fast.set_plant(arm_from_config(nominal), ContactLaw(nominal.wall))
+    assert run((fast, nominal_ref), 4) > 20
