@@ -33,6 +33,7 @@ from fpctl.env import ForcePositionEnv
 from fpctl.metrics import Aggregate, EpisodeMetrics, aggregate, aggregate_seeds, episode_metrics
 from fpctl.plots import fig8
 from fpctl.rollout import run_episode
+from fpctl.scenario import Scenario
 
 __all__ = ["PAPER", "ControllerResult", "compare", "evaluate", "markdown_table", "solve_time_lines"]
 
@@ -55,6 +56,7 @@ class ControllerResult:
     seeds: list[int]
     aggregates: dict[str, Aggregate] = field(default_factory=dict)
     info: dict[str, Any] = field(default_factory=dict)
+    plants: list[dict[str, Any]] = field(default_factory=list)  # each episode's drawn plant (with a scenario)
 
     def __post_init__(self) -> None:
         if not self.aggregates:
@@ -63,22 +65,26 @@ class ControllerResult:
 
 def evaluate(name: str, config: Config, episodes: int = 30, seed: int = 1000,
              settings: Any = None, controller: Controller | None = None,
-             progress: Callable[[], None] | None = None) -> ControllerResult:
+             progress: Callable[[], None] | None = None, scenario: Scenario | None = None) -> ControllerResult:
     """The SPEC §7 protocol for one controller: ``episodes`` resets with seeds ``seed + i``.
 
+    The controller is built for the nominal task ``config``; the simulated plant is
+    ``config`` with ``scenario``'s draws for each episode (:mod:`fpctl.scenario`),
+    and the metrics are measured against that plant (its wall, its forces).
     ``controller``, when given, is evaluated instead of a new ``make(name, config, settings)``.
     """
-    env = ForcePositionEnv(config, curriculum=False)
+    env = ForcePositionEnv(config, curriculum=False, scenario=scenario)
     ctrl = controller if controller is not None else make(name, config, settings=settings)
     seeds = [seed + i for i in range(episodes)]
-    eps = []
+    eps, plants = [], []
     for s in seeds:
         ro = run_episode(env, ctrl, s)
-        eps.append(episode_metrics(ro, config, target_y=ro.extra["target_y"]))
+        eps.append(episode_metrics(ro, ro.extra["plant"], target_y=ro.extra["target_y"]))
+        plants.append(ro.extra["drawn"])
         if progress is not None:
             progress()
     info = {"settings": _plain(ctrl.settings), "provenance": ctrl.provenance} | ctrl.report()
-    return ControllerResult(name, eps, seeds, info=info)
+    return ControllerResult(name, eps, seeds, info=info, plants=plants if scenario is not None else [])
 
 
 def _plain(settings: Any) -> Any:
@@ -91,8 +97,12 @@ def _plain(settings: Any) -> Any:
 
 def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int = 1000,
             out: Path | None = None, show_progress: bool = True,
-            sac_seeds: Sequence[int] | None = None) -> dict[str, ControllerResult]:
+            sac_seeds: Sequence[int] | None = None, scenario: Scenario | None = None) -> dict[str, ControllerResult]:
     """Evaluate each controller and (with ``out``) write CSV, JSON, Markdown and Fig. 8.
+
+    Every controller is told the nominal task ``config``; with ``scenario`` the
+    simulated plant differs from it, episode ``i`` meeting the same drawn plant for
+    every controller. ``episodes.csv`` and ``summary.json`` record each episode's plant.
 
     With ``sac_seeds``, ``sac`` is evaluated once per training seed's policy; its
     episodes are pooled for the table and figure, and ``info["over_seeds"]`` holds
@@ -110,27 +120,30 @@ def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int 
             if n == "sac" and sac_seeds:
                 task = bar.add_task(n, total=episodes * len(sac_seeds))
                 results[n] = _evaluate_seeds(n, config, episodes, seed, list(sac_seeds),
-                                             lambda t=task: bar.advance(t))
+                                             lambda t=task: bar.advance(t), scenario)
                 continue
             task = bar.add_task(n, total=episodes)
-            results[n] = evaluate(n, config, episodes, seed, progress=lambda t=task: bar.advance(t))
+            results[n] = evaluate(n, config, episodes, seed, progress=lambda t=task: bar.advance(t),
+                                  scenario=scenario)
     if out is not None:
-        write_results(results, config, out, seed)
+        write_results(results, config, out, seed, scenario)
     return results
 
 
 def _evaluate_seeds(name: str, config: Config, episodes: int, seed: int, train_seeds: list[int],
-                    progress: Callable[[], None]) -> ControllerResult:
+                    progress: Callable[[], None], scenario: Scenario | None = None) -> ControllerResult:
     from dataclasses import asdict
 
-    per_seed = {s: evaluate(name, config, episodes, seed, settings={"seed": s}, progress=progress)
+    per_seed = {s: evaluate(name, config, episodes, seed, settings={"seed": s}, progress=progress,
+                            scenario=scenario)
                 for s in train_seeds}
     over = aggregate_seeds({s: r.episodes for s, r in per_seed.items()})
     pooled = [e for r in per_seed.values() for e in r.episodes]
     seeds = [sd for r in per_seed.values() for sd in r.seeds]
+    plants = [p for r in per_seed.values() for p in r.plants]
     info = {"train_seeds": train_seeds, "over_seeds": {m: asdict(a) for m, a in over.items()},
             "per_seed": {s: {m: a.mean for m, a in r.aggregates.items()} for s, r in per_seed.items()}}
-    return ControllerResult(name, pooled, seeds, info=info)
+    return ControllerResult(name, pooled, seeds, info=info, plants=plants)
 
 
 def table_rows(results: dict[str, ControllerResult]) -> list[list[str]]:
@@ -179,18 +192,25 @@ def markdown_table(results: dict[str, ControllerResult]) -> str:
     return "\n".join(lines + ([""] + extra if extra else [])) + "\n"
 
 
-def write_results(results: dict[str, ControllerResult], config: Config, out: Path, seed: int) -> None:
-    """Write episodes.csv, summary.json, table1.md and fig8.png under ``out``."""
+def write_results(results: dict[str, ControllerResult], config: Config, out: Path, seed: int,
+                  scenario: Scenario | None = None) -> None:
+    """Write episodes.csv, summary.json, table1.md and fig8.png under ``out``.
+
+    With a scenario, ``episodes.csv`` has a ``plant.<field>`` column per drawn field
+    and ``summary.json`` the scenario and each episode's plant.
+    """
     from fpctl import __version__
 
     out = Path(out)
     buf = io.StringIO()
     fields_ = list(EpisodeMetrics.__dataclass_fields__)
+    plant_keys = sorted({k for res in results.values() for p in res.plants for k in p})
     w = csv.writer(buf)
-    w.writerow(["controller", "seed", *fields_])
+    w.writerow(["controller", "seed", *fields_, *(f"plant.{k}" for k in plant_keys)])
     for name, res in results.items():
-        for s, e in zip(res.seeds, res.episodes):
-            w.writerow([name, s, *[repr(getattr(e, f)) for f in fields_]])
+        plants = res.plants or [{}] * len(res.seeds)
+        for s, e, p in zip(res.seeds, res.episodes, plants):
+            w.writerow([name, s, *[repr(getattr(e, f)) for f in fields_], *[p.get(k, "") for k in plant_keys]])
     write_atomic(out / "episodes.csv", buf.getvalue())
     summary = {
         "fpctl_version": __version__,
@@ -206,6 +226,10 @@ def write_results(results: dict[str, ControllerResult], config: Config, out: Pat
         },
         "paper": PAPER,
     }
+    if scenario is not None:
+        first = next(iter(results.values()))
+        summary["scenario"] = scenario.to_plain() | {
+            "episodes": [{"seed": s, "plant": p} for s, p in zip(first.seeds, first.plants)]}
     write_atomic(out / "summary.json", json.dumps(_no_nan(summary), indent=2, default=_json_default, allow_nan=False))
     write_atomic(out / "table1.md", markdown_table(results))
     fig8(results, out / "fig8.png")

@@ -83,7 +83,8 @@ def record(env: Any, policy: Callable[[np.ndarray], Any], seed: int | None = Non
     ``env`` is a :class:`~fpctl.env.ForcePositionEnv`, possibly inside wrappers.
     The episode is reset with ``seed`` and ``options`` and runs until it ends
     (at most the configured number of control steps). ``extra`` holds the
-    episode's ``target_y`` and ``seed``.
+    episode's ``target_y`` and ``seed``, its ``plant`` (the simulated plant's
+    :class:`~fpctl.config.Config`) and ``drawn`` (what its scenario drew).
     """
     task = env.unwrapped.config.task
     rec = Recorder(task.dt, task.velocity_scale)
@@ -96,6 +97,8 @@ def record(env: Any, policy: Callable[[np.ndarray], Any], seed: int | None = Non
     ro = rec.rollout()
     ro.extra["target_y"] = info["target_y"]
     ro.extra["seed"] = seed
+    ro.extra["plant"] = env.unwrapped.plant
+    ro.extra["drawn"] = dict(env.unwrapped.drawn)
     return ro
 
 

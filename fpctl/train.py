@@ -10,7 +10,7 @@
   count, every ``checkpoint_every`` steps (atomically); ``--resume`` continues
   from it and loses at most the steps since (the episode in progress restarts);
 - ``policy.safetensors`` + ``policy.json`` — the exported actor (:mod:`fpctl.learn.policy`);
-- ``settings.json`` — the resolved SAC settings and task config.
+- ``settings.json`` — the resolved SAC settings and task config (and the scenario, if any).
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ from fpctl.errors import FpctlError
 from fpctl.learn.settings import SACSettings, load_sac_settings
 from fpctl.metrics import episode_metrics
 from fpctl.rollout import Recorder, record
+from fpctl.scenario import Scenario
 
 __all__ = ["CheckpointNotFound", "TrainError", "evaluate_greedy", "export_checkpoint", "train"]
 
@@ -195,11 +196,12 @@ class _Run:
             self.bar.update(self.task, completed=step, info=desc)
 
 
-def _training_env(config: Config, s: SACSettings) -> Any:
-    """The training environment: the task with the curriculum, weight-conditioned if asked, monitored."""
+def _training_env(config: Config, s: SACSettings, scenario: Scenario | None = None) -> Any:
+    """The training environment: the task with the curriculum (on ``scenario``'s drawn plants, if one is
+    given), weight-conditioned if asked, monitored."""
     from stable_baselines3.common.monitor import Monitor
 
-    base = ForcePositionEnv(config, curriculum=s.curriculum)
+    base = ForcePositionEnv(config, curriculum=s.curriculum, scenario=scenario)
     return Monitor(WeightConditioned(base, (s.w_p_low, s.w_p_high)) if s.conditioned else base)
 
 
@@ -223,13 +225,17 @@ def _learn(run: _Run, model: Any, total: int, done_steps: int, resume: bool, pro
 
 
 def _export(model: Any, out: Path, config: Config, seed: int, steps: int, episodes: int,
-            extra: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Evaluate the model greedily and export its actor to ``out`` (.safetensors + .json); the metadata."""
+            extra: dict[str, Any] | None = None, scenario: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Evaluate the model greedily and export its actor to ``out`` (.safetensors + .json); the metadata.
+
+    ``scenario`` (plain data) is recorded with the training settings when the policy was trained on one.
+    """
     from fpctl.learn.policy import export_policy
 
     s = model.settings
     final = evaluate_greedy(_greedy(model, s, config), config, episodes)
-    meta = {"training": {"settings": s.__dict__, "config": config.to_dict()}, "seed": seed, "steps": steps,
+    training = {"settings": s.__dict__, "config": config.to_dict()} | ({"scenario": scenario} if scenario else {})
+    meta = {"training": training, "seed": seed, "steps": steps,
             "metrics": final, "metrics_protocol": f"greedy, {episodes} episodes, seeds 1000.."} | (extra or {})
     export_policy(model, out, meta)
     return meta
@@ -237,7 +243,7 @@ def _export(model: Any, out: Path, config: Config, seed: int, steps: int, episod
 
 def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Config | None = None,
           settings: SACSettings | None = None, resume: bool = False, progress: bool = True,
-          tensorboard: bool = False) -> dict[str, Any]:
+          tensorboard: bool = False, scenario: Scenario | None = None) -> dict[str, Any]:
     """Train the paper's SAC and export its policy; returns the final greedy metrics.
 
     Parameters
@@ -246,6 +252,10 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
         Run folder (created). With ``resume=True`` it must hold a checkpoint.
     steps : int, optional
         Total environment steps (default ``settings.steps``, the paper's 300,000).
+    scenario : Scenario, optional
+        Train on plants drawn from it at every reset (domain randomisation); the
+        task, the reward and the curriculum are ``config``'s, and the greedy
+        evaluations run on the nominal plant.
 
     Raises
     ------
@@ -265,7 +275,8 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
     out.mkdir(parents=True, exist_ok=True)
     th.set_num_threads(s.threads)
     run = _Run(out, cfg, s, seed)
-    env = _training_env(cfg, s)
+    env = _training_env(cfg, s, scenario)
+    plain = scenario.to_plain() if scenario is not None else None
     if resume:
         done_steps = run.resume_step()
         model = PaperSAC.load_checkpoint(run.ckpt / "model.zip", env)
@@ -279,7 +290,8 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
         model = PaperSAC(env, s, seed=seed, tensorboard_log=str(out / "tb") if tensorboard else None)
     run.greedy = _greedy(model, s, cfg)
     write_atomic(out / "settings.json", json.dumps({"sac": s.__dict__, "config": cfg.to_dict(), "seed": seed,
-                                                   "steps": total}, indent=2))
+                                                   "steps": total} | ({"scenario": plain} if plain else {}),
+                                                  indent=2))
     run.open_logs(done_steps if resume else None)
     t0 = time.perf_counter()
     _learn(run, model, total, done_steps, resume, progress)
@@ -289,7 +301,7 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
     # so that the checkpoint, its export and policy.* below are the same network.
     run.checkpoint(model, model.num_timesteps)
     speed = {"steps_per_second": (model.num_timesteps - done_steps) / max(elapsed, 1e-9)}
-    return _export(model, out / "policy", cfg, seed, int(model.num_timesteps), s.eval_episodes, speed)
+    return _export(model, out / "policy", cfg, seed, int(model.num_timesteps), s.eval_episodes, speed, plain)
 
 
 def export_checkpoint(run_dir: str | Path, out: str | Path, eval_episodes: int | None = None) -> dict[str, Any]:
@@ -314,4 +326,4 @@ def export_checkpoint(run_dir: str | Path, out: str | Path, eval_episodes: int |
 
     model = PaperSAC.load_checkpoint(ckpt / "model.zip")
     n = eval_episodes or model.settings.eval_episodes
-    return _export(model, Path(out), cfg, int(state["seed"]), int(state["step"]), n)
+    return _export(model, Path(out), cfg, int(state["seed"]), int(state["step"]), n, scenario=info.get("scenario"))

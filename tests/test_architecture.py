@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parent.parent / "fpctl"
 LAYERS: list[tuple[str, ...]] = [
     ("fpctl", "fpctl.errors", "fpctl._io", "fpctl.resources"),  # plumbing: no fpctl imports
     ("fpctl.config",),  # typed settings: the task and every component's own
-    ("fpctl.model", "fpctl.contact"),  # the arm (Pinocchio, CasADi), the wall's laws
+    ("fpctl.model", "fpctl.contact", "fpctl.scenario"),  # the arm, the wall, how the plant differs from the task
     ("fpctl.physics",),  # integration of the plant
     ("fpctl.env",),  # the Gymnasium task, its wrappers, its frame
     ("fpctl.learn",),  # SAC: settings, networks, buffer, algorithm, policy files

@@ -10,7 +10,8 @@ import numpy as np
 from fpctl.config import Config, split_override
 from fpctl.errors import FpctlError
 
-__all__ = ["CLIError", "add_config_args", "config_from", "controller_names", "floats", "sac_settings"]
+__all__ = ["CLIError", "add_config_args", "add_plant_args", "config_from", "controller_names", "floats",
+           "sac_settings", "scenario_from"]
 
 
 class CLIError(FpctlError):
@@ -41,6 +42,27 @@ def add_config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", metavar="FILE", help="task configuration (TOML); default: SPEC's defaults")
     p.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", default=[],
                    help="override one config field, e.g. --set wall.stiffness=5000 (repeatable)")
+
+
+def add_plant_args(p: argparse.ArgumentParser) -> None:
+    """``--scenario NAME|FILE`` and ``--plant-set SECTION.FIELD=VALUE``: the simulated plant, not the task."""
+    p.add_argument("--scenario", metavar="NAME|FILE",
+                   help="how the simulated plant differs from the task the controllers are told: a shipped "
+                        "scenario (fpctl scenarios lists them) or a TOML file; drawn at every reset")
+    p.add_argument("--plant-set", action="append", metavar="SECTION.FIELD=VALUE", default=[],
+                   help="change one plant field only (arm.payload, wall.x, sensor.force_noise, actuator.delay, "
+                        "...), e.g. --plant-set wall.x=0.74; the controllers are not told (repeatable)")
+
+
+def scenario_from(args: argparse.Namespace) -> Any:
+    """The plant's scenario of ``--scenario`` and ``--plant-set`` (the latter on top), or None."""
+    from fpctl.scenario import load_scenario, plant_overrides
+
+    scenario = load_scenario(args.scenario) if args.scenario else None
+    if args.plant_set:
+        fixed = plant_overrides(args.plant_set)
+        scenario = fixed if scenario is None else scenario.with_fields(fixed)
+    return scenario
 
 
 def controller_names(text: str) -> list[str]:

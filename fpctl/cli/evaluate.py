@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from fpctl.cli._common import CLIError, add_config_args, config_from, controller_names
+from fpctl.cli._common import CLIError, add_config_args, add_plant_args, config_from, controller_names, scenario_from
 
 __all__ = ["add_parsers"]
 
@@ -30,7 +30,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         except ValueError:
             raise CLIError(f"--sac-seeds: expected comma-separated integers, got {args.sac_seeds!r}") from None
     results = compare(names, cfg, episodes=args.episodes, seed=args.seed, out=out, show_progress=not args.quiet,
-                      sac_seeds=sac_seeds)
+                      sac_seeds=sac_seeds, scenario=scenario_from(args))
     table = Table(title=f"{args.episodes} episodes, seeds {args.seed}..{args.seed + args.episodes - 1} "
                         "(mean ± std; the paper's values in their own rows)")
     for h in HEADERS:
@@ -66,18 +66,19 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
 
     cfg = config_from(args)
     (name,) = controller_names(args.controller)
-    env = ForcePositionEnv(cfg)
-    ctrl = make(name, cfg)
+    env = ForcePositionEnv(cfg, scenario=scenario_from(args))
+    ctrl = make(name, cfg)  # told the nominal task only
     ro = run_episode(env, ctrl, args.seed)
-    m = episode_metrics(ro, cfg, target_y=ro.extra["target_y"])
+    plant = ro.extra["plant"]
+    m = episode_metrics(ro, plant, target_y=ro.extra["target_y"])
     out = Path(args.out) if args.out else Path("results") / f"rollout__{name}__seed{args.seed}"
     title = f"{name}, seed {args.seed}: pos err {m.pos_error:.4f} m, force err {m.force_error:.3f} N, " \
             f"contact {m.contact_ratio:.3f}"
-    fig6(env.arm, ro, cfg, out / "fig6.png", title)
-    fig7(ro, cfg, out / "fig7.png", title)
+    fig6(env.arm, ro, plant, out / "fig6.png", title)
+    fig7(ro, plant, out / "fig7.png", title)
     files = ["fig6.png", "fig7.png"]
     if args.gif:
-        gif(env.arm, ro, cfg, out / "rollout.gif")
+        gif(env.arm, ro, plant, out / "rollout.gif")
         files.append("rollout.gif")
     print(title)
     print(f"written to {out}/: {', '.join(files)}")
@@ -112,6 +113,7 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--sac-seeds", help="evaluate the shipped SAC policy of each of these training seeds "
                                        "(e.g. 42,43,44) and aggregate over seeds; default: seed 42 only")
     add_config_args(p)
+    add_plant_args(p)
     p.set_defaults(func=_cmd_compare)
 
     p = sub.add_parser("rollout", help="run one episode of a controller and draw Figs. 6 and 7")
@@ -120,6 +122,7 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--out", help="output folder (default results/rollout__NAME__seedS)")
     p.add_argument("--gif", action="store_true", help="also write an animation of the arm")
     add_config_args(p)
+    add_plant_args(p)
     p.set_defaults(func=_cmd_rollout)
 
     p = sub.add_parser("tune", help="derive a classical controller's gains and write baselines/NAME.toml")

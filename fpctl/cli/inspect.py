@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from fpctl.cli._common import add_config_args, config_from, floats
+from fpctl.cli._common import add_config_args, add_plant_args, config_from, floats, scenario_from
 from fpctl.config import Config
 
 __all__ = ["add_parsers", "model_report"]
@@ -102,12 +102,12 @@ def _cmd_episode(args: argparse.Namespace) -> int:
     from fpctl.rollout import record
 
     cfg = config_from(args)
-    env = gym.make(fpctl.ENV_ID, config=cfg)
+    env = gym.make(fpctl.ENV_ID, config=cfg, scenario=scenario_from(args))
     env.action_space.seed(args.seed)
     zero = np.zeros(2, dtype=np.float32)
     policy = (lambda obs: env.action_space.sample()) if args.policy == "random" else (lambda obs: zero)
     ro = record(env, policy, seed=args.seed)
-    m = episode_metrics(ro, cfg, target_y=ro.extra["target_y"])
+    m = episode_metrics(ro, ro.extra["plant"], target_y=ro.extra["target_y"])
     print(f"one episode, seed {args.seed}, {args.policy} actions, {len(ro.x)} steps:")
     for k, val in m.as_dict().items():
         print(f"  {k:20s} {val: .6g}")
@@ -125,8 +125,20 @@ def _cmd_controllers(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    from fpctl.scenario import Distribution, load_scenario, scenario_names
+
+    for n in scenario_names():
+        s = load_scenario(n)
+        print(f"{n:14s} {s.description}")
+        for key, value in s.fields.items():
+            shown = value.to_plain() if isinstance(value, Distribution) else value
+            print(f"{'':14s}   {key} = {shown!r}")
+    return 0
+
+
 def add_parsers(sub: Any) -> None:
-    """``model``, ``episode`` and ``controllers``."""
+    """``model``, ``episode``, ``controllers`` and ``scenarios``."""
     p = sub.add_parser("model", help="print M, C, G, J, the EE pose and the forward dynamics at a state",
                        description="Print the arm's dynamics at a state (default: the paper's start pose "
                                    "EE (0.42, 0.64) m, elbow up, at rest).")
@@ -142,7 +154,11 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--seed", type=int, default=1000, help="reset seed (default 1000, the first evaluation start)")
     p.add_argument("--policy", choices=("random", "zero"), default="random", help="actions (default random)")
     add_config_args(p)
+    add_plant_args(p)
     p.set_defaults(func=_cmd_episode)
 
     p = sub.add_parser("controllers", help="list the registered controllers")
     p.set_defaults(func=_cmd_controllers)
+
+    p = sub.add_parser("scenarios", help="list the shipped scenarios: how a simulated plant may differ from the task")
+    p.set_defaults(func=_cmd_scenarios)

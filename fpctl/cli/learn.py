@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from fpctl.cli._common import CLIError, add_config_args, config_from, sac_settings
+from fpctl.cli._common import CLIError, add_config_args, add_plant_args, config_from, sac_settings, scenario_from
 
 __all__ = ["add_parsers"]
 
@@ -21,7 +21,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         raise CLIError(f"--steps must be >= 1, got {args.steps}")
     out = Path(args.out) if args.out else Path("runs") / f"sac_seed{args.seed}"
     meta = train(out, seed=args.seed, steps=args.steps, config=cfg, settings=settings, resume=args.resume,
-                 progress=not args.quiet, tensorboard=args.tensorboard)
+                 progress=not args.quiet, tensorboard=args.tensorboard, scenario=scenario_from(args))
     print(f"trained {meta['steps']} steps ({meta['steps_per_second']:.1f} steps/s); "
           f"{meta['metrics_protocol']}: {json.dumps(meta['metrics'])}")
     print(f"policy: {out / 'policy.safetensors'} + policy.json; logs: {out}/episodes.csv, evals.csv")
@@ -128,6 +128,7 @@ def add_parsers(sub: Any) -> None:
                         "replay every transition under new weights")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_config_args(p)
+    add_plant_args(p)
     p.set_defaults(func=_cmd_train)
 
     p = sub.add_parser("sweep", help="`fpctl sweep pareto`: the position-force front (Fig. 9)",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -13,8 +14,9 @@ from gymnasium import spaces
 from fpctl.config import Config, ConfigError
 from fpctl.contact import ContactLaw
 from fpctl.errors import FpctlError
-from fpctl.model import arm_from_config
+from fpctl.model import ArmModel, arm_from_config
 from fpctl.physics import make_stepper
+from fpctl.scenario import Scenario, generator
 
 __all__ = ["ForcePositionEnv", "ResetOptionError"]
 
@@ -108,6 +110,15 @@ class ForcePositionEnv(gym.Env):
         ``"rgb_array"`` draws the arm, the wall, the target and the force.
     backend : {"auto", "compiled", "pinocchio"}
         The physics backend (:func:`fpctl.physics.make_stepper`).
+    scenario : Scenario, optional
+        How the simulated plant differs from ``config`` (:mod:`fpctl.scenario`):
+        its fields are drawn at every reset from a generator seeded by the reset's
+        seed. ``config`` stays the nominal task (what controllers are told; the
+        observation's force scale and the safety limit are its); the episode's
+        plant, :attr:`plant`, moves the wall, changes the arm, the contact law,
+        the sensors (``sensor.*``: noise and bias on the observation only; the
+        reward and ``info`` keep the true state) and the actuators
+        (``actuator.*``: delay and noise of the applied torque).
 
     Notes
     -----
@@ -122,7 +133,8 @@ class ForcePositionEnv(gym.Env):
     reward under any other weight ``w`` is ``R + (w - w_p) dR_dw_p``), the
     contact force ``F_x``, ``F_y`` (N), the end
     effector's ``x``, ``y`` (m), the applied torque ``tau`` (N m), ``target_y``
-    and ``phase`` (``"free"`` or ``"contact"``).
+    and ``phase`` (``"free"`` or ``"contact"``, from the true force). With a
+    scenario, ``info["plant"]`` holds the values drawn for this episode.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
@@ -134,6 +146,7 @@ class ForcePositionEnv(gym.Env):
         curriculum: bool = False,
         render_mode: str | None = None,
         backend: str = "auto",
+        scenario: Scenario | None = None,
     ) -> None:
         if config is None:
             config = Config()
@@ -141,10 +154,16 @@ class ForcePositionEnv(gym.Env):
             raise ConfigError(f"config must be an fpctl.config.Config, got {type(config).__name__}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if scenario is not None and not isinstance(scenario, Scenario):
+            raise ConfigError(f"scenario must be an fpctl.scenario.Scenario, got {type(scenario).__name__}")
         self.config = config
         self.curriculum = bool(curriculum)
         self.render_mode = render_mode
         self.backend = backend
+        self.scenario = scenario
+        self.plant = config  # this episode's plant: config with the scenario's draws
+        self.drawn: dict[str, Any] = {}
+        self._scenario_rng = generator(None)
         self.arm = arm_from_config(config)
         if self.arm.nq != 2 or self.arm.plane != (0, 1):
             raise ConfigError("arm.urdf: the task needs a two-joint arm moving in the x-y plane")
@@ -160,20 +179,36 @@ class ForcePositionEnv(gym.Env):
         low = np.array([-inf, -inf, -inf, -inf, -1.0, -1.0, -1.0, 0.0, 0.0])
         high = np.array([inf, inf, inf, inf, 1.0, 1.0, 1.0, 1.0, 1.0])
         self.observation_space = spaces.Box(low, high, dtype=np.float64)
-        self._set_weight(config.reward.w_p)
         self._obs = np.zeros(9)
         self._tau = np.zeros(2)
         self._target_y = t.target_y
         self._d_prev = 0.0
         self._t = 0
         self._n_steps = t.n_steps
+        self._arms: dict[Any, ArmModel] = {}
+        self._use_plant(config, built=True)
+        self._set_weight(config.reward.w_p)
+
+    def _use_plant(self, plant: Config, built: bool = False) -> None:
+        """Simulate ``plant`` from now on (its arm, wall, sensors and actuators); ``built``: the stepper has it."""
+        self.plant = plant
+        if not built:
+            key = (plant.arm.payload, plant.arm.mass_scale, plant.arm.damping_scale)
+            if key not in self._arms:
+                self._arms[key] = arm_from_config(plant)
+            self.law = ContactLaw(plant.wall)
+            self._stepper.set_plant(self._arms[key], self.law)
+        s, a = plant.sensor, plant.actuator
+        self._sensed = any((s.force_noise, s.force_bias, s.q_noise, s.v_noise))
+        self._delay = deque([np.zeros(2)] * a.delay, maxlen=a.delay) if a.delay else None
+        self._torque_noise = a.torque_noise * self.tau_max if a.torque_noise else None
 
     def _set_weight(self, w_p: float) -> None:
         """Unpack the step's constants once, with the position weight ``w_p``."""
         config, t, r = self.config, self.config.task, self.config.reward
         self.w_p = float(w_p)
         self._c = _StepConstants(
-            x_wall=config.wall.x, f_max=config.wall.f_max, f_star=t.target_force, f_contact=t.contact_threshold,
+            x_wall=self.plant.wall.x, f_max=config.wall.f_max, f_star=t.target_force, f_contact=t.contact_threshold,
             inv_velocity_scale=1.0 / t.velocity_scale, k_distance=r.distance, k_progress=r.progress,
             k_force=(1.0 - self.w_p) * r.force, contact_bonus=r.contact_bonus, k_height=self.w_p * r.height,
             safety_penalty=r.safety_penalty, f_safe=r.safety_fraction * config.wall.f_max, k_smooth=r.smooth,
@@ -185,6 +220,12 @@ class ForcePositionEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
         options = options or {}
+        if self.scenario is not None:
+            if seed is not None:
+                self._scenario_rng = generator(seed)
+            plant, self.drawn = self.scenario.draw(self.config, self._scenario_rng)
+            self._use_plant(plant)
+            self._set_weight(self.w_p)
         q, v, target = self._start(options)
         w_p = self.config.reward.w_p
         if "w_p" in options:
@@ -196,8 +237,10 @@ class ForcePositionEnv(gym.Env):
         self._target_y = target
         self._stepper.set_state(q, v)
         self._t = 0
-        self._d_prev = max(self.config.wall.x - float(self._stepper.p[0]), 0.0)
+        self._d_prev = max(self.plant.wall.x - float(self._stepper.p[0]), 0.0)
         self._tau[:] = 0.0
+        if self._delay is not None:
+            self._delay.extend([np.zeros(2)] * self._delay.maxlen)
         self._write_obs()
         return self._obs.copy(), self._info(0.0, 0.0, 0.0, 0.0, 0.0)
 
@@ -206,6 +249,8 @@ class ForcePositionEnv(gym.Env):
         if not (math.isfinite(a[0]) and math.isfinite(a[1])):
             raise ValueError(f"action must be finite, got {action!r}")
         np.multiply(a, self.tau_max, out=self._tau)
+        if self._delay is not None or self._torque_noise is not None:
+            self._actuate()
         st = self._stepper
         st.step(self._tau)
         self._t += 1
@@ -243,6 +288,16 @@ class ForcePositionEnv(gym.Env):
 
     # -- internals -------------------------------------------------------------
 
+    def _actuate(self) -> None:
+        """The applied torque from the commanded one: delayed, noisy, saturated at the effort limits."""
+        if self._delay is not None:
+            commanded = self._tau.copy()
+            self._tau[:] = self._delay[0]
+            self._delay.append(commanded)
+        if self._torque_noise is not None:
+            self._tau += self._torque_noise * self.np_random.standard_normal(2)
+            np.clip(self._tau, -self.tau_max, self.tau_max, out=self._tau)
+
     def _write_obs(self) -> None:
         st, o, c = self._stepper, self._obs, self._c
         inv_vs = c.inv_velocity_scale
@@ -255,6 +310,29 @@ class ForcePositionEnv(gym.Env):
         dw = c.x_wall - float(st.p[0])
         o[7] = 0.0 if dw < 0.0 else (min(dw, 1.0))
         o[8] = 1.0 if abs(fx) > c.f_contact else 0.0
+        if self._sensed:
+            self._sense()
+
+    def _sense(self) -> None:
+        """What the sensors report instead of the true state: noise and bias on the observation only.
+
+        The joint angles and velocities get their noise, the end-effector quantities
+        (height error, distance to the wall) follow from the measured angles, and the
+        contact flag from the measured force.
+        """
+        s, o, c, rng = self.plant.sensor, self._obs, self._c, self.np_random
+        f = np.array([o[4], o[5]]) * c.f_max + s.force_bias
+        if s.force_noise:
+            f += s.force_noise * rng.standard_normal(2)
+        o[4], o[5] = np.clip(f / c.f_max, -1.0, 1.0)
+        o[8] = 1.0 if abs(f[0]) > c.f_contact else 0.0
+        if s.q_noise:
+            o[0:2] += s.q_noise * rng.standard_normal(2)
+            x, y = self.arm.fk(o[0:2])
+            o[6] = float(np.clip(self._target_y - y, -1.0, 1.0))
+            o[7] = float(np.clip(c.x_wall - x, 0.0, 1.0))
+        if s.v_noise:
+            o[2:4] += s.v_noise * c.inv_velocity_scale * rng.standard_normal(2)
 
     def _info(self, r_x: float, r_y: float, r_safe: float, r_smooth: float, dr_dw: float) -> dict[str, Any]:
         st = self._stepper
@@ -271,9 +349,9 @@ class ForcePositionEnv(gym.Env):
             "tau": self._tau.copy(),
             "target_y": self._target_y,
             "w_p": self.w_p,
-            "phase": "contact" if self._obs[8] else "free",
+            "phase": "contact" if abs(float(st.force[0])) > self._c.f_contact else "free",
             "t": self._t * self.config.task.dt,
-        }
+        } | ({"plant": dict(self.drawn)} if self.scenario is not None else {})
 
     def _start(self, options: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, float]:
         """The start state and target: from ``options`` where given, else drawn."""
@@ -298,7 +376,7 @@ class ForcePositionEnv(gym.Env):
             if "ee" in options:
                 x, y = _finite_vector(options["ee"], "ee", "m")
             elif near:
-                x = self.config.wall.x - float(rng.uniform(*init.near_wall_d_range))
+                x = self.plant.wall.x - float(rng.uniform(*init.near_wall_d_range))
                 y = float(rng.uniform(*init.near_wall_y_range))
             else:
                 x = float(rng.uniform(*init.x_range))
@@ -319,6 +397,12 @@ class ForcePositionEnv(gym.Env):
             "curriculum": self.curriculum,
             "render_mode": self.render_mode,
             "backend": self.backend,
+            "scenario": self.scenario,
+            "plant": self.plant,
+            "drawn": self.drawn,
+            "scenario_rng": self._scenario_rng,
+            "delay": None if self._delay is None else list(self._delay),
+            "obs": self._obs.copy(),
             "q": np.array(st.q),
             "v": np.array(st.v),
             "target_y": self._target_y,
@@ -331,13 +415,22 @@ class ForcePositionEnv(gym.Env):
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__init__(state["config"], curriculum=state["curriculum"], render_mode=state["render_mode"],
-                      backend=state["backend"])
+                      backend=state["backend"], scenario=state.get("scenario"))
+        if "plant" in state and state["plant"] is not state["config"]:
+            self._use_plant(state["plant"])
+        self.drawn = state.get("drawn", {})
+        self._scenario_rng = state.get("scenario_rng", self._scenario_rng)
+        if state.get("delay") is not None:
+            self._delay.extend(state["delay"])
         self._stepper.set_state(state["q"], state["v"])
         self._target_y, self._d_prev, self._t = state["target_y"], state["d_prev"], state["t"]
         self._set_weight(state.get("w_p", self.w_p))
         self._tau[:] = state["tau"]
         self._np_random = state["np_random"]
-        self._write_obs()
+        if "obs" in state:  # as observed: noisy sensors would draw anew
+            self._obs[:] = state["obs"]
+        else:
+            self._write_obs()
 
 
 def _finite_vector(value: Any, name: str, unit: str) -> np.ndarray:
