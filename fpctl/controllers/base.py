@@ -13,7 +13,7 @@ from fpctl.config import Config, Settings, load_settings
 from fpctl.errors import FpctlError
 from fpctl.model import ArmModel, arm_from_config
 
-__all__ = ["Controller", "ControllerError", "State"]
+__all__ = ["Controller", "ControllerError", "State", "WallEstimate"]
 
 
 class ControllerError(FpctlError, ValueError):
@@ -119,3 +119,32 @@ class Controller:
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.settings})"
+
+
+class WallEstimate:
+    """Where the wall is, from what the arm observes (a controller is told only the nominal wall).
+
+    The observation carries the distance to the wall (SPEC §4, up to 1 m): before
+    contact the wall is at ``x_ee + d``. Touching or pressing, the distance reads
+    0, so the estimate stays where the last positive distance put it, the surface
+    the end effector reached. Farther than 1 m, or before any observation, it is
+    the nominal wall.
+
+    Parameters
+    ----------
+    x_nominal : float
+        The wall the controller was told of (m).
+    """
+
+    def __init__(self, x_nominal: float) -> None:
+        self.x_nominal = float(x_nominal)
+        self.x = self.x_nominal
+
+    def reset(self) -> None:
+        self.x = self.x_nominal
+
+    def update(self, x_ee: float, d_observed: float) -> float:
+        """The estimate after observing the end effector at ``x_ee`` and the distance ``d_observed`` (m)."""
+        if 0.0 < d_observed < 1.0:
+            self.x = x_ee + d_observed
+        return self.x

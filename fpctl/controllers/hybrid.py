@@ -17,7 +17,9 @@ and :math:`\tau = J^\top f + C + G + D\dot q`. Before the first contact the
 ``x`` axis is position-controlled too, along a braking profile that meets the
 wall at ``v_impact``; the switch to force control happens on contact (the
 observation's contact flag) and is kept for the rest of the episode unless the
-end effector leaves the wall by more than ``release_distance``.
+end effector leaves the wall by more than ``release_distance``. The wall's
+position is the observed one (:class:`~fpctl.controllers.base.WallEstimate`),
+not the nominal task's.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import numpy as np
 
 from fpctl.config import Settings, param
 from fpctl.controllers._taskspace import TaskSpaceController
+from fpctl.controllers.base import WallEstimate
 
 
 @dataclass(frozen=True)
@@ -57,13 +60,14 @@ class Hybrid(TaskSpaceController):
     def _reset(self) -> None:
         self._in_contact = False
         self._integral = 0.0
+        self._wall = WallEstimate(self.config.wall.x)
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
         g, cfg = self.settings, self.config
         s = self.state(obs)
         k = self.kinematics(s)
         y_star = k.p[1] + s.y_err
-        d = cfg.wall.x - k.p[0]
+        d = self._wall.update(k.p[0], s.d_wall) - k.p[0]  # the observed distance, negative when pressing in
         if s.contact:
             self._in_contact = True
         elif d > g.release_distance:

@@ -16,7 +16,9 @@ wall share the force, so :math:`\Delta = |F^*|/K_x + |F^*|/k_{wall}`; the
 controller starts from a nominal wall stiffness and corrects :math:`\Delta`
 with an integral of the force error, :math:`\dot\Delta = k_a (F_x - F_x^*)`, so it
 settles at the target force on a wall whose stiffness it does not know exactly.
-Along ``y`` the reference moves to :math:`y^*` at a limited speed.
+Along ``y`` the reference moves to :math:`y^*` at a limited speed. The wall's
+position is the observed one (:class:`~fpctl.controllers.base.WallEstimate`),
+not the nominal task's.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import numpy as np
 
 from fpctl.config import Settings, param
 from fpctl.controllers._taskspace import TaskSpaceController
+from fpctl.controllers.base import WallEstimate
 
 
 @dataclass(frozen=True)
@@ -56,6 +59,7 @@ class Impedance(TaskSpaceController):
     def _reset(self) -> None:
         self._ref = None  # (x_r, y_r, vx_r, vy_r)
         self._delta = None
+        self._wall = WallEstimate(self.config.wall.x)
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
         g, cfg = self.settings, self.config
@@ -69,8 +73,9 @@ class Impedance(TaskSpaceController):
         if s.contact:
             self._delta += g.k_a * (s.F_x - cfg.task.target_force) * dt
         x_r, y_r, vx_old, vy_old = self._ref
-        x_goal = cfg.wall.x + self._delta
-        d_ref = cfg.wall.x - x_r
+        x_wall = self._wall.update(k.p[0], s.d_wall)
+        x_goal = x_wall + self._delta
+        d_ref = x_wall - x_r
         if d_ref > 0:
             vx = self.approach_speed(d_ref, g.v_max, g.v_impact, g.a_brake)
         else:
