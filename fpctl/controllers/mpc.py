@@ -58,7 +58,7 @@ from typing import Any
 import numpy as np
 
 from fpctl.config import Settings, param
-from fpctl.controllers.base import Controller
+from fpctl.controllers.base import Controller, WallEstimate
 
 __all__ = ["MPC", "MPCSettings", "smooth_wall_force"]
 
@@ -95,23 +95,35 @@ class MPCSettings(Settings):
     max_iter: int = param(1, "", "SQP iterations per control step (1: real-time iteration).", lo=1, hi=1000)
     first_iter: int = param(30, "", "Iterations of the first, cold solve of an episode.", lo=1, hi=1000)
     max_cpu_time: float = param(0.05, "s", "Solver time limit per step (ipopt).", lo=1e-4)
+    stiffness_observer: float = param(0.6, "", "In contact, the rate (per step, 0-1) at which the model's wall "
+                                      "stiffness follows the one measured from force and penetration (0: the "
+                                      "nominal stiffness).", lo=0.0, hi=1.0)
+    min_penetration: float = param(1e-4, "m", "Penetration below which the stiffness is not measured.", lo=0.0)
+    observer_speed: float = param(10.0, "m/s", "Normal speed above which the stiffness is not measured (the "
+                                  "wall's damping, which the nominal law may not describe, dominates).", lo=0.0)
     codegen: bool = param(True, "", "Compile the linearisation to C (cached on disk; about 7 s the first time, "
                        "3x faster per call); falls back to CasADi's virtual machine without a C compiler.")
 
 
-def smooth_wall_force(law: Any, beta: float, beta_v: float, x: Any, vx: Any) -> Any:
-    """The smooth wall law of the MPC's model (CasADi expression of ``x``, ``vx``): ``F_x``."""
+def smooth_wall_force(law: Any, beta: float, beta_v: float, x: Any, vx: Any, x_wall: Any = None,
+                      stiffness: Any = None) -> Any:
+    """The smooth wall law of the MPC's model (CasADi expression of ``x``, ``vx``): ``F_x`` and the gate.
+
+    ``x_wall`` and ``stiffness`` (numbers or CasADi symbols) are where the model
+    puts the wall and how stiff it makes it; default the law's own.
+    """
     import casadi as ca
 
     def softplus(z: Any) -> Any:  # log(1 + e^z) without overflow, with finite derivatives everywhere
         return ca.log1p(ca.exp(-ca.fabs(z))) + ca.fmax(z, 0)
 
     w = law.wall
-    delta = x - w.x
+    delta = x - (w.x if x_wall is None else x_wall)
     pen = softplus(beta * delta) / beta
     gate = ca.exp(-softplus(-beta * delta))  # the sigmoid, written so that it never forms inf / inf
     vpos = softplus(beta_v * vx) / beta_v
-    return -(w.stiffness * pen + w.damping * gate * vpos), gate
+    k = w.stiffness if stiffness is None else stiffness
+    return -(k * pen + w.damping * gate * vpos), gate
 
 
 class MPC(Controller):
@@ -136,8 +148,14 @@ class MPC(Controller):
 
     def _build(self) -> None:
         """The problem, once: the prediction model, its transcription over the horizon, the solvers."""
+        import casadi as ca
+
         step, out = self._prediction_model()
-        self.step_fn, self.out_fn = step, out  # the prediction model, for inspection and tests
+        # The prediction model with the nominal wall, for inspection and tests.
+        x, u = ca.SX.sym("x", 2 * self.arm.nq), ca.SX.sym("u", self.arm.nq)
+        x_w, k_w = self.config.wall.x, self.config.wall.stiffness
+        self.step_fn = ca.Function("mpc_step_nominal", [x, u], list(step(x, u, x_w, k_w)))
+        self.out_fn = ca.Function("mpc_out_nominal", [x], list(out(x, x_w, k_w)))
         w, P, r, gg = self._transcription(step, out)
         g = self.settings
         if g.solver == "ipopt":
@@ -153,8 +171,10 @@ class MPC(Controller):
     def _prediction_model(self) -> tuple[Any, Any]:
         """One control period of the arm against the smooth wall, and the outputs at a state.
 
-        Returns ``mpc_step(x, u) -> (x_next, F_x at every sub-step)`` (semi-implicit
-        Euler, like the plant) and ``mpc_out(x) -> (p, ṗ, F_x, gate)``.
+        Returns ``mpc_step(x, u, x_wall, k_wall) -> (x_next, F_x at every sub-step)``
+        (semi-implicit Euler, like the plant) and ``mpc_out(x, x_wall, k_wall) ->
+        (p, ṗ, F_x, gate)``, with the wall where the controller estimates it and as
+        stiff as it estimates it.
         """
         import casadi as ca
 
@@ -168,11 +188,12 @@ class MPC(Controller):
         tau_max = self.tau_max
         x = ca.SX.sym("x", 2 * n)
         u = ca.SX.sym("u", n)
+        x_w, k_w = ca.SX.sym("x_wall"), ca.SX.sym("k_wall")
 
         def ee(q: Any, v: Any) -> tuple[Any, Any, Any, Any]:
             p = sym.fk(q)
             pdot = sym.J(q) @ v
-            fx, gate = smooth_wall_force(law, g.beta, g.beta_v, p[0], pdot[0])
+            fx, gate = smooth_wall_force(law, g.beta, g.beta_v, p[0], pdot[0], x_w, k_w)
             return p, pdot, fx, gate
 
         q, v = x[:n], x[n:]
@@ -185,9 +206,9 @@ class MPC(Controller):
             q = q + h * v
         # The wall force at every sub-step of the interval: the safety constraint holds on all of them,
         # since an impact's damping spike comes and goes within one control period.
-        step = ca.Function("mpc_step", [x, u], [ca.vertcat(q, v), ca.vertcat(*forces)])
+        step = ca.Function("mpc_step", [x, u, x_w, k_w], [ca.vertcat(q, v), ca.vertcat(*forces)])
         p_, pd_, fx_, gate_ = ee(x[:n], x[n:])
-        out = ca.Function("mpc_out", [x], [p_, pd_, fx_, gate_])
+        out = ca.Function("mpc_out", [x, x_w, k_w], [p_, pd_, fx_, gate_])
         return step, out
 
     def _transcription(self, step: Any, out: Any) -> tuple[Any, Any, Any, Any]:
@@ -208,26 +229,27 @@ class MPC(Controller):
         # QP of every iteration stays feasible, whatever the linearisation point; violations cost w_slack.
         S = ca.SX.sym("S", N * g.substeps + N)
         slack_f, slack_e = S[: N * g.substeps], S[N * g.substeps:]
-        P = ca.SX.sym("P", 3 * n + 1)  # x0, y*, the torque applied last (normalised)
+        P = ca.SX.sym("P", 3 * n + 3)  # x0, y*, the torque applied last (normalised), the wall's estimates
         y_star = P[2 * n]
-        u_prev = P[2 * n + 1:]
+        u_prev = P[2 * n + 1:3 * n + 1]
+        x_wall, k_wall = P[3 * n + 1], P[3 * n + 2]
         f_star = cfg.task.target_force
         f_lim = -g.safety_fraction * cfg.wall.f_max
         res = []  # least-squares residuals: the cost is their sum of squares
         cons = [X[:, 0] - P[: 2 * n]]
         lbg, ubg = [0.0] * (2 * n), [0.0] * (2 * n)
         for k in range(N):
-            x_next, f_sub = step(X[:, k], U[:, k])
+            x_next, f_sub = step(X[:, k], U[:, k], x_wall, k_wall)
             cons += [x_next - X[:, k + 1], f_sub + slack_f[k * g.substeps:(k + 1) * g.substeps]]
             lbg += [0.0] * (2 * n) + [f_lim] * g.substeps
             ubg += [0.0] * (2 * n) + [ca.inf] * g.substeps
             # Effort as change of torque: a penalty on the torque itself would bias the steady force.
             res.append(np.sqrt(g.w_tau) * (U[:, k] - (u_prev if k == 0 else U[:, k - 1])))
         for k in range(1, N + 1):
-            p, pd, fx, gate = out(X[:, k])
-            d = ca.fmax(cfg.wall.x - p[0], 0)
-            root_gate = ca.exp(-0.5 * ca.log1p(ca.exp(-ca.fabs(g.beta * (p[0] - cfg.wall.x))))
-                               - 0.5 * ca.fmax(-g.beta * (p[0] - cfg.wall.x), 0))  # sqrt(gate), stably
+            p, pd, fx, gate = out(X[:, k], x_wall, k_wall)
+            d = ca.fmax(x_wall - p[0], 0)
+            root_gate = ca.exp(-0.5 * ca.log1p(ca.exp(-ca.fabs(g.beta * (p[0] - x_wall))))
+                               - 0.5 * ca.fmax(-g.beta * (p[0] - x_wall), 0))  # sqrt(gate), stably
             res += [np.sqrt(g.w_y) * (p[1] - y_star), np.sqrt(g.w_F) * (fx - f_star), np.sqrt(g.w_d) * d,
                     np.sqrt(g.w_v) * root_gate * pd[0]]
             # The approach speed envelope: the solver's sub-steps are too coarse to see an impact's damping
@@ -305,6 +327,9 @@ class MPC(Controller):
             if isinstance(solver, _Iterate):
                 solver.step.renew()
         self._u_prev = np.zeros(self.arm.nq)
+        self._wall = WallEstimate(self.config.wall.x)
+        self._k_wall = self.config.wall.stiffness
+        self._k_first = True
         self._w = None
         self._lam_g = None
         self._lam_w = None
@@ -313,6 +338,30 @@ class MPC(Controller):
         """Counters for ``fpctl compare``: solver failures (fallback applied) and QP backups, over all steps."""
         backups = sum(s.step.backups for s in self._solvers.values() if isinstance(s, _Iterate))
         return {"count_solver_failures": self.failures, "count_qp_backups": backups, "count_steps": self.steps}
+
+    def _wall_for_model(self, s: Any, x: float, vx: float) -> tuple[float, float]:
+        """The wall the model plans against: its surface and stiffness, as the arm observes them.
+
+        The surface is the observed one (:class:`~fpctl.controllers.base.WallEstimate`:
+        the distance to the wall before contact). In contact the penetration
+        ``x - surface`` and the measured force give the wall's secant stiffness,
+        ``(|F_x| - d_c max(ẋ, 0)) / (x - surface)`` (the nominal law's damping
+        taken out), measured while the normal speed is below ``observer_speed``,
+        which the model's stiffness approaches at the rate ``stiffness_observer``
+        per step. At the target force the model then
+        predicts the force measured, on any wall stiffness or law: offset-free.
+        On the nominal wall the estimate is the nominal stiffness.
+        """
+        surface = self._wall.update(x, s.d_wall)
+        g, w = self.settings, self.config.wall
+        pen = x - surface
+        if s.contact and g.stiffness_observer > 0.0 and pen > g.min_penetration and abs(vx) < g.observer_speed:
+            k_meas = max(abs(s.F_x) - w.damping * max(vx, 0.0), 0.0) / pen
+            k_meas = min(max(k_meas, 0.05 * w.stiffness), 50.0 * w.stiffness)
+            rate = 1.0 if self._k_first else g.stiffness_observer  # the first measurement replaces the prior
+            self._k_wall += rate * (k_meas - self._k_wall)
+            self._k_first = False
+        return surface, self._k_wall
 
     def _fallback(self, x0: np.ndarray) -> np.ndarray:
         """The shifted previous plan's next torque, or gravity compensation without one."""
@@ -331,15 +380,19 @@ class MPC(Controller):
         U = np.vstack([U[1:], U[-1:]])
         return np.concatenate([X.ravel(), U.ravel(), np.zeros(self._nw - self._nx - self._nu)])
 
-    def solve(self, x0: np.ndarray, y_star: float) -> tuple[np.ndarray | None, bool]:
-        """One NMPC solve from state ``x0`` = (q, v); returns (w, success)."""
+    def solve(self, x0: np.ndarray, y_star: float, x_wall: float | None = None,
+              k_wall: float | None = None) -> tuple[np.ndarray | None, bool]:
+        """One NMPC solve from state ``x0`` = (q, v), the wall at ``x_wall`` with stiffness ``k_wall``
+        (default: the nominal ones); returns (w, success)."""
         first = self._w is None
         if first:
             w0 = np.concatenate([np.tile(x0, self._N + 1), np.zeros(self._nw - self._nx)])
         else:
             w0 = self._shift(self._w)
         solver = self._solvers[self.settings.first_iter if first else self.settings.max_iter]
-        p = np.concatenate([x0, [y_star], self._u_prev])
+        x_wall = self.config.wall.x if x_wall is None else x_wall
+        k_wall = self.config.wall.stiffness if k_wall is None else k_wall
+        p = np.concatenate([x0, [y_star], self._u_prev, [x_wall, k_wall]])
         try:
             if isinstance(solver, _Iterate):
                 w = solver(w0, p)
@@ -365,9 +418,10 @@ class MPC(Controller):
     def _act(self, obs: np.ndarray) -> np.ndarray:
         s = self.state(obs)
         x0 = np.concatenate([s.q, s.v])
-        y_star = float(self.arm.fk(s.q)[1] + s.y_err)
+        p = self.arm.fk(s.q)
+        y_star = float(p[1] + s.y_err)
         self.steps += 1
-        w, ok = self.solve(x0, y_star)
+        w, ok = self.solve(x0, y_star, *self._wall_for_model(s, float(p[0]), float(self.arm.J(s.q)[0] @ s.v)))
         if w is None or not ok:
             self.failures += 1
             tau = self._fallback(x0)
