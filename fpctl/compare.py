@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from fpctl import executors
 from fpctl._io import write_atomic
 from fpctl.config import Config
 from fpctl.controllers import Controller, get_spec, make
@@ -97,7 +98,9 @@ def _plain(settings: Any) -> Any:
 
 def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int = 1000,
             out: Path | None = None, show_progress: bool = True,
-            sac_seeds: Sequence[int] | None = None, scenario: Scenario | None = None) -> dict[str, ControllerResult]:
+            sac_seeds: Sequence[int] | None = None, scenario: Scenario | None = None,
+            workers: int | None = 1, executor: str = "local", address: str | None = None
+            ) -> dict[str, ControllerResult]:
     """Evaluate each controller and (with ``out``) write CSV, JSON, Markdown and Fig. 8.
 
     Every controller is told the nominal task ``config``; with ``scenario`` the
@@ -108,40 +111,101 @@ def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int 
     episodes are pooled for the table and figure, and ``info["over_seeds"]`` holds
     SPEC §7's aggregate over seeds: the mean of per-seed means with a 95 % bootstrap
     interval.
+
+    ``workers`` (default 1: in this process) and ``executor`` (``local`` or
+    ``ray``, :mod:`fpctl.executors`) spread the episodes over processes, in
+    chunks of consecutive seeds; each chunk builds its own controller and resets
+    it per episode, so the results are the serial run's.
     """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     for n in names:
         get_spec(n)  # unknown names fail before any work
-    results: dict[str, ControllerResult] = {}
+    units = [(n, s) for n in names for s in ((list(sac_seeds) or [None]) if n == "sac" and sac_seeds else [None])]
     with Progress(TextColumn("{task.description:>12}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   disable=not show_progress, transient=False) as bar:
-        for n in names:
-            if n == "sac" and sac_seeds:
-                task = bar.add_task(n, total=episodes * len(sac_seeds))
-                results[n] = _evaluate_seeds(n, config, episodes, seed, list(sac_seeds),
-                                             lambda t=task: bar.advance(t), scenario)
-                continue
-            task = bar.add_task(n, total=episodes)
-            results[n] = evaluate(n, config, episodes, seed, progress=lambda t=task: bar.advance(t),
-                                  scenario=scenario)
+        tasks = {n: bar.add_task(n, total=episodes * sum(1 for m, _ in units if m == n)) for n in names}
+        if workers == 1 and executor == "local":
+            per_unit = {(n, s): evaluate(n, config, episodes, seed, settings=None if s is None else {"seed": s},
+                                         progress=lambda t=tasks[n]: bar.advance(t), scenario=scenario)
+                        for n, s in units}
+        else:
+            per_unit = _evaluate_in_chunks(units, config, episodes, seed, scenario, workers, executor, address,
+                                           lambda n, k: bar.advance(tasks[n], k))
+    results: dict[str, ControllerResult] = {}
+    for n in names:
+        if n == "sac" and sac_seeds:
+            results[n] = _over_seeds(n, {s: per_unit[(n, s)] for s in sac_seeds})
+        else:
+            results[n] = per_unit[(n, None)]
     if out is not None:
         write_results(results, config, out, seed, scenario)
     return results
 
 
-def _evaluate_seeds(name: str, config: Config, episodes: int, seed: int, train_seeds: list[int],
-                    progress: Callable[[], None], scenario: Scenario | None = None) -> ControllerResult:
+@dataclass(frozen=True)
+class _Chunk:
+    """Consecutive episodes of one controller: a job for a worker process (plain, picklable data)."""
+
+    name: str
+    config: Config
+    settings: Any
+    first_seed: int
+    episodes: int
+    scenario: Scenario | None
+
+
+def _run_chunk(chunk: _Chunk) -> ControllerResult:
+    return evaluate(chunk.name, chunk.config, chunk.episodes, chunk.first_seed, settings=chunk.settings,
+                    scenario=chunk.scenario)
+
+
+def _evaluate_in_chunks(units: list, config: Config, episodes: int, seed: int, scenario: Scenario | None,
+                        workers: int | None, executor: str, address: str | None,
+                        advance: Callable[[str, int], None]) -> dict[Any, ControllerResult]:
+    """Every unit's episodes as chunks on the executor; the chunks of a unit merged in seed order."""
+    import os
+
+    n_workers = workers or os.cpu_count() or 1
+    size = max(1, -(-episodes // max(2, 2 * n_workers)))  # a few chunks per worker, for balance
+    jobs, owners = [], []
+    for unit in units:
+        name, train_seed = unit
+        for start in range(0, episodes, size):
+            jobs.append(_Chunk(name, config, None if train_seed is None else {"seed": train_seed}, seed + start,
+                               min(size, episodes - start), scenario))
+            owners.append(unit)
+    # The controllers that optimise are the long poles: start them first.
+    order = sorted(range(len(jobs)), key=lambda i: not get_spec(jobs[i].name).load().optimises)
+    parts: dict[int, ControllerResult] = {}
+
+    def done(k: int, result: ControllerResult) -> None:
+        parts[order[k]] = result
+        advance(jobs[order[k]].name, jobs[order[k]].episodes)
+
+    executors.run(_run_chunk, [jobs[i] for i in order], done, executor, workers=workers, address=address)
+    merged: dict[Any, ControllerResult] = {}
+    for unit in units:
+        chunks = [parts[i] for i in range(len(jobs)) if owners[i] == unit]
+        info = dict(chunks[0].info)
+        for key in info:
+            if key.startswith("count_"):
+                info[key] = sum(c.info[key] for c in chunks)
+        merged[unit] = ControllerResult(unit[0], [e for c in chunks for e in c.episodes],
+                                        [s for c in chunks for s in c.seeds], info=info,
+                                        plants=[p for c in chunks for p in c.plants])
+    return merged
+
+
+def _over_seeds(name: str, per_seed: dict[int, ControllerResult]) -> ControllerResult:
+    """One controller evaluated with several training seeds: pooled episodes, SPEC §7's aggregate over seeds."""
     from dataclasses import asdict
 
-    per_seed = {s: evaluate(name, config, episodes, seed, settings={"seed": s}, progress=progress,
-                            scenario=scenario)
-                for s in train_seeds}
     over = aggregate_seeds({s: r.episodes for s, r in per_seed.items()})
     pooled = [e for r in per_seed.values() for e in r.episodes]
     seeds = [sd for r in per_seed.values() for sd in r.seeds]
     plants = [p for r in per_seed.values() for p in r.plants]
-    info = {"train_seeds": train_seeds, "over_seeds": {m: asdict(a) for m, a in over.items()},
+    info = {"train_seeds": list(per_seed), "over_seeds": {m: asdict(a) for m, a in over.items()},
             "per_seed": {s: {m: a.mean for m, a in r.aggregates.items()} for s, r in per_seed.items()}}
     return ControllerResult(name, pooled, seeds, info=info, plants=plants)
 

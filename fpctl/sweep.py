@@ -35,7 +35,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -44,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from fpctl import executors
 from fpctl._io import write_atomic
 from fpctl.compare import evaluate
 from fpctl.config import Config, ConfigError, load_settings
@@ -305,9 +305,6 @@ def _save_result(job: Job, result: dict[str, Any]) -> None:
     write_atomic(path, json.dumps(result, indent=2, default=float, allow_nan=False))
 
 
-_Done = Callable[[int, dict[str, Any]], None]
-
-
 def run_jobs(jobs: Sequence[Job], executor: str = "local", *, workers: int | None = None,
              address: str | None = None, on_done: Callable[[Job, dict[str, Any]], None] | None = None
              ) -> list[dict[str, Any]]:
@@ -322,8 +319,6 @@ def run_jobs(jobs: Sequence[Job], executor: str = "local", *, workers: int | Non
     on_done : callable, optional
         Called with each job and its result as it finishes (progress display).
     """
-    if executor not in ("local", "ray"):
-        raise SweepError(f"--executor: must be local or ray, got {executor!r}")
     results: dict[int, dict[str, Any]] = {}
     todo = []
     for i, job in enumerate(jobs):
@@ -341,60 +336,9 @@ def run_jobs(jobs: Sequence[Job], executor: str = "local", *, workers: int | Non
         if on_done:
             on_done(jobs[i], result)
 
-    if todo:
-        run = _run_local if executor == "local" else _run_ray
-        run(jobs, todo, done, workers=workers, address=address)
+    executors.run(run_job, [jobs[i] for i in todo], lambda k, result: done(todo[k], result), executor,
+                  workers=workers, address=address)
     return [results[i] for i in range(len(jobs))]
-
-
-def _run_local(jobs: Sequence[Job], todo: list[int], done: _Done, *, workers: int | None, address: str | None) -> None:
-    """The jobs ``todo`` in this process (one worker) or a pool of spawned processes."""
-    n = max(1, min(workers or os.cpu_count() or 1, len(todo)))
-    if n == 1:
-        for i in todo:
-            done(i, run_job(jobs[i]))
-        return
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    with ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn")) as pool:
-        futures = {pool.submit(run_job, jobs[i]): i for i in todo}
-        for fut in as_completed(futures):
-            done(futures[fut], fut.result())
-
-
-def _run_ray(jobs: Sequence[Job], todo: list[int], done: _Done, *, workers: int | None, address: str | None) -> None:
-    """The jobs ``todo`` as Ray tasks of 1 CPU each; a Ray instance started here is shut down after."""
-    try:
-        import ray
-    except ImportError:
-        raise SweepError("--executor ray needs Ray: pip install 'fpctl[ray]'") from None
-    started = not ray.is_initialized()
-    if started:
-        _start_ray(ray, workers, address)
-    try:
-        remote = ray.remote(num_cpus=1)(run_job)
-        refs = {remote.remote(jobs[i]): i for i in todo}
-        while refs:
-            ready, _ = ray.wait(list(refs), num_returns=1)
-            for ref in ready:
-                done(refs.pop(ref), ray.get(ref))
-    finally:
-        if started:
-            ray.shutdown()
-
-
-def _start_ray(ray: Any, workers: int | None, address: str | None) -> None:
-    kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
-    if address:
-        kwargs["address"] = address
-    elif workers:
-        kwargs["num_cpus"] = workers
-    try:
-        ray.init(**kwargs)
-    except (ConnectionError, RuntimeError, ValueError) as exc:
-        where = f"the Ray cluster at {address}" if address else "a local Ray instance"
-        raise SweepError(f"--executor ray: cannot start or reach {where}: {exc}") from None
 
 
 def collect(out: str | Path) -> dict[str, list[dict[str, Any]]]:

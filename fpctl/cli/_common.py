@@ -10,7 +10,7 @@ import numpy as np
 from fpctl.config import Config, split_override
 from fpctl.errors import FpctlError
 
-__all__ = ["CLIError", "add_config_args", "add_plant_args", "config_from", "controller_names", "floats",
+__all__ = ["CLIError", "add_config_args", "add_executor_args", "add_plant_args", "config_from", "controller_names", "floats",
            "sac_settings", "scenario_from"]
 
 
@@ -52,6 +52,15 @@ def add_plant_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plant-set", action="append", metavar="SECTION.FIELD=VALUE", default=[],
                    help="change one plant field only (arm.payload, wall.x, sensor.force_noise, actuator.delay, "
                         "...), e.g. --plant-set wall.x=0.74; the controllers are not told (repeatable)")
+
+
+def add_executor_args(p: argparse.ArgumentParser, what: str, default_workers: str = "all CPU cores") -> None:
+    """``--executor``, ``--workers`` and ``--address``: where the independent jobs of a command run."""
+    p.add_argument("--executor", choices=("local", "ray"), default="local",
+                   help=f"where {what} run: local processes, or a Ray cluster (pip install 'fpctl[ray]')")
+    p.add_argument("--workers", type=int, help=f"local: parallel processes (default: {default_workers}; 1 runs in "
+                                               "this process); ray without --address: CPUs of the local instance")
+    p.add_argument("--address", help="ray: cluster address (default: start a local Ray instance)")
 
 
 def scenario_from(args: argparse.Namespace) -> Any:

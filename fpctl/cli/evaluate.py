@@ -7,7 +7,15 @@ import json
 from pathlib import Path
 from typing import Any
 
-from fpctl.cli._common import CLIError, add_config_args, add_plant_args, config_from, controller_names, scenario_from
+from fpctl.cli._common import (
+    CLIError,
+    add_config_args,
+    add_executor_args,
+    add_plant_args,
+    config_from,
+    controller_names,
+    scenario_from,
+)
 
 __all__ = ["add_parsers"]
 
@@ -22,6 +30,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     names = controller_names(args.controllers)
     if args.episodes < 1:
         raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.workers is not None and args.workers < 1:
+        raise CLIError(f"--workers: must be >= 1, got {args.workers}")
     out = Path(args.out) if args.out else Path("results") / ("compare__" + "_".join(names) + f"__seed{args.seed}")
     sac_seeds = None
     if args.sac_seeds:
@@ -30,7 +40,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         except ValueError:
             raise CLIError(f"--sac-seeds: expected comma-separated integers, got {args.sac_seeds!r}") from None
     results = compare(names, cfg, episodes=args.episodes, seed=args.seed, out=out, show_progress=not args.quiet,
-                      sac_seeds=sac_seeds, scenario=scenario_from(args))
+                      sac_seeds=sac_seeds, scenario=scenario_from(args), workers=args.workers,
+                      executor=args.executor, address=args.address)
     table = Table(title=f"{args.episodes} episodes, seeds {args.seed}..{args.seed + args.episodes - 1} "
                         "(mean ± std; the paper's values in their own rows)")
     for h in HEADERS:
@@ -112,6 +123,7 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--sac-seeds", help="evaluate the shipped SAC policy of each of these training seeds "
                                        "(e.g. 42,43,44) and aggregate over seeds; default: seed 42 only")
+    add_executor_args(p, "the episodes, in chunks of consecutive seeds (results identical to --workers 1)")
     add_config_args(p)
     add_plant_args(p)
     p.set_defaults(func=_cmd_compare)

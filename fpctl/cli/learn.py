@@ -7,7 +7,15 @@ import json
 from pathlib import Path
 from typing import Any
 
-from fpctl.cli._common import CLIError, add_config_args, add_plant_args, config_from, sac_settings, scenario_from
+from fpctl.cli._common import (
+    CLIError,
+    add_config_args,
+    add_executor_args,
+    add_plant_args,
+    config_from,
+    sac_settings,
+    scenario_from,
+)
 
 __all__ = ["add_parsers"]
 
@@ -142,11 +150,7 @@ def add_parsers(sub: Any) -> None:
                                                            "(default 0.1:0.9:0.1)")
     p.add_argument("--seeds", default="42", help="training seeds, comma-separated (default 42)")
     p.add_argument("--steps", type=int, help="training steps per point (default rl/sac.toml's, 300000)")
-    p.add_argument("--executor", choices=("local", "ray"), default="local",
-                   help="local: parallel processes on this machine; ray: a Ray cluster (pip install 'fpctl[ray]')")
-    p.add_argument("--workers", type=int, help="local: parallel processes (default: CPU cores); ray without "
-                                               "--address: CPUs of the local instance")
-    p.add_argument("--address", help="ray: cluster address (default: start a local Ray instance)")
+    add_executor_args(p, "the points")
     p.add_argument("--conditioned", metavar="POLICY", help="evaluate this weight-conditioned policy (no training)")
     p.add_argument("--controller", help="evaluate a classical controller's front instead (mpc)")
     p.add_argument("--episodes", type=int, default=30, help="evaluation episodes per point (default 30)")

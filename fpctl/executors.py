@@ -1,0 +1,114 @@
+"""Independent jobs on this machine's cores or on a Ray cluster, with results as they finish.
+
+The experiments (``fpctl compare``, ``fpctl sweep``) cut their work into jobs,
+plain picklable data handed to a module-level function; :func:`run` runs them
+in this process, in a pool of spawned processes (``local``), or as Ray tasks
+(``ray``), and reports each result as it arrives.
+
+>>> from fpctl.executors import run
+>>> got = {}
+>>> run(abs, [-1, -2, 3], lambda i, r: got.update({i: r}), workers=1)
+>>> got
+{0: 1, 1: 2, 2: 3}
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from fpctl.errors import FpctlError
+
+__all__ = ["EXECUTORS", "ExecutorError", "run"]
+
+EXECUTORS = ("local", "ray")
+_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+class ExecutorError(FpctlError, ValueError):
+    """An executor is unknown, not installed, or cannot be reached."""
+
+
+def run(fn: Callable[[Any], Any], jobs: Sequence[Any], done: Callable[[int, Any], None], executor: str = "local",
+        *, workers: int | None = None, address: str | None = None) -> None:
+    """Call ``fn(job)`` for every job; ``done(index, result)`` as each finishes (in any order).
+
+    Parameters
+    ----------
+    executor : {"local", "ray"}
+        ``local``: a pool of ``workers`` spawned processes (default: the number of
+        CPU cores; 1 runs in this process, in order). ``ray``: one Ray task per job
+        (1 CPU each) on the cluster at ``address`` (default: a local Ray instance
+        of ``workers`` CPUs); a Ray instance started here is shut down after.
+
+    Raises
+    ------
+    ExecutorError
+        An unknown executor, Ray missing, or a cluster that cannot be reached.
+    """
+    if executor not in EXECUTORS:
+        raise ExecutorError(f"--executor: must be one of {', '.join(EXECUTORS)}, got {executor!r}")
+    if not jobs:
+        return
+    if executor == "local":
+        _run_local(fn, jobs, done, workers)
+    else:
+        _run_ray(fn, jobs, done, workers, address)
+
+
+def _run_local(fn: Callable[[Any], Any], jobs: Sequence[Any], done: Callable[[int, Any], None],
+               workers: int | None) -> None:
+    n = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
+    if n == 1:
+        for i, job in enumerate(jobs):
+            done(i, fn(job))
+        return
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    # One thread per worker process: n processes of several BLAS / torch threads each fight over the cores
+    # (measured: two workers' SAC episodes 1.9x slower). Spawned children inherit the environment.
+    saved = {k: os.environ.get(k) for k in _THREAD_VARIABLES}
+    os.environ.update({k: "1" for k in _THREAD_VARIABLES})
+    try:
+        with ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn")) as pool:
+            futures = {pool.submit(fn, job): i for i, job in enumerate(jobs)}
+            for fut in as_completed(futures):
+                done(futures[fut], fut.result())
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _run_ray(fn: Callable[[Any], Any], jobs: Sequence[Any], done: Callable[[int, Any], None],
+             workers: int | None, address: str | None) -> None:
+    try:
+        import ray
+    except ImportError:
+        raise ExecutorError("--executor ray needs Ray: pip install 'fpctl[ray]'") from None
+    started = not ray.is_initialized()
+    if started:
+        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+        if address:
+            kwargs["address"] = address
+        elif workers:
+            kwargs["num_cpus"] = workers
+        try:
+            ray.init(**kwargs)
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            where = f"the Ray cluster at {address}" if address else "a local Ray instance"
+            raise ExecutorError(f"--executor ray: cannot start or reach {where}: {exc}") from None
+    try:
+        remote = ray.remote(num_cpus=1)(fn)
+        refs = {remote.remote(job): i for i, job in enumerate(jobs)}
+        while refs:
+            ready, _ = ray.wait(list(refs), num_returns=1)
+            for ref in ready:
+                done(refs.pop(ref), ray.get(ref))
+    finally:
+        if started:
+            ray.shutdown()
