@@ -37,7 +37,7 @@ is feasible.
 
 Solvers (``solver``):
 
-``rti_qpoases`` (default), ``rti_qrqp``, ``rti_osqp``
+``rti_proxqp`` (default), ``rti_daqp``, ``rti_qpoases``, ``rti_qrqp``, ``rti_osqp``
     Gauss–Newton SQP: per iteration one call of the (code-generated, cached)
     linearisation and one QP; the Hessian :math:`J_r^\top J_r + \mu I` needs no
     convexification. ``max_iter = 1`` is a real-time iteration, as in acados.
@@ -62,7 +62,7 @@ from fpctl.controllers.base import Controller, WallEstimate
 
 __all__ = ["MPC", "MPCSettings", "smooth_wall_force"]
 
-SOLVERS = ("rti_qrqp", "rti_qpoases", "rti_osqp", "ipopt")
+SOLVERS = ("rti_qrqp", "rti_qpoases", "rti_osqp", "rti_proxqp", "rti_daqp", "ipopt")
 
 
 @dataclass(frozen=True)
@@ -90,8 +90,8 @@ class MPCSettings(Settings):
     levenberg: float = param(1e-2, "", "Levenberg–Marquardt regularisation mu of the Gauss–Newton Hessian.", lo=0.0)
     w_slack: float = param(1e6, "", "Weight of the squared slack of the force and envelope constraints.", lo=0.0)
     safety_fraction: float = param(0.92, "", "Constraint |F_x| <= safety_fraction F_max on the plan.", lo=0.1, hi=1.0)
-    solver: str = param("rti_qpoases", "", "Gauss–Newton SQP (real-time iterations) with the qpOASES, qrqp or "
-                     "OSQP QP solver, or IPOPT on the full NLP.", choices=SOLVERS)
+    solver: str = param("rti_proxqp", "", "Gauss–Newton SQP (real-time iterations) with the ProxQP, DAQP, "
+                     "qpOASES, qrqp or OSQP QP solver, or IPOPT on the full NLP.", choices=SOLVERS)
     max_iter: int = param(1, "", "SQP iterations per control step (1: real-time iteration).", lo=1, hi=1000)
     first_iter: int = param(30, "", "Iterations of the first, cold solve of an episode.", lo=1, hi=1000)
     max_cpu_time: float = param(0.05, "s", "Solver time limit per step (ipopt).", lo=1e-4)
@@ -305,6 +305,10 @@ class MPC(Controller):
             opts = {"print_iter": False, "print_header": False, "error_on_fail": False, "max_iter": g.qp_max_iter}
         elif plugin == "qpoases":
             opts = {"printLevel": "none", "error_on_fail": False, "nWSR": 10 * g.qp_max_iter, "sparse": True}
+        elif plugin == "proxqp":  # its default tolerance (1e-3) lets the torque bounds slip by 1e-5
+            opts = {"error_on_fail": False, "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0, "verbose": False}}
+        elif plugin == "daqp":
+            opts = {"error_on_fail": False}
         else:
             opts = {"error_on_fail": False, "warm_start_primal": True,
                     "osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 4000, "polish": True}}
