@@ -94,6 +94,19 @@ def pareto_tables(pareto: Path) -> str:
     return "".join(parts)
 
 
+def scenario_table() -> str:
+    """The shipped scenarios, read from fpctl/scenarios/*.toml."""
+    from fpctl.scenario import Distribution, load_scenario, scenario_names
+
+    rows = []
+    for name in scenario_names():
+        s = load_scenario(name)
+        shown = "; ".join(f"``{k} = {v.to_plain() if isinstance(v, Distribution) else v!r}``"
+                          for k, v in s.fields.items()) or "(none)"
+        rows.append([f"``{name}``", _esc(s.description), shown])
+    return _rst_table(["scenario", "what", "fields (drawn at every reset)"], rows)
+
+
 def generate(dest: Path) -> None:
     from fpctl.controllers.hybrid import HybridSettings
     from fpctl.controllers.impedance import ImpedanceSettings
@@ -110,6 +123,7 @@ def generate(dest: Path) -> None:
             (MPCSettings, "mpc"), (SACSettings, "sac (rl/sac.toml)"))),
         "cli.rst": cli_reference(),
         "pareto.rst": pareto_tables(root / "rl" / "pareto" / "pareto.json"),
+        "scenarios.rst": scenario_table(),
     }
     fig = root / "rl" / "pareto" / "fig9.png"
     if fig.is_file():

@@ -98,6 +98,10 @@ class MPCSettings(Settings):
     stiffness_observer: float = param(0.6, "", "In contact, the rate (per step, 0-1) at which the model's wall "
                                       "stiffness follows the one measured from force and penetration (0: the "
                                       "nominal stiffness).", lo=0.0, hi=1.0)
+    max_delay: int = param(3, "steps", "Actuator delays (0 .. this many control steps) the controller tells apart "
+                           "from the motion before contact, and then plans with (0: assume none).", lo=0, hi=3)
+    delay_evidence: float = param(2.0, "", "A delay is assumed once its prediction error is this many times "
+                                  "smaller than the next best's.", lo=1.0)
     min_penetration: float = param(1e-4, "m", "Penetration below which the stiffness is not measured.", lo=0.0)
     observer_speed: float = param(10.0, "m/s", "Normal speed above which the stiffness is not measured (the "
                                   "wall's damping, which the nominal law may not describe, dominates).", lo=0.0)
@@ -229,17 +233,28 @@ class MPC(Controller):
         # QP of every iteration stays feasible, whatever the linearisation point; violations cost w_slack.
         S = ca.SX.sym("S", N * g.substeps + N)
         slack_f, slack_e = S[: N * g.substeps], S[N * g.substeps:]
-        P = ca.SX.sym("P", 3 * n + 3)  # x0, y*, the torque applied last (normalised), the wall's estimates
+        D = g.max_delay
+        # x0, y*, the torque commanded last (normalised), the wall's estimates, the delay (one-hot over
+        # 0..max_delay steps), the commands before the last (newest first).
+        P = ca.SX.sym("P", 3 * n + 3 + (D + 1) + n * D)
         y_star = P[2 * n]
         u_prev = P[2 * n + 1:3 * n + 1]
         x_wall, k_wall = P[3 * n + 1], P[3 * n + 2]
+        delay = P[3 * n + 3:3 * n + 4 + D]
+        older = [P[3 * n + 4 + D + n * i:3 * n + 4 + D + n * (i + 1)] for i in range(D)]
+        history = [u_prev, *older]  # history[i]: the command of i + 1 steps ago
+
+        def applied(j: int) -> Any:
+            """The torque acting in interval j: the command of ``delay`` steps before (a mix of hypotheses)."""
+            return sum(delay[i] * (U[:, j - i] if j - i >= 0 else history[i - j - 1]) for i in range(D + 1))
+
         f_star = cfg.task.target_force
         f_lim = -g.safety_fraction * cfg.wall.f_max
         res = []  # least-squares residuals: the cost is their sum of squares
         cons = [X[:, 0] - P[: 2 * n]]
         lbg, ubg = [0.0] * (2 * n), [0.0] * (2 * n)
         for k in range(N):
-            x_next, f_sub = step(X[:, k], U[:, k], x_wall, k_wall)
+            x_next, f_sub = step(X[:, k], applied(k) if D else U[:, k], x_wall, k_wall)
             cons += [x_next - X[:, k + 1], f_sub + slack_f[k * g.substeps:(k + 1) * g.substeps]]
             lbg += [0.0] * (2 * n) + [f_lim] * g.substeps
             ubg += [0.0] * (2 * n) + [ca.inf] * g.substeps
@@ -306,7 +321,8 @@ class MPC(Controller):
         elif plugin == "qpoases":
             opts = {"printLevel": "none", "error_on_fail": False, "nWSR": 10 * g.qp_max_iter, "sparse": True}
         elif plugin == "proxqp":  # its default tolerance (1e-3) lets the torque bounds slip by 1e-5
-            opts = {"error_on_fail": False, "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0, "verbose": False}}
+            opts = {"error_on_fail": False, "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0, "verbose": False,
+                                                       "max_iter": 10 * g.qp_max_iter}}
         elif plugin == "daqp":
             opts = {"error_on_fail": False}
         else:
@@ -331,6 +347,13 @@ class MPC(Controller):
             if isinstance(solver, _Iterate):
                 solver.step.renew()
         self._u_prev = np.zeros(self.arm.nq)
+        D = self.settings.max_delay
+        self._commands = [np.zeros(self.arm.nq) for _ in range(D + 1)]  # newest first, normalised
+        self._delay_error = np.zeros(D + 1)  # squared prediction error of each delay hypothesis
+        self._delay_samples = 0
+        self.delay = 0  # the delay the plan assumes (control steps)
+        self._x_last: np.ndarray | None = None
+        self._detecting = D > 0
         self._wall = WallEstimate(self.config.wall.x)
         self._k_wall = self.config.wall.stiffness
         self._k_first = True
@@ -396,7 +419,10 @@ class MPC(Controller):
         solver = self._solvers[self.settings.first_iter if first else self.settings.max_iter]
         x_wall = self.config.wall.x if x_wall is None else x_wall
         k_wall = self.config.wall.stiffness if k_wall is None else k_wall
-        p = np.concatenate([x0, [y_star], self._u_prev, [x_wall, k_wall]])
+        D = self.settings.max_delay
+        hot = np.zeros(D + 1)
+        hot[self.delay] = 1.0
+        p = np.concatenate([x0, [y_star], self._u_prev, [x_wall, k_wall], hot, *self._commands[1:D + 1]])
         try:
             if isinstance(solver, _Iterate):
                 w = solver(w0, p)
@@ -425,6 +451,8 @@ class MPC(Controller):
         p = self.arm.fk(s.q)
         y_star = float(p[1] + s.y_err)
         self.steps += 1
+        if self._detecting:
+            self._detect_delay(x0, s)
         w, ok = self.solve(x0, y_star, *self._wall_for_model(s, float(p[0]), float(self.arm.J(s.q)[0] @ s.v)))
         if w is None or not ok:
             self.failures += 1
@@ -433,7 +461,32 @@ class MPC(Controller):
             self._w = w
             tau = w[self._nx: self._nx + self._n] * self.tau_max
         self._u_prev = np.clip(tau / self.tau_max, -1.0, 1.0)
+        self._commands = [self._u_prev.copy(), *self._commands[:-1]]
+        self._x_last = x0
         return tau
+
+    def _detect_delay(self, x0: np.ndarray, s: Any) -> None:
+        """Which actuator delay explains the motion: each hypothesis (0..``max_delay`` steps) predicts the
+        last control period from the command it says was acting, and their squared velocity errors are
+        summed over the free-space steps. The plan moves from the delay it assumes to the shortest one
+        whose error is within 10 % of the smallest once that error is ``delay_evidence`` times smaller
+        than the assumed one's (longer delays explain the same steps whenever the command was steady).
+        Detection stops when the observed distance to the wall reaches zero (the wall model would blur
+        it); the contact flag alone does not stop it, since a biased force sensor may raise it in free
+        space."""
+        if s.d_wall <= 0.0:
+            self._detecting = False
+            return
+        if self._x_last is None:
+            return
+        for i, u in enumerate(self._commands):
+            x_pred = np.asarray(self.step_fn(self._x_last, u)[0]).ravel()
+            self._delay_error[i] += float(np.sum((x_pred[self._n:] - x0[self._n:]) ** 2))
+        self._delay_samples += 1
+        err = self._delay_error
+        shortest = int(np.flatnonzero(err <= 1.1 * err.min())[0])
+        if self._delay_samples >= 3 and err[self.delay] > self.settings.delay_evidence * err[shortest]:
+            self.delay = shortest
 
 
 class _GaussNewton:
