@@ -107,6 +107,33 @@ def scenario_table() -> str:
     return _rst_table(["scenario", "what", "fields (drawn at every reset)"], rows)
 
 
+SCENARIO_ORDER = ["nominal", "wall_shift", "stiffness", "hunt_crossley", "payload", "sensor_noise", "delay",
+                  "randomized"]
+
+
+def scenario_results(folder: Path) -> str:
+    """Tables of the shipped comparison on every scenario (docs/results/scenarios/NAME.json)."""
+    import json
+
+    runs = {p.stem: json.loads(p.read_text()) for p in sorted(folder.glob("*.json"))}
+    if not runs:
+        return "No shipped results.\n"
+    names = [n for n in SCENARIO_ORDER if n in runs] + sorted(set(runs) - set(SCENARIO_ORDER))
+    controllers = list(runs[names[0]]["controllers"])
+    first = runs[names[0]]["protocol"]
+    parts = [f"Measured with ``fpctl compare --controllers {','.join(controllers)} --scenario NAME`` "
+             f"({first['episodes']} episodes, seeds {first['seeds'][0]}–{first['seeds'][-1]}, the controllers "
+             "on the nominal task); the files are ``docs/results/scenarios/NAME.json`` (each run's "
+             "``summary.json``). Means over the episodes.\n\n"]
+    for metric, label, fmt in (("force_error", "Force error (N)", "{:.3f}"), ("contact_ratio", "Contact ratio", "{:.3f}"),
+                               ("pos_error", "Position error (m)", "{:.4f}"), ("safety_steps", "Safety steps per episode",
+                                                                              "{:.2f}")):
+        rows = [[f"``{c}``"] + [fmt.format(runs[n]["controllers"][c]["aggregates"][metric]["mean"]) for n in names]
+                for c in controllers]
+        parts.append(f"**{label}**\n\n" + _rst_table(["controller", *(f"``{n}``" for n in names)], rows) + "\n")
+    return "".join(parts)
+
+
 def generate(dest: Path) -> None:
     from fpctl.controllers.hybrid import HybridSettings
     from fpctl.controllers.impedance import ImpedanceSettings
@@ -124,6 +151,7 @@ def generate(dest: Path) -> None:
         "cli.rst": cli_reference(),
         "pareto.rst": pareto_tables(root / "rl" / "pareto" / "pareto.json"),
         "scenarios.rst": scenario_table(),
+        "scenario_results.rst": scenario_results(root / "docs" / "results" / "scenarios"),
     }
     fig = root / "rl" / "pareto" / "fig9.png"
     if fig.is_file():

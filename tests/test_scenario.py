@@ -261,3 +261,14 @@ def test_plant_set_on_the_command_line(tmp_path, capsys):
 def test_scenario_with_plant_set_on_top():
     s = load_scenario("wall_shift").with_fields(Scenario("fixed", {"wall.x": 0.73}))
     assert s.draw(Config(), 1000)[0].wall.x == 0.73
+
+
+@pytest.mark.parametrize("delay", [0, 1, 2])
+def test_mpc_tells_the_actuator_delay_from_the_motion(delay):
+    """The MPC is not told the delay: it finds it before contact and plans with it, and holds the force."""
+    ctrl = make("mpc", Config())
+    res = evaluate("mpc", Config(), episodes=1, seed=1001, controller=ctrl,
+                   scenario=plant_overrides([f"actuator.delay={delay}"]))
+    assert ctrl.delay == delay
+    assert res.episodes[0].contact_ratio > 0.95 and res.episodes[0].force_error < 0.2
+    assert res.episodes[0].safety_steps == 0

@@ -160,17 +160,27 @@ class MPC(Controller):
         x_w, k_w = self.config.wall.x, self.config.wall.stiffness
         self.step_fn = ca.Function("mpc_step_nominal", [x, u], list(step(x, u, x_w, k_w)))
         self.out_fn = ca.Function("mpc_out_nominal", [x], list(out(x, x_w, k_w)))
-        w, P, r, gg = self._transcription(step, out)
-        g = self.settings
-        if g.solver == "ipopt":
-            import casadi as ca
+        self._model = (step, out)
+        self._problems: dict[int, dict[int, Any]] = {}
+        self._solvers = self._problem(0)
 
-            nlp = {"x": w, "p": P, "f": ca.sumsqr(r), "g": gg}
-            self._solvers = {it: self._ipopt(nlp, it) for it in sorted({g.max_iter, g.first_iter})}
-        else:
-            rti = self._gauss_newton_step(w, P, r, gg, g.solver[4:])
-            self._solvers = {it: _Iterate(rti, it)
-                             for it in sorted({g.max_iter, g.first_iter})}
+    def _problem(self, delay: int) -> dict[int, Any]:
+        """The solvers (by iteration count) of the problem that assumes ``delay`` steps of actuator delay.
+
+        Built on first use: one per delay the controller meets, each compiled once and cached.
+        """
+        if delay not in self._problems:
+            w, P, r, gg = self._transcription(*self._model, delay)
+            g = self.settings
+            if g.solver == "ipopt":
+                import casadi as ca
+
+                nlp = {"x": w, "p": P, "f": ca.sumsqr(r), "g": gg}
+                self._problems[delay] = {it: self._ipopt(nlp, it) for it in sorted({g.max_iter, g.first_iter})}
+            else:
+                rti = self._gauss_newton_step(w, P, r, gg, g.solver[4:])
+                self._problems[delay] = {it: _Iterate(rti, it) for it in sorted({g.max_iter, g.first_iter})}
+        return self._problems[delay]
 
     def _prediction_model(self) -> tuple[Any, Any]:
         """One control period of the arm against the smooth wall, and the outputs at a state.
@@ -215,13 +225,16 @@ class MPC(Controller):
         out = ca.Function("mpc_out", [x, x_w, k_w], [p_, pd_, fx_, gate_])
         return step, out
 
-    def _transcription(self, step: Any, out: Any) -> tuple[Any, Any, Any, Any]:
+    def _transcription(self, step: Any, out: Any, delay: int = 0) -> tuple[Any, Any, Any, Any]:
         """Multiple shooting over the horizon: decision variables, parameters, residuals, constraints.
 
         Returns ``(w, P, r, g)``: the decision vector (states, torques, slacks), the
-        parameters (state now, target height, last torque), the least-squares
-        residuals whose sum of squares is the cost, and the constraint vector; the
-        bounds of ``w`` and ``g`` are stored on the controller.
+        parameters (state now, target height, last commands, the wall's estimates),
+        the least-squares residuals whose sum of squares is the cost, and the
+        constraint vector; the bounds of ``w`` and ``g`` are stored on the
+        controller. With ``delay`` steps of actuator delay the torque acting in
+        interval ``j`` is the command of ``delay`` steps before: the commands
+        already sent for the first intervals, then the plan's.
         """
         import casadi as ca
 
@@ -234,19 +247,18 @@ class MPC(Controller):
         S = ca.SX.sym("S", N * g.substeps + N)
         slack_f, slack_e = S[: N * g.substeps], S[N * g.substeps:]
         D = g.max_delay
-        # x0, y*, the torque commanded last (normalised), the wall's estimates, the delay (one-hot over
-        # 0..max_delay steps), the commands before the last (newest first).
-        P = ca.SX.sym("P", 3 * n + 3 + (D + 1) + n * D)
+        # x0, y*, the torque commanded last (normalised), the wall's estimates, the commands before the last
+        # (newest first).
+        P = ca.SX.sym("P", 3 * n + 3 + n * D)
         y_star = P[2 * n]
         u_prev = P[2 * n + 1:3 * n + 1]
         x_wall, k_wall = P[3 * n + 1], P[3 * n + 2]
-        delay = P[3 * n + 3:3 * n + 4 + D]
-        older = [P[3 * n + 4 + D + n * i:3 * n + 4 + D + n * (i + 1)] for i in range(D)]
+        older = [P[3 * n + 3 + n * i:3 * n + 3 + n * (i + 1)] for i in range(D)]
         history = [u_prev, *older]  # history[i]: the command of i + 1 steps ago
 
         def applied(j: int) -> Any:
-            """The torque acting in interval j: the command of ``delay`` steps before (a mix of hypotheses)."""
-            return sum(delay[i] * (U[:, j - i] if j - i >= 0 else history[i - j - 1]) for i in range(D + 1))
+            """The torque acting in interval j: the command of ``delay`` steps before."""
+            return U[:, j - delay] if j >= delay else history[delay - j - 1]
 
         f_star = cfg.task.target_force
         f_lim = -g.safety_fraction * cfg.wall.f_max
@@ -254,7 +266,7 @@ class MPC(Controller):
         cons = [X[:, 0] - P[: 2 * n]]
         lbg, ubg = [0.0] * (2 * n), [0.0] * (2 * n)
         for k in range(N):
-            x_next, f_sub = step(X[:, k], applied(k) if D else U[:, k], x_wall, k_wall)
+            x_next, f_sub = step(X[:, k], applied(k), x_wall, k_wall)
             cons += [x_next - X[:, k + 1], f_sub + slack_f[k * g.substeps:(k + 1) * g.substeps]]
             lbg += [0.0] * (2 * n) + [f_lim] * g.substeps
             ubg += [0.0] * (2 * n) + [ca.inf] * g.substeps
@@ -343,9 +355,12 @@ class MPC(Controller):
     # -- per episode and per step ------------------------------------------------
 
     def _reset(self) -> None:
-        for solver in getattr(self, "_solvers", {}).values():
-            if isinstance(solver, _Iterate):
-                solver.step.renew()
+        for problem in getattr(self, "_problems", {}).values():
+            for solver in problem.values():
+                if isinstance(solver, _Iterate):
+                    solver.step.renew()
+        if getattr(self, "delay", 0) != 0:  # the last episode switched to a delayed problem
+            self._solvers = self._problem(0)
         self._u_prev = np.zeros(self.arm.nq)
         D = self.settings.max_delay
         self._commands = [np.zeros(self.arm.nq) for _ in range(D + 1)]  # newest first, normalised
@@ -363,7 +378,7 @@ class MPC(Controller):
 
     def report(self) -> dict[str, Any]:
         """Counters for ``fpctl compare``: solver failures (fallback applied) and QP backups, over all steps."""
-        backups = sum(s.step.backups for s in self._solvers.values() if isinstance(s, _Iterate))
+        backups = sum(s.step.backups for p in self._problems.values() for s in p.values() if isinstance(s, _Iterate))
         return {"count_solver_failures": self.failures, "count_qp_backups": backups, "count_steps": self.steps}
 
     def _wall_for_model(self, s: Any, x: float, vx: float) -> tuple[float, float]:
@@ -420,9 +435,7 @@ class MPC(Controller):
         x_wall = self.config.wall.x if x_wall is None else x_wall
         k_wall = self.config.wall.stiffness if k_wall is None else k_wall
         D = self.settings.max_delay
-        hot = np.zeros(D + 1)
-        hot[self.delay] = 1.0
-        p = np.concatenate([x0, [y_star], self._u_prev, [x_wall, k_wall], hot, *self._commands[1:D + 1]])
+        p = np.concatenate([x0, [y_star], self._u_prev, [x_wall, k_wall], *self._commands[1:D + 1]])
         try:
             if isinstance(solver, _Iterate):
                 w = solver(w0, p)
@@ -487,6 +500,8 @@ class MPC(Controller):
         shortest = int(np.flatnonzero(err <= 1.1 * err.min())[0])
         if self._delay_samples >= 3 and err[self.delay] > self.settings.delay_evidence * err[shortest]:
             self.delay = shortest
+            self._solvers = self._problem(shortest)
+            self._w = None  # the new problem starts cold (its first solve iterates first_iter times)
 
 
 class _GaussNewton:
