@@ -242,3 +242,18 @@ def test_training_figures(tmp_path):
               "fig5_greedy_eval.png"):
         assert (tmp_path / "figs" / f).stat().st_size > 10_000
     assert main(["plot", "training", str(tmp_path / "nothing")]) == 2
+
+
+def test_training_on_a_scenario_records_it(tmp_path):
+    """Domain randomisation: training draws a plant at every reset; the run and the policy say which."""
+    from fpctl.scenario import load_scenario
+
+    out = tmp_path / "dr"
+    meta = train(out, seed=6, settings=SACSettings(steps=600, **TINY), progress=False,
+                 scenario=load_scenario("randomized"))
+    assert meta["training"]["scenario"]["name"] == "randomized"
+    assert json.loads((out / "settings.json").read_text())["scenario"]["fields"]["wall.x"] == {"uniform": [0.70, 0.74]}
+    _, desc = load_policy(out / "policy")
+    assert desc["training"]["scenario"]["name"] == "randomized"
+    exported = export_checkpoint(out, tmp_path / "exp", eval_episodes=1)
+    assert exported["training"]["scenario"]["name"] == "randomized"
