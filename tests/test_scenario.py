@@ -272,3 +272,15 @@ def test_mpc_tells_the_actuator_delay_from_the_motion(delay):
     assert ctrl.delay == delay
     assert res.episodes[0].contact_ratio > 0.95 and res.episodes[0].force_error < 0.2
     assert res.episodes[0].safety_steps == 0
+
+
+def test_shipped_results_were_made_with_the_shipped_scenarios():
+    """docs/results/scenarios holds one run per shipped scenario, made from the scenario as it is now."""
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parent.parent / "docs" / "results" / "scenarios"
+    for name in scenario_names():
+        run = json.loads((folder / f"{name}.json").read_text())
+        assert run["scenario"]["fields"] == load_scenario(name).to_plain()["fields"], name
+        assert run["config"] == Config().to_dict()  # the controllers were told the nominal task
+        assert len(run["scenario"]["episodes"]) == run["protocol"]["episodes"] == 30

@@ -25,9 +25,9 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 from fpctl.config import Config
-from fpctl.controllers.base import Controller, ControllerError
+from fpctl.controllers.base import Controller, ControllerError, WallEstimate
 
-__all__ = ["Controller", "ControllerError", "ControllerSpec", "get_spec", "make", "names", "register"]
+__all__ = ["Controller", "ControllerError", "ControllerSpec", "WallEstimate", "get_spec", "make", "names", "register"]
 
 
 @dataclass(frozen=True)

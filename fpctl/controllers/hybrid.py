@@ -18,7 +18,7 @@ and :math:`\tau = J^\top f + C + G + D\dot q`. Before the first contact the
 wall at ``v_impact``; the switch to force control happens on contact (the
 observation's contact flag) and is kept for the rest of the episode unless the
 end effector leaves the wall by more than ``release_distance``. The wall's
-position is the observed one (:class:`~fpctl.controllers.base.WallEstimate`),
+position is the observed one (:class:`~fpctl.controllers.WallEstimate`),
 not the nominal task's.
 """
 

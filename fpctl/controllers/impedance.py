@@ -17,7 +17,7 @@ controller starts from a nominal wall stiffness and corrects :math:`\Delta`
 with an integral of the force error, :math:`\dot\Delta = k_a (F_x - F_x^*)`, so it
 settles at the target force on a wall whose stiffness it does not know exactly.
 Along ``y`` the reference moves to :math:`y^*` at a limited speed. The wall's
-position is the observed one (:class:`~fpctl.controllers.base.WallEstimate`),
+position is the observed one (:class:`~fpctl.controllers.WallEstimate`),
 not the nominal task's.
 """
 

@@ -384,7 +384,7 @@ class MPC(Controller):
     def _wall_for_model(self, s: Any, x: float, vx: float) -> tuple[float, float]:
         """The wall the model plans against: its surface and stiffness, as the arm observes them.
 
-        The surface is the observed one (:class:`~fpctl.controllers.base.WallEstimate`:
+        The surface is the observed one (:class:`~fpctl.controllers.WallEstimate`:
         the distance to the wall before contact). In contact the penetration
         ``x - surface`` and the measured force give the wall's secant stiffness,
         ``(|F_x| - d_c max(ẋ, 0)) / (x - surface)`` (the nominal law's damping
