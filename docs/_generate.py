@@ -112,7 +112,7 @@ SCENARIO_ORDER = ["nominal", "wall_shift", "stiffness", "hunt_crossley", "payloa
 
 
 def scenario_results(folder: Path) -> str:
-    """Tables of the shipped comparison on every scenario (docs/results/scenarios/NAME.json)."""
+    """Tables of the shipped comparison on every scenario (docs/scenario_runs/NAME.json)."""
     import json
 
     runs = {p.stem: json.loads(p.read_text()) for p in sorted(folder.glob("*.json"))}
@@ -123,7 +123,7 @@ def scenario_results(folder: Path) -> str:
     first = runs[names[0]]["protocol"]
     parts = [f"Measured with ``fpctl compare --controllers {','.join(controllers)} --scenario NAME`` "
              f"({first['episodes']} episodes, seeds {first['seeds'][0]}–{first['seeds'][-1]}, the controllers "
-             "on the nominal task); the files are ``docs/results/scenarios/NAME.json`` (each run's "
+             "on the nominal task); the files are ``docs/scenario_runs/NAME.json`` (each run's "
              "``summary.json``). Means over the episodes.\n\n"]
     for metric, label, fmt in (("force_error", "Force error (N)", "{:.3f}"), ("contact_ratio", "Contact ratio", "{:.3f}"),
                                ("pos_error", "Position error (m)", "{:.4f}"), ("safety_steps", "Safety steps per episode",
@@ -151,7 +151,7 @@ def generate(dest: Path) -> None:
         "cli.rst": cli_reference(),
         "pareto.rst": pareto_tables(root / "rl" / "pareto" / "pareto.json"),
         "scenarios.rst": scenario_table(),
-        "scenario_results.rst": scenario_results(root / "docs" / "results" / "scenarios"),
+        "scenario_results.rst": scenario_results(root / "docs" / "scenario_runs"),
     }
     fig = root / "rl" / "pareto" / "fig9.png"
     if fig.is_file():

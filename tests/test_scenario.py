@@ -275,10 +275,10 @@ def test_mpc_tells_the_actuator_delay_from_the_motion(delay):
 
 
 def test_shipped_results_were_made_with_the_shipped_scenarios():
-    """docs/results/scenarios holds one run per shipped scenario, made from the scenario as it is now."""
+    """docs/scenario_runs holds one run per shipped scenario, made from the scenario as it is now."""
     from pathlib import Path
 
-    folder = Path(__file__).resolve().parent.parent / "docs" / "results" / "scenarios"
+    folder = Path(__file__).resolve().parent.parent / "docs" / "scenario_runs"
     for name in scenario_names():
         run = json.loads((folder / f"{name}.json").read_text())
         assert run["scenario"]["fields"] == load_scenario(name).to_plain()["fields"], name
