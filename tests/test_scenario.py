@@ -284,3 +284,19 @@ def test_shipped_results_were_made_with_the_shipped_scenarios():
         assert run["scenario"]["fields"] == load_scenario(name).to_plain()["fields"], name
         assert run["config"] == Config().to_dict()  # the controllers were told the nominal task
         assert len(run["scenario"]["episodes"]) == run["protocol"]["episodes"] == 30
+
+
+def test_mpc_disturbance_observer_takes_out_an_unmodelled_payload():
+    """Off by default; on, the estimated joint-torque disturbance removes most of a payload's force offset."""
+    from dataclasses import asdict
+
+    from fpctl.config import load_settings
+    from fpctl.controllers.mpc import MPCSettings
+
+    base, _ = load_settings(MPCSettings, None, "mpc")
+    assert base.disturbance_observer == 0.0
+    plant = plant_overrides(["arm.payload=0.8"])
+    plain = evaluate("mpc", Config(), episodes=1, seed=1003, scenario=plant).episodes[0]
+    ctrl = make("mpc", Config(), settings=asdict(base) | {"disturbance_observer": 0.1})
+    observed = evaluate("mpc", Config(), episodes=1, seed=1003, controller=ctrl, scenario=plant).episodes[0]
+    assert plain.ss_force_rms > 0.5 and observed.ss_force_rms < 0.5 * plain.ss_force_rms

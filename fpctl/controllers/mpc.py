@@ -102,6 +102,9 @@ class MPCSettings(Settings):
                            "from the motion before contact, and then plans with (0: assume none).", lo=0, hi=3)
     delay_evidence: float = param(2.0, "", "A delay is assumed once its prediction error is this many times "
                                   "smaller than the next best's.", lo=1.0)
+    disturbance_observer: float = param(0.0, "", "After the delay is known, the rate (per step, 0-1) at which "
+                                        "an estimated joint-torque disturbance follows the model's prediction "
+                                        "errors (0: none).", lo=0.0, hi=1.0)
     min_penetration: float = param(1e-4, "m", "Penetration below which the stiffness is not measured.", lo=0.0)
     observer_speed: float = param(10.0, "m/s", "Normal speed above which the stiffness is not measured (the "
                                   "wall's damping, which the nominal law may not describe, dominates).", lo=0.0)
@@ -158,7 +161,10 @@ class MPC(Controller):
         # The prediction model with the nominal wall, for inspection and tests.
         x, u = ca.SX.sym("x", 2 * self.arm.nq), ca.SX.sym("u", self.arm.nq)
         x_w, k_w = self.config.wall.x, self.config.wall.stiffness
-        self.step_fn = ca.Function("mpc_step_nominal", [x, u], list(step(x, u, x_w, k_w)))
+        self.step_fn = ca.Function("mpc_step_nominal", [x, u], list(step(x, u, x_w, k_w, ca.DM.zeros(self.arm.nq))))
+        d_ = ca.SX.sym("d", self.arm.nq)
+        xw_, kw_ = ca.SX.sym("x_wall"), ca.SX.sym("k_wall")
+        self._step_est = ca.Function("mpc_step_estimate", [x, u, xw_, kw_, d_], [step(x, u, xw_, kw_, d_)[0]])
         self.out_fn = ca.Function("mpc_out_nominal", [x], list(out(x, x_w, k_w)))
         self._model = (step, out)
         self._problems: dict[int, dict[int, Any]] = {}
@@ -203,6 +209,7 @@ class MPC(Controller):
         x = ca.SX.sym("x", 2 * n)
         u = ca.SX.sym("u", n)
         x_w, k_w = ca.SX.sym("x_wall"), ca.SX.sym("k_wall")
+        dist = ca.SX.sym("d", n)  # an estimated joint-torque disturbance (N m): what the model misses
 
         def ee(q: Any, v: Any) -> tuple[Any, Any, Any, Any]:
             p = sym.fk(q)
@@ -215,12 +222,12 @@ class MPC(Controller):
         for _ in range(g.substeps):
             _, _, fx, _ = ee(q, v)
             forces.append(fx)
-            a = sym.fd(q, v, u * tau_max, ca.vertcat(fx, 0))
+            a = sym.fd(q, v, u * tau_max + dist, ca.vertcat(fx, 0))
             v = v + h * a
             q = q + h * v
         # The wall force at every sub-step of the interval: the safety constraint holds on all of them,
         # since an impact's damping spike comes and goes within one control period.
-        step = ca.Function("mpc_step", [x, u, x_w, k_w], [ca.vertcat(q, v), ca.vertcat(*forces)])
+        step = ca.Function("mpc_step", [x, u, x_w, k_w, dist], [ca.vertcat(q, v), ca.vertcat(*forces)])
         p_, pd_, fx_, gate_ = ee(x[:n], x[n:])
         out = ca.Function("mpc_out", [x, x_w, k_w], [p_, pd_, fx_, gate_])
         return step, out
@@ -249,7 +256,8 @@ class MPC(Controller):
         D = g.max_delay
         # x0, y*, the torque commanded last (normalised), the wall's estimates, the commands before the last
         # (newest first).
-        P = ca.SX.sym("P", 3 * n + 3 + n * D)
+        P = ca.SX.sym("P", 3 * n + 3 + n * D + n)
+        disturbance = P[3 * n + 3 + n * D:]
         y_star = P[2 * n]
         u_prev = P[2 * n + 1:3 * n + 1]
         x_wall, k_wall = P[3 * n + 1], P[3 * n + 2]
@@ -266,7 +274,7 @@ class MPC(Controller):
         cons = [X[:, 0] - P[: 2 * n]]
         lbg, ubg = [0.0] * (2 * n), [0.0] * (2 * n)
         for k in range(N):
-            x_next, f_sub = step(X[:, k], applied(k), x_wall, k_wall)
+            x_next, f_sub = step(X[:, k], applied(k), x_wall, k_wall, disturbance)
             cons += [x_next - X[:, k + 1], f_sub + slack_f[k * g.substeps:(k + 1) * g.substeps]]
             lbg += [0.0] * (2 * n) + [f_lim] * g.substeps
             ubg += [0.0] * (2 * n) + [ca.inf] * g.substeps
@@ -372,6 +380,8 @@ class MPC(Controller):
         self._wall = WallEstimate(self.config.wall.x)
         self._k_wall = self.config.wall.stiffness
         self._k_first = True
+        self._d_hat = np.zeros(self.arm.nq)
+        self._plan_wall: tuple[float, float] | None = None
         self._w = None
         self._lam_g = None
         self._lam_w = None
@@ -435,7 +445,7 @@ class MPC(Controller):
         x_wall = self.config.wall.x if x_wall is None else x_wall
         k_wall = self.config.wall.stiffness if k_wall is None else k_wall
         D = self.settings.max_delay
-        p = np.concatenate([x0, [y_star], self._u_prev, [x_wall, k_wall], *self._commands[1:D + 1]])
+        p = np.concatenate([x0, [y_star], self._u_prev, [x_wall, k_wall], *self._commands[1:D + 1], self._d_hat])
         try:
             if isinstance(solver, _Iterate):
                 w = solver(w0, p)
@@ -466,7 +476,11 @@ class MPC(Controller):
         self.steps += 1
         if self._detecting:
             self._detect_delay(x0, s)
-        w, ok = self.solve(x0, y_star, *self._wall_for_model(s, float(p[0]), float(self.arm.J(s.q)[0] @ s.v)))
+        elif self.settings.disturbance_observer > 0.0:
+            self._observe_disturbance(x0)
+        wall = self._wall_for_model(s, float(p[0]), float(self.arm.J(s.q)[0] @ s.v))
+        self._plan_wall = wall
+        w, ok = self.solve(x0, y_star, *wall)
         if w is None or not ok:
             self.failures += 1
             tau = self._fallback(x0)
@@ -477,6 +491,17 @@ class MPC(Controller):
         self._commands = [self._u_prev.copy(), *self._commands[:-1]]
         self._x_last = x0
         return tau
+
+    def _observe_disturbance(self, x0: np.ndarray) -> None:
+        """The joint torque the model misses (an unmodelled load, other masses, another wall), from the
+        last control period's prediction error: ``d ← d + rate · M(q) (v - v̂) / dt`` (offset-free MPC)."""
+        if self._x_last is None or self._plan_wall is None:
+            return
+        n = self._n
+        u = self._commands[self.delay]
+        x_pred = np.asarray(self._step_est(self._x_last, u, *self._plan_wall, self._d_hat)).ravel()
+        err = self.arm.M(x0[:n]) @ (x0[n:] - x_pred[n:]) / self.config.task.dt
+        self._d_hat = self._d_hat + self.settings.disturbance_observer * err
 
     def _detect_delay(self, x0: np.ndarray, s: Any) -> None:
         """Which actuator delay explains the motion: each hypothesis (0..``max_delay`` steps) predicts the
