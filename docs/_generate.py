@@ -96,14 +96,13 @@ def pareto_tables(pareto: Path) -> str:
 
 def scenario_table() -> str:
     """The shipped scenarios, read from fpctl/scenarios/*.toml."""
-    from fpctl.scenario import Distribution, load_scenario, scenario_names
+    from fpctl.scenario import load_scenario, scenario_names
 
     rows = []
     for name in scenario_names():
-        s = load_scenario(name)
-        shown = "; ".join(f"``{k} = {v.to_plain() if isinstance(v, Distribution) else v!r}``"
-                          for k, v in s.fields.items()) or "(none)"
-        rows.append([f"``{name}``", _esc(s.description), shown])
+        s = load_scenario(name).to_plain()
+        shown = "; ".join(f"``{k} = {v!r}``" for k, v in s["fields"].items()) or "(none)"
+        rows.append([f"``{name}``", _esc(s["description"]), shown])
     return _rst_table(["scenario", "what", "fields (drawn at every reset)"], rows)
 
 

@@ -200,6 +200,7 @@ class CompiledStepper(PinocchioStepper):
         super().__init__(arm, law, dt, substeps)
         n = arm.nq
         self._libs: dict[str, Any] = {}
+        self._keep: list[Any] = []  # the loaded libraries and their work arrays live as long as self
         # Ping-pong state buffers: inputs from one, outputs into the other, then swap.
         self._bufs = [np.zeros(2 * n), np.zeros(2 * n)]
         self._out = np.zeros(6)  # p (2), pdot (2), force (2) at the end state
@@ -239,7 +240,7 @@ class CompiledStepper(PinocchioStepper):
             args = (dp * 4)(ptr(self._bufs[i]), ptr(self._tau_in), ptr(self._theta), ptr(self._wall))
             res = (dp * 2)(ptr(self._bufs[1 - i]), ptr(self._out))
             calls.append((args, res))
-        self._keep = getattr(self, "_keep", []) + [lib, iw, w]  # the library and work arrays live with self
+        self._keep += [lib, iw, w]
         return call, calls, iw.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)), ptr(w)
 
     @staticmethod

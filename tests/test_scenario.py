@@ -300,3 +300,15 @@ def test_mpc_disturbance_observer_takes_out_an_unmodelled_payload():
     ctrl = make("mpc", Config(), settings=asdict(base) | {"disturbance_observer": 0.1})
     observed = evaluate("mpc", Config(), episodes=1, seed=1003, controller=ctrl, scenario=plant).episodes[0]
     assert plain.ss_force_rms > 0.5 and observed.ss_force_rms < 0.5 * plain.ss_force_rms
+
+
+def test_the_frame_draws_the_plants_wall():
+    nominal = ForcePositionEnv(render_mode="rgb_array")
+    shifted = ForcePositionEnv(render_mode="rgb_array", scenario=plant_overrides(["wall.x=0.80"]))
+    for env in (nominal, shifted):
+        env.reset(seed=1000)
+    a, b = nominal.render(), shifted.render()
+    column = lambda x: int(round((x + 1.0) * 240))  # noqa: E731 - the frame spans [-1, 1] m in 480 px
+    assert not np.array_equal(a, b)
+    assert tuple(b[200, column(0.76)]) == tuple(a[200, column(0.60)])  # background before the moved wall
+    assert tuple(a[200, column(0.76)]) != tuple(b[200, column(0.76)])  # nominal wall there, not the plant's

@@ -126,14 +126,13 @@ def _cmd_controllers(args: argparse.Namespace) -> int:
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
-    from fpctl.scenario import Distribution, load_scenario, scenario_names
+    from fpctl.scenario import load_scenario, scenario_names
 
     for n in scenario_names():
-        s = load_scenario(n)
-        print(f"{n:14s} {s.description}")
-        for key, value in s.fields.items():
-            shown = value.to_plain() if isinstance(value, Distribution) else value
-            print(f"{'':14s}   {key} = {shown!r}")
+        s = load_scenario(n).to_plain()
+        print(f"{n:14s} {s['description']}")
+        for key, value in s["fields"].items():
+            print(f"{'':14s}   {key} = {value!r}")
     return 0
 
 

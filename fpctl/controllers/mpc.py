@@ -162,9 +162,6 @@ class MPC(Controller):
         x, u = ca.SX.sym("x", 2 * self.arm.nq), ca.SX.sym("u", self.arm.nq)
         x_w, k_w = self.config.wall.x, self.config.wall.stiffness
         self.step_fn = ca.Function("mpc_step_nominal", [x, u], list(step(x, u, x_w, k_w, ca.DM.zeros(self.arm.nq))))
-        d_ = ca.SX.sym("d", self.arm.nq)
-        xw_, kw_ = ca.SX.sym("x_wall"), ca.SX.sym("k_wall")
-        self._step_est = ca.Function("mpc_step_estimate", [x, u, xw_, kw_, d_], [step(x, u, xw_, kw_, d_)[0]])
         self.out_fn = ca.Function("mpc_out_nominal", [x], list(out(x, x_w, k_w)))
         self._model = (step, out)
         self._problems: dict[int, dict[int, Any]] = {}
@@ -191,10 +188,10 @@ class MPC(Controller):
     def _prediction_model(self) -> tuple[Any, Any]:
         """One control period of the arm against the smooth wall, and the outputs at a state.
 
-        Returns ``mpc_step(x, u, x_wall, k_wall) -> (x_next, F_x at every sub-step)``
-        (semi-implicit Euler, like the plant) and ``mpc_out(x, x_wall, k_wall) ->
-        (p, ṗ, F_x, gate)``, with the wall where the controller estimates it and as
-        stiff as it estimates it.
+        Returns ``mpc_step(x, u, x_wall, k_wall, d) -> (x_next, F_x at every sub-step)``
+        (semi-implicit Euler, like the plant; ``d`` an estimated joint-torque
+        disturbance) and ``mpc_out(x, x_wall, k_wall) -> (p, ṗ, F_x, gate)``, with
+        the wall where the controller estimates it and as stiff as it estimates it.
         """
         import casadi as ca
 
@@ -499,7 +496,8 @@ class MPC(Controller):
             return
         n = self._n
         u = self._commands[self.delay]
-        x_pred = np.asarray(self._step_est(self._x_last, u, *self._plan_wall, self._d_hat)).ravel()
+        step = self._model[0]
+        x_pred = np.asarray(step(self._x_last, u, *self._plan_wall, self._d_hat)[0]).ravel()
         err = self.arm.M(x0[:n]) @ (x0[n:] - x_pred[n:]) / self.config.task.dt
         self._d_hat = self._d_hat + self.settings.disturbance_observer * err
 

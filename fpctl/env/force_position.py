@@ -284,7 +284,7 @@ class ForcePositionEnv(gym.Env):
         from fpctl.env.render import render_arm
 
         return render_arm(self.arm.points(np.array(self._stepper.q)), float(self._stepper.force[0]),
-                          self.config.wall.x, self._target_y)
+                          self.plant.wall.x, self._target_y)
 
     # -- internals -------------------------------------------------------------
 
