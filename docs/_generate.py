@@ -133,6 +133,41 @@ def scenario_results(folder: Path) -> str:
     return "".join(parts)
 
 
+def robustness_results(path: Path, dest: Path) -> str:
+    """The shipped robustness sweep (docs/robustness_run/robustness.json): its figures and tables."""
+    import json
+
+    from fpctl.plots import robustness_figure
+    from fpctl.robustness import LABELS, METRICS, SCENARIO, fmt
+
+    if not path.is_file():
+        return "No shipped robustness sweep.\n"
+    report = json.loads(path.read_text())
+    p = report["protocol"]
+    ctrls = report["controllers"]
+    by = {(r["controller"], r["family"], str(r["magnitude"])): r["metrics"] for r in report["rows"]}
+    parts = [(f"Measured with ``fpctl robustness --controllers {','.join(ctrls)}`` ({p['episodes']} episodes a "
+              f"point, seeds {p['first_seed']}–{p['first_seed'] + p['episodes'] - 1}, every controller told the "
+              "nominal task); the file is ``docs/robustness_run/robustness.json``. Each band is the 95 % "
+              "bootstrap interval of the mean over the episodes; the dotted line is the nominal plant.\n\n")]
+    for metric in ("force_error", "contact_ratio", "safety_steps"):
+        robustness_figure(report, metric, LABELS[metric], dest / f"robustness_{metric}.png")
+        parts.append(f".. figure:: robustness_{metric}.png\n   :width: 100%\n\n   {LABELS[metric]}\n\n")
+    for name, fam in report["families"].items():
+        rows = []
+        for mag in fam["magnitudes"]:
+            label = f"**{mag}** (nominal)" if mag == fam["nominal"] else f"{mag}"
+            rows.append([label] + [f"{fmt(by[(c, name, str(mag))]['force_error'], 'force_error')} / "
+                                   f"{fmt(by[(c, name, str(mag))]['contact_ratio'], 'contact_ratio')}" for c in ctrls])
+        parts.append(f"**{name}**: {_esc(fam['label'])}; force error (N) / contact ratio\n\n"
+                     + _rst_table([_esc(fam["label"]), *(f"``{c}``" for c in ctrls)], rows) + "\n")
+    for s in report["scenarios"]:
+        rows = [[f"``{c}``"] + [fmt(by[(c, SCENARIO, s["name"])][m], m) for m in METRICS] for c in ctrls]
+        parts.append(f"**scenario {s['name']}**: {_esc(s['description'])}\n\n"
+                     + _rst_table(["controller", *(LABELS[m] for m in METRICS)], rows) + "\n")
+    return "".join(parts)
+
+
 def generate(dest: Path) -> None:
     from fpctl.controllers.hybrid import HybridSettings
     from fpctl.controllers.impedance import ImpedanceSettings
@@ -151,6 +186,7 @@ def generate(dest: Path) -> None:
         "pareto.rst": pareto_tables(root / "rl" / "pareto" / "pareto.json"),
         "scenarios.rst": scenario_table(),
         "scenario_results.rst": scenario_results(root / "docs" / "scenario_runs"),
+        "robustness_results.rst": robustness_results(root / "docs" / "robustness_run" / "robustness.json", dest),
     }
     fig = root / "rl" / "pareto" / "fig9.png"
     if fig.is_file():

@@ -107,7 +107,8 @@ def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int 
     simulated plant differs from it, episode ``i`` meeting the same drawn plant for
     every controller. ``episodes.csv`` and ``summary.json`` record each episode's plant.
 
-    With ``sac_seeds``, ``sac`` is evaluated once per training seed's policy; its
+    With ``sac_seeds``, each trained controller (``sac``, ``sac_dr``) is evaluated
+    once per training seed's policy; its
     episodes are pooled for the table and figure, and ``info["over_seeds"]`` holds
     SPEC §7's aggregate over seeds: the mean of per-seed means with a 95 % bootstrap
     interval.
@@ -121,7 +122,8 @@ def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int 
 
     for n in names:
         get_spec(n)  # unknown names fail before any work
-    units = [(n, s) for n in names for s in ((list(sac_seeds) or [None]) if n == "sac" and sac_seeds else [None])]
+    seeded = {n for n in names if sac_seeds and get_spec(n).load().trained}
+    units = [(n, s) for n in names for s in (list(sac_seeds) if n in seeded else [None])]
     with Progress(TextColumn("{task.description:>12}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   disable=not show_progress, transient=False) as bar:
         tasks = {n: bar.add_task(n, total=episodes * sum(1 for m, _ in units if m == n)) for n in names}
@@ -134,7 +136,7 @@ def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int 
                                            lambda n, k: bar.advance(tasks[n], k))
     results: dict[str, ControllerResult] = {}
     for n in names:
-        if n == "sac" and sac_seeds:
+        if n in seeded:
             results[n] = _over_seeds(n, {s: per_unit[(n, s)] for s in sac_seeds})
         else:
             results[n] = per_unit[(n, None)]

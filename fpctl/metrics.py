@@ -35,6 +35,7 @@ __all__ = [
     "aggregate",
     "aggregate_seeds",
     "episode_metrics",
+    "mean_interval",
     "METRIC_UNITS",
 ]
 
@@ -224,29 +225,38 @@ class SeedAggregate:
     per_seed: tuple[float, ...]
 
 
+def mean_interval(values: Any, confidence: float = 0.95, n_resamples: int = 9999,
+                  seed: int = 0) -> tuple[float, float, float]:
+    """The mean of the finite ``values`` and its percentile-bootstrap interval: ``(mean, low, high)``.
+
+    NaN for no finite value; the interval collapses to the mean when fewer than two values differ.
+    """
+    from scipy.stats import bootstrap
+
+    a = np.asarray(values, dtype=float)
+    a = a[np.isfinite(a)]
+    if a.size == 0:
+        return math.nan, math.nan, math.nan
+    m = float(a.mean())
+    if a.size < 2 or np.all(a == a[0]):
+        return m, m, m
+    res = bootstrap((a,), np.mean, confidence_level=confidence, n_resamples=n_resamples, method="percentile",
+                    random_state=np.random.default_rng(seed))
+    return m, float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
 def aggregate_seeds(per_seed: dict[Any, list[EpisodeMetrics]], confidence: float = 0.95,
                     n_resamples: int = 9999, seed: int = 0) -> dict[str, SeedAggregate]:
     """Aggregate over seeds (SPEC §7): mean of per-seed means, bootstrap CI of that mean.
 
     With a single seed the interval collapses to the mean.
     """
-    from scipy.stats import bootstrap
-
     if not per_seed:
         raise ValueError("no seeds to aggregate")
     out = {}
     for f in fields(EpisodeMetrics):
         means = np.array([Aggregate.of([getattr(e, f.name) for e in eps]).mean for eps in per_seed.values()])
         means = means[np.isfinite(means)]
-        if means.size == 0:
-            out[f.name] = SeedAggregate(math.nan, math.nan, math.nan, ())
-            continue
-        m = float(means.mean())
-        if means.size < 2 or np.all(means == means[0]):
-            lo = hi = m
-        else:
-            res = bootstrap((means,), np.mean, confidence_level=confidence, n_resamples=n_resamples,
-                            method="percentile", random_state=np.random.default_rng(seed))
-            lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
+        m, lo, hi = mean_interval(means, confidence, n_resamples, seed)
         out[f.name] = SeedAggregate(m, lo, hi, tuple(float(v) for v in means))
     return out

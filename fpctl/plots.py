@@ -19,7 +19,7 @@ from fpctl._io import write_atomic
 if TYPE_CHECKING:  # pragma: no cover
     from collections.abc import Mapping, Sequence
 
-__all__ = ["fig6", "fig7", "fig8", "fig9", "gif", "training_figures"]
+__all__ = ["fig6", "fig7", "fig8", "fig9", "gif", "robustness_figure", "training_figures"]
 
 
 def _plt():
@@ -233,4 +233,96 @@ def fig9(fronts: Mapping[str, Sequence[dict]], path, *, knees: Mapping[str, int]
     ax.grid(alpha=0.3, which="both")
     ax.legend(loc="best", fontsize=8)
     ax.set_title("Position–force trade-off (Fig. 9), greedy, SPEC §7 protocol")
+    _save(fig, path)
+
+
+def robustness_figure(report: Mapping, metric: str, label: str, path) -> None:
+    """One metric against each perturbation's magnitude: a panel per family, a line per controller.
+
+    Parameters
+    ----------
+    report : dict
+        What :func:`fpctl.robustness.collect` gives: ``controllers``, ``families``
+        (each with ``label``, ``magnitudes``, ``nominal``, ``log``), ``scenarios``
+        and ``rows`` (each with ``controller``, ``family``, ``magnitude`` and
+        ``metrics[metric]`` = ``{"mean", "low", "high"}``).
+    metric, label : str
+        The metric's key and its axis label.
+    path : path
+        Where to write the figure.
+
+    Notes
+    -----
+    The band is the 95 % bootstrap interval of the mean; the nominal plant is the
+    dotted line. Whole scenarios share the last panel, one marker per controller.
+    Errors spanning decades are drawn on a logarithmic axis.
+    """
+    plt = _plt()
+    ctrls = list(report["controllers"])
+    colours = {c: plt.get_cmap("tab10")(i % 10) for i, c in enumerate(ctrls)}
+    fams = list(report["families"].items())
+    scenarios = [s["name"] for s in report.get("scenarios", [])]
+    n = len(fams) + (1 if scenarios else 0)
+    cols = min(3, n)
+    rows_ = -(-n // cols)
+    fig, axes = plt.subplots(rows_, cols, figsize=(4.6 * cols, 3.4 * rows_), squeeze=False, sharey=True)
+    flat = list(axes.ravel())
+    by = {(r["controller"], r["family"], str(r["magnitude"])): r["metrics"][metric] for r in report["rows"]}
+    values = [m["mean"] for m in by.values() if m.get("mean") is not None]
+    log_y = metric in ("force_error", "pos_error") and values and min(values) > 0 and max(values) / min(values) > 30
+
+    def draw(ax, name, mags, x):
+        for c in ctrls:
+            ms = [by.get((c, name, str(m))) or {} for m in mags]
+            y = np.array([np.nan if m.get("mean") is None else m["mean"] for m in ms], dtype=float)
+            lo = np.array([np.nan if m.get("low") is None else m["low"] for m in ms], dtype=float)
+            hi = np.array([np.nan if m.get("high") is None else m["high"] for m in ms], dtype=float)
+            ax.plot(x, y, "o-", color=colours[c], lw=1.4, ms=4, label=c)
+            ax.fill_between(x, lo, hi, color=colours[c], alpha=0.15, lw=0)
+
+    for ax, (name, fam) in zip(flat, fams):
+        mags = list(fam["magnitudes"])
+        numeric = all(isinstance(m, (int, float)) for m in mags)
+        x = np.array(mags, dtype=float) if numeric else np.arange(len(mags), dtype=float)
+        draw(ax, name, mags, x)
+        if not numeric:
+            ax.set_xticks(x, [str(m) for m in mags])
+        if numeric and fam.get("log"):
+            ax.set_xscale("log")
+        nominal = fam["nominal"]
+        if nominal in mags:
+            xn = float(nominal) if numeric else float(mags.index(nominal))
+            ax.axvline(xn, color="0.3", ls=":", lw=1.2)
+            ax.annotate("nominal", (xn, 1.0), xycoords=("data", "axes fraction"), xytext=(3, -12),
+                        textcoords="offset points", fontsize=8, color="0.3")
+        ax.set_xlabel(fam["label"])
+        ax.set_title(name)
+    if scenarios:
+        ax = flat[len(fams)]
+        width = 0.8 / max(1, len(ctrls))
+        for i, c in enumerate(ctrls):
+            ms = [by.get((c, "scenario", s)) or {} for s in scenarios]
+            x = np.arange(len(scenarios)) - 0.4 + width * (i + 0.5)
+            y = np.array([np.nan if m.get("mean") is None else m["mean"] for m in ms], dtype=float)
+            err = np.array([[0.0 if m.get("low") is None else m["mean"] - m["low"] for m in ms],
+                            [0.0 if m.get("high") is None else m["high"] - m["mean"] for m in ms]])
+            ax.errorbar(x, y, yerr=np.nan_to_num(err), fmt="o", color=colours[c], ms=5, capsize=2)
+        ax.set_xticks(np.arange(len(scenarios)), scenarios)
+        ax.set_xlim(-0.6, len(scenarios) - 0.4)
+        ax.set_title("whole scenarios")
+    for i, ax in enumerate(flat[:n]):
+        if log_y:
+            ax.set_yscale("log")
+        if i % cols == 0:
+            ax.set_ylabel(label)
+        ax.yaxis.set_tick_params(labelleft=True)
+        ax.grid(alpha=0.3, which="both" if log_y else "major")
+    for ax in flat[n:]:
+        ax.set_visible(False)
+    handles, names_ = flat[0].get_legend_handles_labels()
+    fig.legend(handles, names_, loc="upper center", ncol=len(ctrls), frameon=False, bbox_to_anchor=(0.5, 1.02))
+    p = report.get("protocol", {})
+    fig.suptitle(f"{label} as the plant departs from the told task ({p.get('episodes', '?')} episodes a point, "
+                 "95 % bootstrap band)", y=1.06)
+    fig.tight_layout()
     _save(fig, path)

@@ -42,8 +42,8 @@ import numpy as np
 
 from fpctl.config import Config, ConfigError, check_keys, load_toml, split_override
 
-__all__ = ["PLANT_FIELDS", "Distribution", "Scenario", "generator", "load_scenario", "plant_overrides",
-           "scenario_names"]
+__all__ = ["FAMILIES", "PLANT_FIELDS", "Distribution", "Family", "Scenario", "generator", "load_scenario",
+           "plant_overrides", "scenario_names"]
 
 #: The config fields a scenario (or ``--plant-set``) may change: the plant, not the task.
 PLANT_FIELDS: dict[str, tuple[str, ...]] = {
@@ -177,6 +177,15 @@ class Scenario:
         return cls(name, fields_, description)
 
     @classmethod
+    def from_plain(cls, data: dict[str, Any]) -> Scenario:
+        """The inverse of :meth:`to_plain` (checked like a file)."""
+        sections: dict[str, Any] = {"description": data.get("description", "")}
+        for key, value in (data.get("fields") or {}).items():
+            section, _, name_ = str(key).partition(".")
+            sections.setdefault(section, {})[name_] = value
+        return cls.from_dict(sections, str(data.get("name", "scenario")))
+
+    @classmethod
     def from_toml(cls, path: str | Path) -> Scenario:
         """Load a scenario file (see the module's documentation for the format)."""
         p = Path(path)
@@ -253,3 +262,83 @@ def plant_overrides(items: list[str], name: str = "plant-set") -> Scenario:
                               + ", ".join(f"{s}.{f}" for s, fs in PLANT_FIELDS.items() for f in fs))
         data.setdefault(section, {})[field_] = value
     return Scenario.from_dict(data, name, where="--plant-set")
+
+
+@dataclass(frozen=True)
+class Family:
+    """A one-at-a-time perturbation of the plant: one field, swept over magnitudes.
+
+    Parameters
+    ----------
+    name : str
+        What ``fpctl robustness --families`` calls it.
+    field : str
+        The plant field it changes (one of :data:`PLANT_FIELDS`).
+    values : tuple
+        The default magnitudes.
+    label : str
+        The magnitude's axis label, with its unit.
+    offset : bool
+        The magnitude is added to the nominal value (a shift) instead of replacing it.
+    log : bool
+        Magnitudes spread over decades: draw them on a logarithmic axis.
+    """
+
+    name: str
+    field: str
+    values: tuple[Any, ...]
+    label: str
+    offset: bool = False
+    log: bool = False
+
+    def nominal(self, config: Config) -> Any:
+        """The magnitude at which the plant is the nominal task."""
+        return 0.0 if self.offset else _get(config, self.field)
+
+    def value(self, config: Config, magnitude: Any) -> Any:
+        """The plant field's value at ``magnitude``."""
+        return _get(config, self.field) + magnitude if self.offset else magnitude
+
+    def scenario(self, config: Config, magnitude: Any) -> Scenario:
+        """The plant at ``magnitude`` as a scenario of one fixed field (checked against its range)."""
+        value = self.value(config, magnitude)
+        section, _, name_ = self.field.partition(".")
+        where = f"--values {self.name}"
+        return Scenario.from_dict({"description": f"{self.label} = {magnitude}", section: {name_: value}},
+                                  f"{self.name}={magnitude}", where=where)
+
+    def parse(self, text: str) -> tuple[Any, ...]:
+        """Magnitudes from ``"a,b,c"``, of the field's type (each checked by :meth:`scenario`)."""
+        hint = _hint(self.field)
+        out: list[Any] = []
+        for item in (t.strip() for t in str(text).split(",")):
+            if not item:
+                continue
+            try:
+                out.append(hint(item) if hint in (int, float) else item)
+            except ValueError:
+                raise ConfigError(f"--values {self.name}: {item!r} is not {'an integer' if hint is int else 'a number'}"
+                                  ) from None
+        if not out:
+            raise ConfigError(f"--values {self.name}: give at least one magnitude")
+        if len(set(out)) != len(out):
+            raise ConfigError(f"--values {self.name}: duplicate magnitudes in {text!r}")
+        return tuple(out)
+
+
+def _get(config: Config, key: str) -> Any:
+    section, _, name = key.partition(".")
+    return getattr(getattr(config, section), name)
+
+
+#: The perturbation families of ``fpctl robustness``: a new one is one entry here.
+FAMILIES: dict[str, Family] = {f.name: f for f in (
+    Family("wall_shift", "wall.x", (-0.03, -0.015, 0.0, 0.015, 0.03), "wall shift from the told position (m)",
+           offset=True),
+    Family("stiffness", "wall.stiffness", (500.0, 1000.0, 2000.0, 5000.0, 10000.0, 20000.0),
+           "wall stiffness k (N/m)", log=True),
+    Family("payload", "arm.payload", (0.0, 0.25, 0.5, 0.75, 1.0), "payload (kg)"),
+    Family("force_noise", "sensor.force_noise", (0.0, 0.25, 0.5, 1.0), "force sensor noise σ (N)"),
+    Family("delay", "actuator.delay", (0, 1, 2, 3), "actuator delay (control steps of 10 ms)"),
+    Family("contact_law", "wall.model", ("paper", "hunt_crossley"), "contact law"),
+)}

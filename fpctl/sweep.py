@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from fpctl import executors
-from fpctl._io import write_atomic
+from fpctl._io import finished_result, write_atomic
 from fpctl.compare import evaluate
 from fpctl.config import Config, ConfigError, load_settings
 from fpctl.controllers import Controller, make
@@ -208,14 +208,7 @@ def _mean(values: Sequence[float | None]) -> float | None:
 
 def _finished(job: Job) -> dict[str, Any] | None:
     """The job's ``result.json`` when it exists and was made by this very job, else ``None``."""
-    path = job.dir / "result.json"
-    try:
-        old = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
-        return None
-    if not isinstance(old, dict) or not isinstance(old.get("job"), dict):
-        return None
-    return old if _normalised(old["job"]) == _normalised(job.key()) else None
+    return finished_result(job.dir / "result.json", job.key(), _normalised)
 
 
 def _normalised(key: dict[str, Any]) -> dict[str, Any]:

@@ -26,7 +26,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("fpctl.controllers",),  # one interface, a registry, the control laws
     ("fpctl.metrics", "fpctl.rollout"),  # recording an episode and measuring it
     ("fpctl.plots",),  # figures from plain data
-    ("fpctl.compare", "fpctl.tune", "fpctl.train", "fpctl.sweep", "fpctl.bounds"),  # experiments
+    ("fpctl.compare", "fpctl.tune", "fpctl.train", "fpctl.sweep", "fpctl.robustness", "fpctl.bounds"),  # experiments
     ("fpctl.cli",),  # the command line
 ]
 

@@ -1,4 +1,4 @@
-"""Commands that evaluate controllers: ``fpctl compare``, ``fpctl rollout``, ``fpctl tune``."""
+"""Commands that evaluate controllers: ``fpctl compare``, ``fpctl robustness``, ``fpctl rollout``, ``fpctl tune``."""
 
 from __future__ import annotations
 
@@ -54,17 +54,61 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     con.print(table)
     for line in solve_time_lines(results):
         con.print(line)
-    if "sac" in results and "over_seeds" in results["sac"].info:
-        over = results["sac"].info["over_seeds"]
-        con.print("sac over training seeds " + ",".join(map(str, results["sac"].info["train_seeds"]))
-                  + " (mean of per-seed means, 95 % bootstrap interval): "
-                  + "; ".join(f"{m} {over[m]['mean']:.4g} [{over[m]['low']:.4g}, {over[m]['high']:.4g}]"
-                              for m in ("pos_error", "force_error", "contact_ratio", "ret")))
+    for n, r in results.items():
+        if "over_seeds" in r.info:
+            over = r.info["over_seeds"]
+            con.print(f"{n} over training seeds " + ",".join(map(str, r.info["train_seeds"]))
+                      + " (mean of per-seed means, 95 % bootstrap interval): "
+                      + "; ".join(f"{m} {over[m]['mean']:.4g} [{over[m]['low']:.4g}, {over[m]['high']:.4g}]"
+                                  for m in ("pos_error", "force_error", "contact_ratio", "ret")))
     for n, r in results.items():
         for key, val in r.info.items():
             if key.startswith("count_"):
                 con.print(f"{n}: {key[6:]} = {val}")
     con.print(f"results in {out}/ (episodes.csv, summary.json, table1.md, fig8.png)")
+    return 0
+
+
+def _cmd_robustness(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    from rich.table import Table
+
+    from fpctl import robustness
+    from fpctl.scenario import load_scenario
+
+    cfg = config_from(args)
+    names = controller_names(args.controllers)
+    if args.workers is not None and args.workers < 1:
+        raise CLIError(f"--workers: must be >= 1, got {args.workers}")
+    families = robustness.parse_families(args.families, args.values)
+    scenarios = [load_scenario(t.strip()) for t in args.scenarios.split(",") if t.strip() and t.strip() != "none"]
+    out = Path(args.out)
+    plan = robustness.make_plan(names, cfg, families, scenarios, out, episodes=args.episodes, seed=args.seed)
+    with Progress(TextColumn("robustness {task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TimeElapsedColumn(), disable=args.quiet) as bar:
+        task = bar.add_task("", total=len(plan.points))
+
+        def done(point: Any, result: dict[str, Any]) -> None:
+            bar.update(task, advance=1, description=f"{point.controller} {point.slug}")
+
+        results = robustness.run_plan(plan, args.executor, workers=args.workers, address=args.address, on_done=done)
+    report = robustness.collect(plan, results)
+    paths = robustness.write_report(report, out)
+    con = Console()
+    if not con.is_terminal:
+        con = Console(width=160)
+    for s in report["scenarios"]:
+        table = Table(title=f"scenario {s['name']}, {args.episodes} episodes (mean; the plant drawn, "
+                            "the controllers told the nominal task)")
+        for h in ("controller", *(robustness.LABELS[m] for m in robustness.METRICS)):
+            table.add_column(h, justify="right")
+        for r in report["rows"]:
+            if r["family"] == robustness.SCENARIO and r["magnitude"] == s["name"]:
+                table.add_row(r["controller"], *(robustness.fmt(r["metrics"][m], m) for m in robustness.METRICS))
+        con.print(table)
+    con.print(f"{len(plan.points)} points ({len(plan.rows)} rows); results in {out}/: "
+              + ", ".join(p.name for p in paths))
     return 0
 
 
@@ -127,6 +171,30 @@ def add_parsers(sub: Any) -> None:
     add_config_args(p)
     add_plant_args(p)
     p.set_defaults(func=_cmd_compare)
+
+    from fpctl.scenario import FAMILIES
+
+    p = sub.add_parser("robustness", help="each controller against one-at-a-time perturbations of the plant",
+                       description="For each controller and each perturbation family, the evaluation protocol at "
+                                   "every magnitude (the controllers told the nominal task), plus whole scenarios; "
+                                   "writes robustness.json, .csv, .md and a figure per metric. Run again with the "
+                                   "same --out, it reuses the finished points.")
+    p.add_argument("--controllers", default=",".join(names()), help=f"comma-separated, from: {known} (default: all)")
+    p.add_argument("--families", default="all",
+                   help=f"comma-separated, from: {', '.join(FAMILIES)} (default: all)")
+    p.add_argument("--values", action="append", default=[], metavar="FAMILY=a,b,c",
+                   help="the magnitudes of one family instead of its defaults, e.g. --values payload=0,0.5,1 "
+                        "(repeatable)")
+    p.add_argument("--scenarios", default="randomized",
+                   help="whole scenarios evaluated too, names or TOML files, comma-separated (default: randomized; "
+                        "none: no scenario)")
+    p.add_argument("--episodes", type=int, default=30, help="episodes a point (default 30)")
+    p.add_argument("--seed", type=int, default=1000, help="seed of episode 0; episode i uses seed+i (default 1000)")
+    p.add_argument("--out", default="results/robustness", help="sweep folder (default results/robustness)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_executor_args(p, "the points")
+    add_config_args(p)
+    p.set_defaults(func=_cmd_robustness)
 
     p = sub.add_parser("rollout", help="run one episode of a controller and draw Figs. 6 and 7")
     p.add_argument("--controller", required=True, help=f"one of: {known}")

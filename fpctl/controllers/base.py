@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
@@ -54,6 +55,8 @@ class Controller:
     Settings: ClassVar[type[Settings]] = Settings
     returns_torque: ClassVar[bool] = True
     optimises: ClassVar[bool] = False
+    #: Trained with a seed: ``fpctl compare --sac-seeds`` evaluates one per training seed.
+    trained: ClassVar[bool] = False
 
     def __init__(self, config: Config | None = None, settings: Any = None) -> None:
         self.config = config if config is not None else Config()
@@ -85,6 +88,15 @@ class Controller:
         counts nothing.
         """
         return {}
+
+    @classmethod
+    def data_files(cls, settings: Any) -> list[Path]:
+        """The files beyond its settings that a controller with ``settings`` loads (a policy's weights).
+
+        Experiments that keep results (``fpctl robustness``) hash them, so that a
+        changed file is evaluated again; the base class loads none.
+        """
+        return []
 
     def act(self, obs: Any) -> np.ndarray:
         """The action for observation ``obs`` (9 numbers), in ``[-1, 1]²``."""

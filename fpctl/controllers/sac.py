@@ -15,13 +15,14 @@ from fpctl.config import Settings, param
 from fpctl.controllers.base import Controller, ControllerError
 from fpctl.resources import shipped
 
-__all__ = ["SACController", "SACControllerSettings", "shipped_policy"]
+__all__ = ["SACController", "SACControllerSettings", "SACDRController", "SACDRControllerSettings", "shipped_policy"]
 
 
-def shipped_policy(seed: int = 42, conditioned: bool = False) -> Path:
-    """Path of a shipped policy: ``rl/policies/sac_seed{seed}``, or with ``conditioned``
-    the weight-conditioned ``rl/policies/sac_conditioned_seed{seed}``."""
-    name = f"sac_conditioned_seed{seed}" if conditioned else f"sac_seed{seed}"
+def shipped_policy(seed: int = 42, conditioned: bool = False, family: str = "sac") -> Path:
+    """Path of a shipped policy: ``rl/policies/{family}_seed{seed}`` (``sac``: trained on the
+    nominal plant; ``sac_dr``: on drawn plants), or with ``conditioned`` the
+    weight-conditioned ``rl/policies/sac_conditioned_seed{seed}``."""
+    name = f"{family}_conditioned_seed{seed}" if conditioned else f"{family}_seed{seed}"
     return shipped("rl", "policies") / name
 
 
@@ -42,28 +43,62 @@ class SACController(Controller):
     name = "sac"
     Settings = SACControllerSettings
     returns_torque = False
+    trained = True
+    #: The shipped policies' family: ``rl/policies/{family}_seed{seed}``.
+    family = "sac"
 
     def __init__(self, config=None, settings=None) -> None:  # type: ignore[no-untyped-def]
         super().__init__(config, settings)
         from fpctl.learn.policy import PolicyError, load_policy
 
-        path = self.settings.policy or shipped_policy(self.settings.seed)
+        path = self.policy_of(self.settings)
         try:
             self.net, self.description = load_policy(path)
         except PolicyError as exc:
-            raise ControllerError(f"sac: {exc}") from None
+            raise ControllerError(f"{self.name}: {exc}") from None
         self.conditioned = bool(self.description.get("conditioned"))
         want = 10 if self.conditioned else 9
         if self.net.obs_dim != want or self.net.act_dim != 2:
             kind = "a weight-conditioned policy has 10 (9 and w_p)" if self.conditioned else "the task has 9"
-            raise ControllerError(f"sac: policy {path} is for {self.net.obs_dim} observations and "
+            raise ControllerError(f"{self.name}: policy {path} is for {self.net.obs_dim} observations and "
                                   f"{self.net.act_dim} actions; {kind} and 2")
         self.policy_path = str(path)
         self._obs = np.zeros(want)
         self._obs[-1] = self.settings.w_p
+
+    @classmethod
+    def policy_of(cls, settings: SACControllerSettings) -> Path:
+        """The policy that ``settings`` name: their path, else the shipped one of their seed."""
+        return Path(settings.policy) if settings.policy else shipped_policy(settings.seed, family=cls.family)
+
+    @classmethod
+    def data_files(cls, settings: SACControllerSettings) -> list[Path]:
+        from fpctl.learn.policy import policy_paths
+
+        return list(policy_paths(cls.policy_of(settings)))
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
         if self.conditioned:
             self._obs[:9] = obs
             return self.net.act(self._obs)
         return self.net.act(obs)
+
+
+@dataclass(frozen=True)
+class SACDRControllerSettings(SACControllerSettings):
+    """Which domain-randomised policy the ``sac_dr`` controller runs."""
+
+    _name = "sac_dr"
+
+
+class SACDRController(SACController):
+    """The paper's SAC trained on drawn plants (``fpctl train --scenario randomized``), run greedily.
+
+    The same network, reward and curriculum as ``sac``; only the plant of each
+    training episode differs (:mod:`fpctl.scenario`). Shipped as
+    ``rl/policies/sac_dr_seed{seed}``.
+    """
+
+    name = "sac_dr"
+    Settings = SACDRControllerSettings
+    family = "sac_dr"

@@ -1,0 +1,331 @@
+"""How each controller degrades as the plant departs from the task it is told.
+
+``fpctl robustness`` sweeps one perturbation *family* at a time
+(:data:`fpctl.scenario.FAMILIES`: the wall's position and stiffness, a payload,
+force-sensor noise, an actuator delay, the contact law) over its magnitudes,
+plus whole scenarios (default: ``randomized``). Every point is SPEC §7's
+protocol on that plant: ``episodes`` resets from ``seed``, the same starts for
+every controller, each controller told the nominal task only.
+
+Points are independent jobs run by :mod:`fpctl.executors` (local processes or
+Ray). Each writes ``OUT/points/<controller>/<plant>.json`` atomically; a sweep
+run again with the same folder reuses the points made by the same job (same
+task, episodes, seeds, controller settings and policy files) and runs the rest.
+The magnitude at which a family's plant is the nominal task is one point,
+shared by every family.
+
+:func:`write_report` then writes ``robustness.json`` (every row),
+``robustness.csv``, ``robustness.md`` and one figure per metric,
+``robustness_<metric>.png`` (the metric against each family's magnitude, a line
+per controller with its 95 % bootstrap band, the nominal marked).
+
+>>> from fpctl.config import Config
+>>> plan = make_plan(["pid"], Config(), {"payload": (0.0, 0.5)}, [], "/tmp/rb", episodes=2)
+>>> [p.slug for p in plan.points], [(r.family, r.magnitude, plan.points[r.point].slug) for r in plan.rows]
+(['nominal', 'arm.payload=0.5'], [('payload', 0.0, 'nominal'), ('payload', 0.5, 'arm.payload=0.5')])
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import math
+import re
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from fpctl import executors
+from fpctl._io import finished_result, write_atomic
+from fpctl.compare import evaluate
+from fpctl.config import Config, ConfigError, load_settings
+from fpctl.controllers import get_spec
+from fpctl.metrics import mean_interval
+from fpctl.plots import robustness_figure
+from fpctl.scenario import FAMILIES, Scenario
+
+__all__ = ["METRICS", "Plan", "Point", "Row", "collect", "fingerprint", "fmt", "make_plan", "markdown", "parse_families",
+           "run_plan", "run_point", "write_report"]
+
+#: The metrics a point records, in the order of the tables (mean and 95 % bootstrap interval of each).
+METRICS = ("force_error", "contact_ratio", "pos_error", "safety_steps", "ret")
+LABELS = {"force_error": "force error (N)", "contact_ratio": "contact ratio", "pos_error": "position error (m)",
+          "safety_steps": "safety steps per episode", "ret": "return"}
+#: A row's family for a whole scenario (its magnitude is the scenario's name).
+SCENARIO = "scenario"
+
+
+@dataclass(frozen=True)
+class Point:
+    """One job: a controller's evaluation on one plant (plain data, sent to worker processes).
+
+    ``plant`` is the plant's scenario as :meth:`fpctl.scenario.Scenario.to_plain`
+    (no fields: the nominal task); ``fingerprint`` identifies the controller's
+    settings and data files.
+    """
+
+    controller: str
+    slug: str
+    plant: dict[str, Any]
+    out: str
+    config: dict[str, Any]
+    episodes: int
+    seed: int
+    fingerprint: str
+
+    @property
+    def path(self) -> Path:
+        return Path(self.out) / "points" / self.controller / f"{self.slug}.json"
+
+    def key(self) -> dict[str, Any]:
+        """What a finished result must match to be reused."""
+        d = asdict(self)
+        d.pop("out")
+        return d
+
+
+@dataclass(frozen=True)
+class Row:
+    """A line of the report: ``family`` at ``magnitude`` for ``controller``, evaluated by ``points[point]``."""
+
+    controller: str
+    family: str
+    magnitude: Any
+    point: int
+
+
+@dataclass
+class Plan:
+    """The distinct jobs of a sweep and the rows of its report."""
+
+    points: list[Point]
+    rows: list[Row]
+    config: Config
+    families: dict[str, tuple[Any, ...]]
+    scenarios: list[Scenario] = field(default_factory=list)
+    episodes: int = 30
+    seed: int = 1000
+
+
+def parse_families(names: str, values: Sequence[str] = ()) -> dict[str, tuple[Any, ...]]:
+    """Families from ``"wall_shift,delay"`` (or ``"all"``), with ``--values FAMILY=a,b,c`` overriding magnitudes.
+
+    Raises
+    ------
+    ConfigError
+        An unknown family (listing the known ones) or bad magnitudes.
+    """
+    chosen = list(FAMILIES) if names.strip() in ("all", "") else [n.strip() for n in names.split(",") if n.strip()]
+    for n in chosen:
+        if n not in FAMILIES:
+            raise ConfigError(f"--families: unknown family {n!r}; known: {', '.join(FAMILIES)} (or all)")
+    out = {n: FAMILIES[n].values for n in chosen}
+    for item in values:
+        name, sep, text = str(item).partition("=")
+        name = name.strip()
+        if not sep or name not in FAMILIES:
+            raise ConfigError(f"--values: expected FAMILY=a,b,c with FAMILY one of {', '.join(FAMILIES)}, got {item!r}")
+        if name not in out:
+            raise ConfigError(f"--values {name}: the family is not in --families")
+        out[name] = FAMILIES[name].parse(text)
+    return out
+
+
+def fingerprint(controller: str) -> str:
+    """A digest of a controller's shipped settings and the files they load (a policy): a changed one runs again."""
+    cls = get_spec(controller).load()
+    settings, _ = load_settings(cls.Settings, None, controller)
+    h = hashlib.sha256(json.dumps(asdict(settings), sort_keys=True, default=str).encode())
+    for path in cls.data_files(settings):
+        h.update(path.read_bytes() if path.is_file() else b"missing:" + str(path).encode())
+    return h.hexdigest()[:16]
+
+
+def _slug(scenario: Scenario, config: Config, whole: bool) -> str:
+    """A plant's file name: ``nominal``, ``wall.x=0.69`` or (a ``whole`` scenario) ``scenario=randomized``."""
+    if whole:
+        return "scenario=" + re.sub(r"[^A-Za-z0-9_.+-]", "_", scenario.name)
+    differs = {k: v for k, v in scenario.fields.items() if config.with_overrides({k: v}) != config}
+    if not differs:
+        return "nominal"
+    return ",".join(f"{k}={round(v, 10) if isinstance(v, float) else v}" for k, v in sorted(differs.items()))
+
+
+def make_plan(controllers: Sequence[str], config: Config, families: Mapping[str, Sequence[Any]],
+              scenarios: Sequence[Scenario], out: str | Path, *, episodes: int = 30, seed: int = 1000) -> Plan:
+    """The jobs and rows of a sweep: every controller at every magnitude of every family, and every scenario.
+
+    Raises
+    ------
+    ConfigError
+        Fewer than one episode, an unknown controller, a magnitude outside its field's range.
+    """
+    if episodes < 1:
+        raise ConfigError(f"--episodes: must be >= 1, got {episodes}")
+    if not controllers:
+        raise ConfigError("--controllers: give at least one name")
+    if not families and not scenarios:
+        raise ConfigError("--families / --scenarios: nothing to sweep")
+    plants: list[tuple[str, Any, Scenario]] = [
+        (name, m, FAMILIES[name].scenario(config, m)) for name, mags in families.items() for m in mags]
+    plants += [(SCENARIO, s.name, s) for s in scenarios]
+    cfg = config.to_dict()
+    points: list[Point] = []
+    index: dict[tuple[str, str], int] = {}
+    rows: list[Row] = []
+    for ctrl in controllers:
+        digest = fingerprint(ctrl)
+        for family, magnitude, scenario in plants:
+            slug = _slug(scenario, config, family == SCENARIO)
+            if (ctrl, slug) not in index:
+                plain = Scenario("nominal").to_plain() if slug == "nominal" else scenario.to_plain()
+                index[(ctrl, slug)] = len(points)
+                points.append(Point(ctrl, slug, plain, str(out), cfg, int(episodes), int(seed), digest))
+            rows.append(Row(ctrl, family, magnitude, index[(ctrl, slug)]))
+    return Plan(points, rows, config, {k: tuple(v) for k, v in families.items()}, list(scenarios), episodes, seed)
+
+
+def run_point(point: Point) -> dict[str, Any]:
+    """Evaluate one point (or return its result when this very job made one) and write it."""
+    old = finished_result(point.path, point.key())
+    if old is not None:
+        return old
+    t0 = time.perf_counter()
+    scenario = Scenario.from_plain(point.plant)
+    res = evaluate(point.controller, Config.from_dict(point.config), episodes=point.episodes, seed=point.seed,
+                   scenario=scenario if scenario.fields else None)
+    metrics = {}
+    for m in METRICS:
+        values = [getattr(e, m) for e in res.episodes]
+        mean, low, high = mean_interval(values)
+        finite = [v for v in values if math.isfinite(v)]
+        metrics[m] = {"mean": _finite(mean), "low": _finite(low), "high": _finite(high), "n": len(finite)}
+    result = {"job": point.key(), "controller": point.controller, "plant": point.slug, "metrics": metrics,
+              "seconds": time.perf_counter() - t0}
+    report = {k: v for k, v in res.info.items() if k.startswith("count_")}
+    if report:
+        result["report"] = report
+    _save(point, result)
+    return result
+
+
+def _finite(v: float) -> float | None:
+    return v if math.isfinite(v) else None
+
+
+def _save(point: Point, result: dict[str, Any]) -> None:
+    write_atomic(point.path, json.dumps(result, indent=2, allow_nan=False))
+
+
+def run_plan(plan: Plan, executor: str = "local", *, workers: int | None = None, address: str | None = None,
+             on_done: Callable[[Point, dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
+    """Run the points that have no result yet (the optimising controllers first); every point's result, in order."""
+    results: dict[int, dict[str, Any]] = {}
+    todo = []
+    for i, point in enumerate(plan.points):
+        old = finished_result(point.path, point.key())
+        if old is None:
+            todo.append(i)
+        else:
+            results[i] = old
+            if on_done:
+                on_done(point, old)
+    todo.sort(key=lambda i: not get_spec(plan.points[i].controller).load().optimises)
+
+    def done(k: int, result: dict[str, Any]) -> None:
+        i = todo[k]
+        _save(plan.points[i], result)  # also where a Ray worker's file system is not this one
+        results[i] = result
+        if on_done:
+            on_done(plan.points[i], result)
+
+    executors.run(run_point, [plan.points[i] for i in todo], done, executor, workers=workers, address=address)
+    return [results[i] for i in range(len(plan.points))]
+
+
+def collect(plan: Plan, results: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The report's data: the sweep's protocol, its families and one entry per row (plain, JSON-ready)."""
+    cfg = plan.config
+    families = {}
+    for name in plan.families:
+        fam = FAMILIES[name]
+        families[name] = {"field": fam.field, "label": fam.label, "log": fam.log, "offset": fam.offset,
+                          "nominal": fam.nominal(cfg), "magnitudes": list(plan.families[name])}
+    rows = []
+    for r in plan.rows:
+        res = results[r.point]
+        value = FAMILIES[r.family].value(cfg, r.magnitude) if r.family in FAMILIES else None
+        rows.append({"controller": r.controller, "family": r.family, "magnitude": r.magnitude,
+                     "plant_value": value, "plant": plan.points[r.point].slug, "metrics": res["metrics"],
+                     **({"report": res["report"]} if "report" in res else {})})
+    from fpctl import __version__
+
+    return {"fpctl_version": __version__, "protocol": {"episodes": plan.episodes, "first_seed": plan.seed,
+                                                       "curriculum": False},
+            "controllers": list(dict.fromkeys(r.controller for r in plan.rows)), "families": families,
+            "scenarios": [s.to_plain() for s in plan.scenarios], "config": cfg.to_dict(), "rows": rows}
+
+
+def fmt(m: dict[str, Any] | None, metric: str) -> str:
+    """A point's mean of ``metric`` as the tables print it (``–`` where it has none)."""
+    if m is None or m.get("mean") is None:
+        return "–"
+    v = m["mean"]
+    return {"force_error": f"{v:.3f}", "contact_ratio": f"{v:.3f}", "pos_error": f"{v:.4f}",
+            "safety_steps": f"{v:.2f}", "ret": f"{v:.0f}"}[metric]
+
+
+def markdown(report: dict[str, Any]) -> str:
+    """The report as Markdown: per family a table of force error and contact ratio, then the scenarios."""
+    ctrls = report["controllers"]
+    by = {(r["controller"], r["family"], str(r["magnitude"])): r["metrics"] for r in report["rows"]}
+    p = report["protocol"]
+    lines = [(f"{p['episodes']} episodes a point, seeds {p['first_seed']}..{p['first_seed'] + p['episodes'] - 1}; "
+              "every controller told the nominal task. Cells: force error (N) / contact ratio; "
+              "**bold**: the nominal plant."), ""]
+    for name, fam in report["families"].items():
+        lines += [f"### {name}: {fam['label']}", "",
+                  "| " + " | ".join([fam["label"], *ctrls]) + " |", "|" + "---|" * (len(ctrls) + 1)]
+        for mag in fam["magnitudes"]:
+            label = f"**{mag}**" if mag == fam["nominal"] else f"{mag}"
+            cells = []
+            for c in ctrls:
+                m = by.get((c, name, str(mag))) or {}
+                cells.append(f"{fmt(m.get('force_error'), 'force_error')} / "
+                             f"{fmt(m.get('contact_ratio'), 'contact_ratio')}")
+            lines.append("| " + " | ".join([label, *cells]) + " |")
+        lines.append("")
+    for s in report["scenarios"]:
+        lines += [f"### scenario {s['name']}: {s['description']}", "",
+                  "| controller | " + " | ".join(LABELS[m] for m in METRICS) + " |", "|" + "---|" * (len(METRICS) + 1)]
+        for c in ctrls:
+            m = by.get((c, SCENARIO, s["name"]), {})
+            lines.append("| " + " | ".join([c, *(fmt(m.get(k), k) for k in METRICS)]) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def write_report(report: dict[str, Any], out: str | Path) -> list[Path]:
+    """Write ``robustness.json``, ``robustness.csv``, ``robustness.md`` and a figure per metric; their paths."""
+    out = Path(out)
+    write_atomic(out / "robustness.json", json.dumps(report, indent=2, allow_nan=False))
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["controller", "family", "magnitude", "plant_value", "plant",
+                *(f"{m}_{k}" for m in METRICS for k in ("mean", "low", "high"))])
+    for r in report["rows"]:
+        w.writerow([r["controller"], r["family"], r["magnitude"], "" if r["plant_value"] is None else r["plant_value"],
+                    r["plant"], *("" if r["metrics"][m][k] is None else r["metrics"][m][k]
+                                  for m in METRICS for k in ("mean", "low", "high"))])
+    write_atomic(out / "robustness.csv", buf.getvalue())
+    write_atomic(out / "robustness.md", markdown(report))
+    paths = [out / "robustness.json", out / "robustness.csv", out / "robustness.md"]
+    for metric in METRICS:
+        path = out / f"robustness_{metric}.png"
+        robustness_figure(report, metric, LABELS[metric], path)
+        paths.append(path)
+    return paths
