@@ -286,20 +286,46 @@ def test_shipped_results_were_made_with_the_shipped_scenarios():
         assert len(run["scenario"]["episodes"]) == run["protocol"]["episodes"] == 30
 
 
-def test_mpc_disturbance_observer_takes_out_an_unmodelled_payload():
-    """Off by default; on, the estimated joint-torque disturbance removes most of a payload's force offset."""
+@pytest.mark.parametrize("estimator", ["force_integral", "disturbance_observer"])
+def test_mpc_estimators_take_out_an_unmodelled_payload(estimator):
+    """Without either estimator an 0.8 kg payload leaves a force offset; the force integral (on by default)
+    or the joint-torque observer (off by default) removes most of it."""
     from dataclasses import asdict
 
     from fpctl.config import load_settings
     from fpctl.controllers.mpc import MPCSettings
 
     base, _ = load_settings(MPCSettings, None, "mpc")
-    assert base.disturbance_observer == 0.0
+    assert base.disturbance_observer == 0.0 and base.force_integral > 0.0
     plant = plant_overrides(["arm.payload=0.8"])
-    plain = evaluate("mpc", Config(), episodes=1, seed=1003, scenario=plant).episodes[0]
-    ctrl = make("mpc", Config(), settings=asdict(base) | {"disturbance_observer": 0.1})
-    observed = evaluate("mpc", Config(), episodes=1, seed=1003, controller=ctrl, scenario=plant).episodes[0]
-    assert plain.ss_force_rms > 0.5 and observed.ss_force_rms < 0.5 * plain.ss_force_rms
+
+    def run(**over):
+        ctrl = make("mpc", Config(), settings=asdict(base) | over)
+        return evaluate("mpc", Config(), episodes=1, seed=1003, controller=ctrl, scenario=plant).episodes[0]
+
+    plain = run(force_integral=0.0)
+    on = run(force_integral=0.0, disturbance_observer=0.1) if estimator == "disturbance_observer" else run()
+    assert plain.ss_force_rms > 0.5 and on.ss_force_rms < 0.5 * plain.ss_force_rms
+
+
+def test_force_tare_reads_the_offset_away_from_the_wall():
+    from fpctl.controllers import ForceTare
+
+    tare = ForceTare(clearance=0.005)
+    assert tare.update(0.3, -0.2, 0.002) == (0.3, -0.2)  # touching: not counted, no offset yet
+    for f in (0.2, 0.4):
+        tare.update(f, -0.2, 0.1)
+    assert tare.offset == pytest.approx([0.3, -0.2])
+    assert tare.update(-14.7, 0.0, 0.0) == pytest.approx((-15.0, 0.2))  # in contact, the offset taken out
+    tare.reset()
+    assert tare.update(1.0, 1.0, 0.0) == (1.0, 1.0)
+
+
+def test_controllers_that_tare_hold_the_true_force_with_a_biased_sensor():
+    plant = plant_overrides(["sensor.force_bias=0.5"])
+    for name in ("hybrid", "mpc"):
+        ep = evaluate(name, Config(), episodes=1, seed=1000, scenario=plant).episodes[0]
+        assert ep.ss_force_rms < 0.2, (name, ep.ss_force_rms)  # without the tare: about 0.5 N
 
 
 def test_the_frame_draws_the_plants_wall():

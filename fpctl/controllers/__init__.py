@@ -25,9 +25,9 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 from fpctl.config import Config
-from fpctl.controllers.base import Controller, ControllerError, WallEstimate
+from fpctl.controllers.base import Controller, ControllerError, ForceTare, WallEstimate
 
-__all__ = ["Controller", "ControllerError", "ControllerSpec", "WallEstimate", "get_spec", "make", "names", "register"]
+__all__ = ["Controller", "ControllerError", "ControllerSpec", "ForceTare", "WallEstimate", "get_spec", "make", "names", "register"]
 
 
 @dataclass(frozen=True)

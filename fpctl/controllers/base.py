@@ -14,7 +14,7 @@ from fpctl.config import Config, Settings, load_settings
 from fpctl.errors import FpctlError
 from fpctl.model import ArmModel, arm_from_config
 
-__all__ = ["Controller", "ControllerError", "State", "WallEstimate"]
+__all__ = ["Controller", "ControllerError", "ForceTare", "State", "WallEstimate"]
 
 
 class ControllerError(FpctlError, ValueError):
@@ -57,11 +57,14 @@ class Controller:
     optimises: ClassVar[bool] = False
     #: Trained with a seed: ``fpctl compare --sac-seeds`` evaluates one per training seed.
     trained: ClassVar[bool] = False
+    #: :meth:`state` removes the force sensor's offset, measured away from the wall (:class:`ForceTare`).
+    tares_force: ClassVar[bool] = False
 
     def __init__(self, config: Config | None = None, settings: Any = None) -> None:
         self.config = config if config is not None else Config()
         self.settings, self.provenance = load_settings(type(self).Settings, settings, self.name)
         self.solve_times: list[float] = []
+        self._tare = ForceTare()
         self._reset()  # usable before the first reset()
 
     @functools.cached_property
@@ -76,6 +79,7 @@ class Controller:
     def reset(self) -> None:
         """Start a new episode: clear integrators and memories."""
         self.solve_times = []
+        self._tare.reset()
         self._reset()
 
     def _reset(self) -> None:
@@ -119,11 +123,14 @@ class Controller:
     def state(self, obs: np.ndarray) -> State:
         """The state behind an observation: joint state, wall force, errors (SPEC §4)."""
         c = self.config
+        f_x, f_y = float(obs[4]) * c.wall.f_max, float(obs[5]) * c.wall.f_max
+        if self.tares_force:
+            f_x, f_y = self._tare.update(f_x, f_y, float(obs[7]))
         return State(
             q=obs[0:2].copy(),
             v=obs[2:4] * c.task.velocity_scale,
-            F_x=float(obs[4]) * c.wall.f_max,
-            F_y=float(obs[5]) * c.wall.f_max,
+            F_x=f_x,
+            F_y=f_y,
             y_err=float(obs[6]),
             d_wall=float(obs[7]),
             contact=bool(obs[8] > 0.5),
@@ -160,3 +167,40 @@ class WallEstimate:
         if 0.0 < d_observed < 1.0:
             self.x = x_ee + d_observed
         return self.x
+
+
+class ForceTare:
+    """The force sensor's offset, read where the true force is zero: away from the wall.
+
+    While the observed distance to the wall exceeds ``clearance`` the end effector
+    touches nothing, so what the force sensor reads is its offset (and noise); the
+    running mean of those readings is subtracted from every reading, as one zeroes
+    a force-torque sensor before contact. Before the first free reading the offset
+    is zero. With an exact sensor the readings are zero and so is the offset.
+
+    Parameters
+    ----------
+    clearance : float
+        Observed distance to the wall (m) beyond which a reading counts as free.
+    """
+
+    def __init__(self, clearance: float = 0.005) -> None:
+        self.clearance = float(clearance)
+        self.reset()
+
+    def reset(self) -> None:
+        self._sum = np.zeros(2)
+        self._n = 0
+
+    @property
+    def offset(self) -> np.ndarray:
+        """The estimated offset of ``(F_x, F_y)`` (N)."""
+        return self._sum / self._n if self._n else np.zeros(2)
+
+    def update(self, f_x: float, f_y: float, d_observed: float) -> tuple[float, float]:
+        """The reading ``(f_x, f_y)`` less the offset, after counting it when ``d_observed > clearance``."""
+        if d_observed > self.clearance:
+            self._sum += (f_x, f_y)
+            self._n += 1
+        off = self.offset
+        return f_x - float(off[0]), f_y - float(off[1])

@@ -56,6 +56,7 @@ class Hybrid(TaskSpaceController):
 
     name = "hybrid"
     Settings = HybridSettings
+    tares_force = True
 
     def _reset(self) -> None:
         self._in_contact = False

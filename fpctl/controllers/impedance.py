@@ -55,6 +55,7 @@ class Impedance(TaskSpaceController):
 
     name = "impedance"
     Settings = ImpedanceSettings
+    tares_force = True
 
     def _reset(self) -> None:
         self._ref = None  # (x_r, y_r, vx_r, vy_r)

@@ -95,7 +95,7 @@ class MPCSettings(Settings):
     max_iter: int = param(1, "", "SQP iterations per control step (1: real-time iteration).", lo=1, hi=1000)
     first_iter: int = param(30, "", "Iterations of the first, cold solve of an episode.", lo=1, hi=1000)
     max_cpu_time: float = param(0.05, "s", "Solver time limit per step (ipopt).", lo=1e-4)
-    stiffness_observer: float = param(0.6, "", "In contact, the rate (per step, 0-1) at which the model's wall "
+    stiffness_observer: float = param(0.2, "", "In contact, the rate (per step, 0-1) at which the model's wall "
                                       "stiffness follows the one measured from force and penetration (0: the "
                                       "nominal stiffness).", lo=0.0, hi=1.0)
     max_delay: int = param(3, "steps", "Actuator delays (0 .. this many control steps) the controller tells apart "
@@ -105,6 +105,13 @@ class MPCSettings(Settings):
     disturbance_observer: float = param(0.0, "", "After the delay is known, the rate (per step, 0-1) at which "
                                         "an estimated joint-torque disturbance follows the model's prediction "
                                         "errors (0: none).", lo=0.0, hi=1.0)
+    force_integral: float = param(10.0, "1/s", "In contact, the rate at which the force error is integrated into a "
+                                  "force the model is told resists the push along x (a joint torque through "
+                                  "J^T; integral action: offset-free force on an arm heavier or weaker than "
+                                  "its model; 0: none).", lo=0.0)
+    force_integral_max: float = param(10.0, "N", "Bound of that integrated force (anti-windup).", lo=0.0)
+    force_integral_clip: float = param(3.0, "N", "Force error integrated per step at most (an impact's spike "
+                                       "does not wind it up).", lo=0.0)
     min_penetration: float = param(1e-4, "m", "Penetration below which the stiffness is not measured.", lo=0.0)
     observer_speed: float = param(10.0, "m/s", "Normal speed above which the stiffness is not measured (the "
                                   "wall's damping, which the nominal law may not describe, dominates).", lo=0.0)
@@ -140,6 +147,7 @@ class MPC(Controller):
     Settings = MPCSettings
     returns_torque = True
     optimises = True
+    tares_force = True
 
     def __init__(self, config: Any = None, settings: Any = None) -> None:
         super().__init__(config, settings)
@@ -378,6 +386,8 @@ class MPC(Controller):
         self._k_wall = self.config.wall.stiffness
         self._k_first = True
         self._d_hat = np.zeros(self.arm.nq)
+        self._f_int = 0.0  # the integrated force error (N), told to the model as a resisting force
+        self._tau_int = np.zeros(self.arm.nq)
         self._plan_wall: tuple[float, float] | None = None
         self._w = None
         self._lam_g = None
@@ -442,7 +452,8 @@ class MPC(Controller):
         x_wall = self.config.wall.x if x_wall is None else x_wall
         k_wall = self.config.wall.stiffness if k_wall is None else k_wall
         D = self.settings.max_delay
-        p = np.concatenate([x0, [y_star], self._u_prev, [x_wall, k_wall], *self._commands[1:D + 1], self._d_hat])
+        p = np.concatenate([x0, [y_star], self._u_prev, [x_wall, k_wall], *self._commands[1:D + 1],
+                            self._d_hat + self._tau_int])
         try:
             if isinstance(solver, _Iterate):
                 w = solver(w0, p)
@@ -475,7 +486,10 @@ class MPC(Controller):
             self._detect_delay(x0, s)
         elif self.settings.disturbance_observer > 0.0:
             self._observe_disturbance(x0)
-        wall = self._wall_for_model(s, float(p[0]), float(self.arm.J(s.q)[0] @ s.v))
+        J = self.arm.J(s.q)
+        wall = self._wall_for_model(s, float(p[0]), float(J[0] @ s.v))
+        if s.contact and self.settings.force_integral > 0.0:
+            self._integrate_force(s, J)
         self._plan_wall = wall
         w, ok = self.solve(x0, y_star, *wall)
         if w is None or not ok:
@@ -489,6 +503,17 @@ class MPC(Controller):
         self._x_last = x0
         return tau
 
+    def _integrate_force(self, s: Any, J: np.ndarray) -> None:
+        """Integral action on the measured force: the model is told of a force ``f_int`` resisting the push
+        (along -x, joint torque ``J^T (-f_int, 0)``) that grows while the arm presses too little, so the plan
+        pushes harder until the measured force is the target, whatever the model's masses."""
+        g = self.settings
+        # F_x and its target are the wall's force on the arm (negative): e > 0 while pressing too little.
+        e = float(np.clip(s.F_x - self.config.task.target_force, -g.force_integral_clip, g.force_integral_clip))
+        self._f_int = float(np.clip(self._f_int + g.force_integral * e * self.config.task.dt,
+                                    -g.force_integral_max, g.force_integral_max))
+        self._tau_int = J.T @ np.array([-self._f_int, 0.0])
+
     def _observe_disturbance(self, x0: np.ndarray) -> None:
         """The joint torque the model misses (an unmodelled load, other masses, another wall), from the
         last control period's prediction error: ``d ← d + rate · M(q) (v - v̂) / dt`` (offset-free MPC)."""
@@ -497,7 +522,7 @@ class MPC(Controller):
         n = self._n
         u = self._commands[self.delay]
         step = self._model[0]
-        x_pred = np.asarray(step(self._x_last, u, *self._plan_wall, self._d_hat)[0]).ravel()
+        x_pred = np.asarray(step(self._x_last, u, *self._plan_wall, self._d_hat + self._tau_int)[0]).ravel()
         err = self.arm.M(x0[:n]) @ (x0[n:] - x_pred[n:]) / self.config.task.dt
         self._d_hat = self._d_hat + self.settings.disturbance_observer * err
 
