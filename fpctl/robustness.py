@@ -109,6 +109,7 @@ class Plan:
     scenarios: list[Scenario] = field(default_factory=list)
     episodes: int = 30
     seed: int = 1000
+    base: Scenario | None = None
 
 
 def parse_families(names: str, values: Sequence[str] = ()) -> dict[str, tuple[Any, ...]]:
@@ -156,8 +157,12 @@ def _slug(scenario: Scenario, config: Config, whole: bool) -> str:
 
 
 def make_plan(controllers: Sequence[str], config: Config, families: Mapping[str, Sequence[Any]],
-              scenarios: Sequence[Scenario], out: str | Path, *, episodes: int = 30, seed: int = 1000) -> Plan:
+              scenarios: Sequence[Scenario], out: str | Path, *, episodes: int = 30, seed: int = 1000,
+              base: Scenario | None = None) -> Plan:
     """The jobs and rows of a sweep: every controller at every magnitude of every family, and every scenario.
+
+    ``base`` (``--plant-set``) changes the plant of every point: a family's field is
+    set on top of it, and it is set on top of a whole scenario's.
 
     Raises
     ------
@@ -170,9 +175,12 @@ def make_plan(controllers: Sequence[str], config: Config, families: Mapping[str,
         raise ConfigError("--controllers: give at least one name")
     if not families and not scenarios:
         raise ConfigError("--families / --scenarios: nothing to sweep")
-    plants: list[tuple[str, Any, Scenario]] = [
-        (name, m, FAMILIES[name].scenario(config, m)) for name, mags in families.items() for m in mags]
-    plants += [(SCENARIO, s.name, s) for s in scenarios]
+    plants: list[tuple[str, Any, Scenario]] = []
+    for name, mags in families.items():
+        for m in mags:
+            sc = FAMILIES[name].scenario(config, m)
+            plants.append((name, m, Scenario(sc.name, {**base.fields, **sc.fields}, sc.description) if base else sc))
+    plants += [(SCENARIO, s.name, s.with_fields(base) if base else s) for s in scenarios]
     cfg = config.to_dict()
     points: list[Point] = []
     index: dict[tuple[str, str], int] = {}
@@ -186,7 +194,8 @@ def make_plan(controllers: Sequence[str], config: Config, families: Mapping[str,
                 index[(ctrl, slug)] = len(points)
                 points.append(Point(ctrl, slug, plain, str(out), cfg, int(episodes), int(seed), digest))
             rows.append(Row(ctrl, family, magnitude, index[(ctrl, slug)]))
-    return Plan(points, rows, config, {k: tuple(v) for k, v in families.items()}, list(scenarios), episodes, seed)
+    return Plan(points, rows, config, {k: tuple(v) for k, v in families.items()}, list(scenarios), episodes, seed,
+                base)
 
 
 def run_point(point: Point) -> dict[str, Any]:
@@ -267,7 +276,8 @@ def collect(plan: Plan, results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     return {"fpctl_version": __version__, "protocol": {"episodes": plan.episodes, "first_seed": plan.seed,
                                                        "curriculum": False},
             "controllers": list(dict.fromkeys(r.controller for r in plan.rows)), "families": families,
-            "scenarios": [s.to_plain() for s in plan.scenarios], "config": cfg.to_dict(), "rows": rows}
+            "scenarios": [s.to_plain() for s in plan.scenarios], "config": cfg.to_dict(),
+            "plant_set": plan.base.to_plain()["fields"] if plan.base else {}, "rows": rows}
 
 
 def fmt(m: dict[str, Any] | None, metric: str) -> str:

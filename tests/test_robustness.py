@@ -12,7 +12,7 @@ from fpctl import robustness
 from fpctl.cli import main
 from fpctl.compare import evaluate
 from fpctl.config import Config, ConfigError
-from fpctl.scenario import FAMILIES, load_scenario, plant_overrides
+from fpctl.scenario import FAMILIES, Scenario, load_scenario, plant_overrides
 
 # -- families ----------------------------------------------------------------------
 
@@ -77,6 +77,19 @@ def test_the_nominal_plant_is_one_point_shared_by_every_family(tmp_path):
     nominal_rows = [r for r in plan.rows if plan.points[r.point].slug == "nominal" and r.controller == "pid"]
     assert [(r.family, r.magnitude) for r in nominal_rows] == [("wall_shift", 0.0), ("contact_law", "paper"),
                                                                ("delay", 0)]
+
+
+def test_plant_set_changes_every_point_under_the_swept_field(tmp_path):
+    base = plant_overrides(["wall.model=hunt_crossley", "arm.payload=0.3"])
+    plan = robustness.make_plan(["pid"], Config(), {"payload": (0.0, 0.6)}, [load_scenario("wall_shift")],
+                                tmp_path, base=base)
+    slugs = [p.slug for p in plan.points]
+    # A plant is named by the fields in which it differs from the told task (payload 0 is the told one).
+    assert slugs == ["wall.model=hunt_crossley", "arm.payload=0.6,wall.model=hunt_crossley",
+                     "scenario=wall_shift+plant-set"]
+    whole = Scenario.from_plain(plan.points[2].plant)
+    assert whole.fields["wall.model"] == "hunt_crossley" and whole.fields["arm.payload"] == 0.3
+    assert robustness.collect(plan, [{"metrics": {}}] * 3)["plant_set"] == base.to_plain()["fields"]
 
 
 # -- running, resuming ----------------------------------------------------------------

@@ -75,7 +75,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     from rich.table import Table
 
     from fpctl import robustness
-    from fpctl.scenario import load_scenario
+    from fpctl.scenario import load_scenario, plant_overrides
 
     cfg = config_from(args)
     names = controller_names(args.controllers)
@@ -84,7 +84,9 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     families = robustness.parse_families(args.families, args.values)
     scenarios = [load_scenario(t.strip()) for t in args.scenarios.split(",") if t.strip() and t.strip() != "none"]
     out = Path(args.out)
-    plan = robustness.make_plan(names, cfg, families, scenarios, out, episodes=args.episodes, seed=args.seed)
+    base = plant_overrides(args.plant_set) if args.plant_set else None
+    plan = robustness.make_plan(names, cfg, families, scenarios, out, episodes=args.episodes, seed=args.seed,
+                                base=base)
     with Progress(TextColumn("robustness {task.description}"), BarColumn(), MofNCompleteColumn(),
                   TimeElapsedColumn(), disable=args.quiet) as bar:
         task = bar.add_task("", total=len(plan.points))
@@ -191,6 +193,9 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--episodes", type=int, default=30, help="episodes a point (default 30)")
     p.add_argument("--seed", type=int, default=1000, help="seed of episode 0; episode i uses seed+i (default 1000)")
     p.add_argument("--out", default="results/robustness", help="sweep folder (default results/robustness)")
+    p.add_argument("--plant-set", action="append", metavar="SECTION.FIELD=VALUE", default=[],
+                   help="change one plant field at every point (a family's own field is set on top of it, and "
+                        "it on top of a whole scenario's), e.g. --plant-set wall.model=hunt_crossley (repeatable)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_executor_args(p, "the points")
     add_config_args(p)
