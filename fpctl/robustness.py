@@ -10,7 +10,7 @@ every controller, each controller told the nominal task only.
 Points are independent jobs run by :mod:`fpctl.executors` (local processes or
 Ray). Each writes ``OUT/points/<controller>/<plant>.json`` atomically; a sweep
 run again with the same folder reuses the points made by the same job (same
-task, episodes, seeds, controller settings and policy files) and runs the rest.
+task, episodes, seeds, controller settings, policy files and code) and runs the rest.
 The magnitude at which a family's plant is the nominal task is one point,
 shared by every family.
 
@@ -137,12 +137,22 @@ def parse_families(names: str, values: Sequence[str] = ()) -> dict[str, tuple[An
 
 
 def fingerprint(controller: str) -> str:
-    """A digest of a controller's shipped settings and the files they load (a policy): a changed one runs again."""
+    """A digest of a controller: its shipped settings, the files they load (a policy) and the source of its
+    class and the classes it derives from. A point made before any of them changed is run again."""
+    import inspect
+    import sys
+
     cls = get_spec(controller).load()
     settings, _ = load_settings(cls.Settings, None, controller)
     h = hashlib.sha256(json.dumps(asdict(settings), sort_keys=True, default=str).encode())
     for path in cls.data_files(settings):
         h.update(path.read_bytes() if path.is_file() else b"missing:" + str(path).encode())
+    modules = dict.fromkeys(k.__module__ for k in cls.__mro__ if k.__module__ != "builtins")
+    for name in modules:
+        try:
+            h.update(inspect.getsource(sys.modules[name]).encode())
+        except (OSError, TypeError, KeyError):
+            h.update(name.encode())  # no source to read (a frozen or interactive module): its name only
     return h.hexdigest()[:16]
 
 

@@ -148,6 +148,16 @@ def test_fingerprint_follows_the_files_a_controller_loads():
     assert robustness.fingerprint("sac") != robustness.fingerprint("pid")
 
 
+def test_fingerprint_follows_the_controllers_code(monkeypatch):
+    import inspect
+
+    before = robustness.fingerprint("hybrid")
+    real = inspect.getsource
+    monkeypatch.setattr(inspect, "getsource", lambda m: real(m) + ("# edited" if m.__name__.endswith("base") else ""))
+    assert robustness.fingerprint("hybrid") != before  # an edit of the base class it derives from
+    assert robustness.fingerprint("pid") != robustness.fingerprint("impedance")
+
+
 # -- the report -------------------------------------------------------------------------
 
 
