@@ -232,6 +232,27 @@ def test_compare_aggregates_over_sac_seeds():
     assert len(res.episodes) == 2 * len(seeds)
 
 
+def test_sac_dr_runs_the_policy_trained_on_drawn_plants():
+    from fpctl.controllers import make
+
+    ctrl = make("sac_dr")
+    assert ctrl.policy_path.endswith("sac_dr_seed42")
+    assert ctrl.description["training"]["scenario"]["name"] == "randomized"
+    assert ctrl.description["steps"] == 300_000
+    assert make("sac").description["training"].get("scenario") is None  # the paper's: one plant
+
+
+def test_compare_evaluates_sac_dr_once_per_training_seed(tmp_path):
+    from fpctl.cli import main
+    from fpctl.compare import compare
+    from fpctl.config import Config
+
+    res = compare(["sac_dr", "pid"], Config(), episodes=1, sac_seeds=[42], show_progress=False)
+    assert res["sac_dr"].info["train_seeds"] == [42] and "over_seeds" not in res["pid"].info
+    assert main(["compare", "--controllers", "sac_dr", "--sac-seeds", "42,9999", "--episodes", "1", "--quiet",
+                 "--workers", "1", "--out", str(tmp_path)]) == 2  # seed 9999 has no policy: one line, not a traceback
+
+
 def test_training_figures(tmp_path):
     from fpctl.cli import main
 

@@ -103,3 +103,5 @@ register("impedance", "fpctl.controllers.impedance:Impedance",
 register("hybrid", "fpctl.controllers.hybrid:Hybrid", "Raibert-Craig hybrid force/position in operational space")
 register("mpc", "fpctl.controllers.mpc:MPC", "CasADi multiple-shooting NMPC through a smooth contact model")
 register("sac", "fpctl.controllers.sac:SACController", "the paper's SAC agent, an exported policy (rl/policies)")
+register("sac_dr", "fpctl.controllers.sac:SACDRController",
+         "the paper's SAC trained on drawn plants (fpctl train --scenario randomized; rl/policies/sac_dr_seed*)")
