@@ -28,7 +28,6 @@ per controller with its 95 % bootstrap band, the nominal marked).
 from __future__ import annotations
 
 import csv
-import hashlib
 import io
 import json
 import math
@@ -42,13 +41,13 @@ from typing import Any
 from fpctl import executors
 from fpctl._io import finished_result, write_atomic
 from fpctl.compare import evaluate
-from fpctl.config import Config, ConfigError, load_settings
-from fpctl.controllers import get_spec
+from fpctl.config import Config, ConfigError
+from fpctl.controllers import fingerprint, get_spec
 from fpctl.metrics import mean_interval
 from fpctl.plots import robustness_figure
 from fpctl.scenario import FAMILIES, Scenario
 
-__all__ = ["METRICS", "Plan", "Point", "Row", "collect", "fingerprint", "fmt", "make_plan", "markdown", "parse_families",
+__all__ = ["METRICS", "Plan", "Point", "Row", "collect", "fmt", "make_plan", "markdown", "parse_families",
            "run_plan", "run_point", "write_report"]
 
 #: The metrics a point records, in the order of the tables (mean and 95 % bootstrap interval of each).
@@ -134,26 +133,6 @@ def parse_families(names: str, values: Sequence[str] = ()) -> dict[str, tuple[An
             raise ConfigError(f"--values {name}: the family is not in --families")
         out[name] = FAMILIES[name].parse(text)
     return out
-
-
-def fingerprint(controller: str) -> str:
-    """A digest of a controller: its shipped settings, the files they load (a policy) and the source of its
-    class and the classes it derives from. A point made before any of them changed is run again."""
-    import inspect
-    import sys
-
-    cls = get_spec(controller).load()
-    settings, _ = load_settings(cls.Settings, None, controller)
-    h = hashlib.sha256(json.dumps(asdict(settings), sort_keys=True, default=str).encode())
-    for path in cls.data_files(settings):
-        h.update(path.read_bytes() if path.is_file() else b"missing:" + str(path).encode())
-    modules = dict.fromkeys(k.__module__ for k in cls.__mro__ if k.__module__ != "builtins")
-    for name in modules:
-        try:
-            h.update(inspect.getsource(sys.modules[name]).encode())
-        except (OSError, TypeError, KeyError):
-            h.update(name.encode())  # no source to read (a frozen or interactive module): its name only
-    return h.hexdigest()[:16]
 
 
 def _slug(scenario: Scenario, config: Config, whole: bool) -> str:

@@ -47,7 +47,7 @@ from fpctl import executors
 from fpctl._io import finished_result, write_atomic
 from fpctl.compare import evaluate
 from fpctl.config import Config, ConfigError, load_settings
-from fpctl.controllers import Controller, make
+from fpctl.controllers import Controller, fingerprint, make
 from fpctl.errors import FpctlError
 from fpctl.learn.settings import SACSettings
 from fpctl.plots import fig9
@@ -145,6 +145,7 @@ class Job:
     policy_sha256: str = ""
     episodes: int = 30
     eval_seed: int = 1000
+    fingerprint: str = ""  # the MPC's (fpctl.controllers.fingerprint): a retuned or edited MPC runs again
 
     @property
     def dir(self) -> Path:
@@ -187,8 +188,9 @@ def make_jobs(family: str, weights: Sequence[float], out: str | Path, *, seeds: 
         digest = hashlib.sha256(policy_paths(policy)[0].read_bytes()).hexdigest()
     else:
         digest = ""
+    mark = fingerprint("mpc") if family == "mpc" else ""
     return [Job(family, w, str(out), config=cfg, settings=dict(settings or {}), policy=str(policy),
-                policy_sha256=digest, episodes=episodes, eval_seed=eval_seed) for w in weights]
+                policy_sha256=digest, episodes=episodes, eval_seed=eval_seed, fingerprint=mark) for w in weights]
 
 
 def _summary(result: Any) -> dict[str, float | None]:
@@ -219,6 +221,7 @@ def _normalised(key: dict[str, Any]) -> dict[str, Any]:
     """
     d = dict(key)
     d.setdefault("policy_sha256", "")
+    d.setdefault("fingerprint", "")
     try:
         d["config"] = Config.from_dict(d.get("config") or {}).to_dict()
         if d.get("family") == "sac" and d.get("settings"):

@@ -11,6 +11,7 @@ import pytest
 from fpctl import robustness
 from fpctl.cli import main
 from fpctl.compare import evaluate
+from fpctl.controllers import fingerprint
 from fpctl.config import Config, ConfigError
 from fpctl.scenario import FAMILIES, Scenario, load_scenario, plant_overrides
 
@@ -144,18 +145,18 @@ def test_fingerprint_follows_the_files_a_controller_loads():
 
     files = SACController.data_files(SACControllerSettings())
     assert [p.suffix for p in files] == [".safetensors", ".json"] and all(p.is_file() for p in files)
-    assert robustness.fingerprint("sac") == robustness.fingerprint("sac")
-    assert robustness.fingerprint("sac") != robustness.fingerprint("pid")
+    assert fingerprint("sac") == fingerprint("sac")
+    assert fingerprint("sac") != fingerprint("pid")
 
 
 def test_fingerprint_follows_the_controllers_code(monkeypatch):
     import inspect
 
-    before = robustness.fingerprint("hybrid")
+    before = fingerprint("hybrid")
     real = inspect.getsource
     monkeypatch.setattr(inspect, "getsource", lambda m: real(m) + ("# edited" if m.__name__.endswith("base") else ""))
-    assert robustness.fingerprint("hybrid") != before  # an edit of the base class it derives from
-    assert robustness.fingerprint("pid") != robustness.fingerprint("impedance")
+    assert fingerprint("hybrid") != before  # an edit of the base class it derives from
+    assert fingerprint("pid") != fingerprint("impedance")
 
 
 # -- the report -------------------------------------------------------------------------
@@ -195,3 +196,20 @@ def test_cli_runs_a_small_sweep_and_refuses_bad_input(tmp_path, capsys):
         assert main(["robustness", "--out", str(out), *argv]) == 2
         err = capsys.readouterr().err.strip()
         assert err.count("\n") == 0 and message in err, err
+
+
+def test_the_shipped_sweep_is_the_report_of_every_family_and_controller():
+    from pathlib import Path
+
+    from fpctl.controllers import names
+
+    folder = Path(__file__).resolve().parent.parent / "docs" / "robustness_run"
+    report = json.loads((folder / "robustness.json").read_text())
+    assert list(report["families"]) == list(FAMILIES)
+    assert set(report["controllers"]) == set(names())
+    assert report["config"] == Config().to_dict() and report["protocol"]["episodes"] == 30
+    for name, fam in report["families"].items():  # every magnitude of every family, for every controller
+        assert fam["magnitudes"] == list(FAMILIES[name].values)
+    per = len(report["rows"]) // len(report["controllers"])
+    assert per == sum(len(f.values) for f in FAMILIES.values()) + len(report["scenarios"])
+    assert (folder / "robustness.md").read_text() == robustness.markdown(report)

@@ -27,7 +27,7 @@ from typing import Any, Callable
 from fpctl.config import Config
 from fpctl.controllers.base import Controller, ControllerError, ForceTare, WallEstimate
 
-__all__ = ["Controller", "ControllerError", "ControllerSpec", "ForceTare", "WallEstimate", "get_spec", "make", "names", "register"]
+__all__ = ["Controller", "ControllerError", "ControllerSpec", "ForceTare", "WallEstimate", "fingerprint", "get_spec", "make", "names", "register"]
 
 
 @dataclass(frozen=True)
@@ -95,6 +95,35 @@ def make(name: str, config: Any = None, settings: Any = None, **kwargs: Any) -> 
         ``baselines/<name>.toml`` (or built-in defaults).
     """
     return get_spec(name).load()(config or Config(), settings=settings, **kwargs)
+
+
+def fingerprint(controller: str) -> str:
+    """A digest of a controller as shipped: its settings, the files they load (a policy) and the source of
+    the modules of its class and the classes it derives from.
+
+    Experiments that keep results (``fpctl robustness``, ``fpctl sweep``) store it with each, and evaluate
+    again when it changes.
+    """
+    import hashlib
+    import inspect
+    import json
+    import sys
+    from dataclasses import asdict
+
+    from fpctl.config import load_settings
+
+    cls = get_spec(controller).load()
+    settings, _ = load_settings(cls.Settings, None, controller)
+    h = hashlib.sha256(json.dumps(asdict(settings), sort_keys=True, default=str).encode())
+    for path in cls.data_files(settings):
+        h.update(path.read_bytes() if path.is_file() else b"missing:" + str(path).encode())
+    modules = dict.fromkeys(k.__module__ for k in cls.__mro__ if k.__module__ != "builtins")
+    for name in modules:
+        try:
+            h.update(inspect.getsource(sys.modules[name]).encode())
+        except (OSError, TypeError, KeyError):
+            h.update(name.encode())  # no source to read (a frozen or interactive module): its name only
+    return h.hexdigest()[:16]
 
 
 register("pid", "fpctl.controllers.pid:PID", "the paper's Cartesian PID baseline (no force feedback)")
