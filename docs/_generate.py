@@ -152,7 +152,7 @@ def robustness_results(path: Path, dest: Path) -> str:
               "bootstrap interval of the mean over the episodes; the dotted line is the nominal plant.\n\n")]
     for metric in ("force_error", "contact_ratio", "safety_steps"):
         robustness_figure(report, metric, LABELS[metric], dest / f"robustness_{metric}.png")
-        parts.append(f".. figure:: robustness_{metric}.png\n   :width: 100%\n\n   {LABELS[metric]}\n\n")
+        parts.append(f".. figure:: /_generated/robustness_{metric}.png\n   :width: 100%\n\n   {LABELS[metric]}\n\n")
     for name, fam in report["families"].items():
         rows = []
         for mag in fam["magnitudes"]:
