@@ -156,10 +156,12 @@ def make_plan(controllers: Sequence[str], config: Config, families: Mapping[str,
     Raises
     ------
     ConfigError
-        Fewer than one episode, an unknown controller, a magnitude outside its field's range.
+        Fewer than one episode, a negative seed, an unknown controller, a magnitude outside its field's range.
     """
     if episodes < 1:
         raise ConfigError(f"--episodes: must be >= 1, got {episodes}")
+    if seed < 0:
+        raise ConfigError(f"--seed: must be >= 0, got {seed}")
     if not controllers:
         raise ConfigError("--controllers: give at least one name")
     if not families and not scenarios:

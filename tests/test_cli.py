@@ -44,6 +44,10 @@ def test_bad_input_is_one_line_and_exit_2(capsys):
     assert "wall.stifness: unknown key" in capsys.readouterr().err
     assert main(["model", "--set", "arm.urdf=/nope.urdf"]) == 2
     assert "URDF file not found" in capsys.readouterr().err
+    for command in (["compare"], ["robustness"], ["rollout", "--controller", "pid"], ["episode"], ["train"]):
+        assert main([*command, "--seed", "-5"]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "--seed: must be >= 0, got -5" in err, err
 
 
 def test_episode(capsys):

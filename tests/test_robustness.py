@@ -63,6 +63,8 @@ def test_a_magnitude_outside_its_fields_range_names_the_field(tmp_path):
         robustness.make_plan(["pid"], Config(), {"delay": (0, 7)}, [], tmp_path)
     with pytest.raises(ConfigError, match=r"--episodes: must be >= 1"):
         robustness.make_plan(["pid"], Config(), {"delay": (0,)}, [], tmp_path, episodes=0)
+    with pytest.raises(ConfigError, match=r"--seed: must be >= 0"):
+        robustness.make_plan(["pid"], Config(), {"delay": (0,)}, [], tmp_path, seed=-1)
 
 
 # -- the plan ----------------------------------------------------------------------

@@ -45,6 +45,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        seed = getattr(args, "seed", None)
+        if isinstance(seed, int) and seed < 0:  # every command's reset or training seed
+            raise FpctlError(f"--seed: must be >= 0, got {seed}")
         return int(args.func(args))
     except FpctlError as exc:
         print(f"fpctl {args.command}: error: {exc}", file=sys.stderr)
