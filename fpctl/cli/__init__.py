@@ -20,6 +20,7 @@ import sys
 from collections.abc import Sequence
 
 from fpctl.cli import evaluate, inspect, learn
+from fpctl.cli._common import check_shared_options
 from fpctl.errors import FpctlError
 
 __all__ = ["build_parser", "main"]
@@ -45,9 +46,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        seed = getattr(args, "seed", None)
-        if isinstance(seed, int) and seed < 0:  # every command's reset or training seed
-            raise FpctlError(f"--seed: must be >= 0, got {seed}")
+        check_shared_options(args)
         return int(args.func(args))
     except FpctlError as exc:
         print(f"fpctl {args.command}: error: {exc}", file=sys.stderr)

@@ -10,7 +10,7 @@ import numpy as np
 from fpctl.config import Config, split_override
 from fpctl.errors import FpctlError
 
-__all__ = ["CLIError", "add_config_args", "add_executor_args", "add_plant_args", "config_from", "controller_names", "floats",
+__all__ = ["CLIError", "add_config_args", "check_shared_options", "add_executor_args", "add_plant_args", "config_from", "controller_names", "floats",
            "sac_settings", "scenario_from"]
 
 
@@ -61,6 +61,16 @@ def add_executor_args(p: argparse.ArgumentParser, what: str, default_workers: st
     p.add_argument("--workers", type=int, help=f"local: parallel processes (default: {default_workers}; 1 runs in "
                                                "this process); ray without --address: CPUs of the local instance")
     p.add_argument("--address", help="ray: cluster address (default: start a local Ray instance)")
+
+
+def check_shared_options(args: argparse.Namespace) -> None:
+    """The options several commands share, checked once: ``--seed`` (a reset or training seed) and ``--workers``."""
+    seed = getattr(args, "seed", None)
+    if isinstance(seed, int) and seed < 0:
+        raise CLIError(f"--seed: must be >= 0, got {seed}")
+    workers = getattr(args, "workers", None)
+    if workers is not None and workers < 1:
+        raise CLIError(f"--workers: must be >= 1, got {workers}")
 
 
 def scenario_from(args: argparse.Namespace) -> Any:

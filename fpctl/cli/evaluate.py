@@ -30,8 +30,6 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     names = controller_names(args.controllers)
     if args.episodes < 1:
         raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
-    if args.workers is not None and args.workers < 1:
-        raise CLIError(f"--workers: must be >= 1, got {args.workers}")
     out = Path(args.out) if args.out else Path("results") / ("compare__" + "_".join(names) + f"__seed{args.seed}")
     sac_seeds = None
     if args.sac_seeds:
@@ -79,8 +77,6 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
 
     cfg = config_from(args)
     names = controller_names(args.controllers)
-    if args.workers is not None and args.workers < 1:
-        raise CLIError(f"--workers: must be >= 1, got {args.workers}")
     families = robustness.parse_families(args.families, args.values)
     scenarios = [load_scenario(t.strip()) for t in args.scenarios.split(",") if t.strip() and t.strip() != "none"]
     out = Path(args.out)

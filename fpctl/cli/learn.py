@@ -49,8 +49,6 @@ def _sweep_jobs(args: argparse.Namespace) -> list[Any]:
     if args.conditioned and args.controller:
         raise CLIError("--conditioned and --controller: give one of them (or neither, to train one SAC "
                        "per weight)")
-    if args.workers is not None and args.workers < 1:
-        raise CLIError(f"--workers: must be >= 1, got {args.workers}")
     out = _sweep_out(args)
     if args.conditioned:
         return sweep.make_jobs("conditioned", weights, out, policy=args.conditioned, config=cfg,
