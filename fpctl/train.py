@@ -6,11 +6,16 @@
   error, contact ratio, whether it started near the wall (curriculum);
 - ``evals.csv`` — a greedy evaluation every ``eval_every`` steps (return, position
   error, force error, contact ratio over ``eval_episodes`` episodes, seeds 1000…);
-- ``checkpoint/`` — model with its optimisers, the replay buffer, and the step
-  count, every ``checkpoint_every`` steps (atomically); ``--resume`` continues
-  from it and loses at most the steps since (the episode in progress restarts);
+- ``checkpoint/`` — networks, optimisers, replay buffer, counters and generator
+  states (:mod:`fpctl.learn.checkpoint`: safetensors, ``.npz`` and JSON, nothing
+  that unpickles), every ``checkpoint_every`` steps, the folder replaced as a
+  whole; ``--resume`` continues from it and loses at most the steps since (the
+  episode in progress restarts). A checkpoint taken at the end of an episode
+  continues the same random streams: the run goes on as if it had never stopped;
 - ``policy.safetensors`` + ``policy.json`` — the exported actor (:mod:`fpctl.learn.policy`);
 - ``settings.json`` — the resolved SAC settings and task config (and the scenario, if any).
+
+One process writes a run folder at a time (:func:`fpctl._io.folder_lock`).
 """
 
 from __future__ import annotations
@@ -24,9 +29,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
-from fpctl._io import write_atomic
+from fpctl._io import folder_lock, write_atomic
 from fpctl.config import Config
 from fpctl.env import ForcePositionEnv, WeightConditioned
 from fpctl.errors import FpctlError
@@ -35,7 +41,8 @@ from fpctl.metrics import episode_metrics
 from fpctl.rollout import Recorder, record
 from fpctl.scenario import Scenario
 
-__all__ = ["CheckpointNotFound", "TrainError", "evaluate_greedy", "export_checkpoint", "train"]
+__all__ = ["CheckpointNotFound", "SeedStack", "TrainError", "evaluate_greedy", "export_checkpoint", "train",
+           "train_seeds"]
 
 EPISODE_FIELDS = ["step", "episode", "return", "pos_error", "force_error", "contact_ratio", "near_wall"]
 EVAL_FIELDS = ["step", "return", "pos_error", "force_error", "contact_ratio"]
@@ -47,6 +54,18 @@ class TrainError(FpctlError, ValueError):
 
 class CheckpointNotFound(TrainError, FileNotFoundError):
     """A run folder has no checkpoint to resume or export."""
+
+
+class _ResetSnapshot(gym.Wrapper):
+    """Remembers the environment's generator state (and seed) before each reset, for checkpoints."""
+
+    def __init__(self, env: Any) -> None:
+        super().__init__(env)
+        self.before_reset: dict[str, Any] | None = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> Any:
+        self.before_reset = {"seed": seed, "state": self.env.unwrapped.rng_state()}
+        return self.env.reset(seed=seed, options=options)
 
 
 def evaluate_greedy(actor_fn: Any, config: Config, episodes: int, seed: int = 1000) -> dict[str, float]:
@@ -104,38 +123,19 @@ def _callback_class() -> type:
     from stable_baselines3.common.callbacks import BaseCallback
 
     class TrainingLog(BaseCallback):
-        """Per-episode metrics, greedy evaluations, checkpoints and a live progress bar."""
+        """stable-baselines3's side of a run: each step to :meth:`_Run.record_step`, the pending update."""
 
         def __init__(self, run: _Run) -> None:
             super().__init__()
             self.run = run
-            self.episode = Recorder(run.config.task.dt)
 
         def _on_step(self) -> bool:
-            run = self.run
-            info = self.locals["infos"][0]
-            self.episode.add(float(self.locals["rewards"][0]), info)
-            step = self.num_timesteps
-            if self.locals["dones"][0]:
-                self._end_episode(step, info)
-            if step % run.settings.eval_every == 0:
-                ev = evaluate_greedy(run.greedy, run.config, run.settings.eval_episodes)
-                run.evals.write({"step": step} | ev)
-                run.last_eval = ev
-            if step % run.settings.checkpoint_every == 0:
-                run.checkpoint(self.model, step)
-            run.tick(step)
+            self.run.record_step(self.num_timesteps, float(self.locals["rewards"][0]), self.locals["infos"][0],
+                                 bool(self.locals["dones"][0]))
             return True
 
-        def _end_episode(self, step: int, info: dict[str, Any]) -> None:
-            run, ep = self.run, self.episode
-            m = episode_metrics(ep.rollout(), run.config, target_y=info["target_y"])
-            near = bool(ep.x and run.config.wall.x - ep.x[0] < 0.05)
-            run.episodes.write({"step": step, "episode": run.episodes.n + 1, "return": m.ret,
-                                "pos_error": m.pos_error, "force_error": m.force_error,
-                                "contact_ratio": m.contact_ratio, "near_wall": int(near)})
-            run.last = {"return": m.ret, "contact": m.contact_ratio}
-            ep.clear()
+        def _on_training_start(self) -> None:
+            self.model.make_pending_update()
 
     return TrainingLog
 
@@ -143,22 +143,25 @@ def _callback_class() -> type:
 class _Run:
     """One training run's folder: its logs, checkpoints and progress display."""
 
-    def __init__(self, out: Path, config: Config, settings: SACSettings, seed: int) -> None:
-        self.out, self.config, self.settings, self.seed = out, config, settings, seed
+    def __init__(self, out: Path, config: Config, settings: SACSettings, seed: int, env: Any = None) -> None:
+        self.out, self.config, self.settings, self.seed, self.env = out, config, settings, seed, env
         self.ckpt = out / "checkpoint"
         self.last: dict[str, float] = {}
         self.last_eval: dict[str, float] = {}
+        self.model: Any = None
+        self.episode: Recorder | None = None  # the episode in progress
         self.greedy: Any = None  # the policy being trained, obs -> action (set once the model exists)
         self.bar: Any = None
         self.task: Any = None
 
-    def checkpoint(self, model: Any, step: int) -> None:
+    def checkpoint(self, model: Any, step: int, pending_update: bool, generators: Any = None) -> None:
+        """Write the checkpoint folder as a whole (a new one beside, then swapped in)."""
+        from fpctl.learn import checkpoint
+
         tmp = self.out / ".checkpoint.tmp"
         shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir(parents=True)
-        model.save(tmp / "model.zip")
-        model.save_replay_buffer(tmp / "replay_buffer.pkl")
-        (tmp / "state.json").write_text(json.dumps({"step": step, "seed": self.seed}))
+        env_rng = self.env.get_wrapper_attr("before_reset") if self.env is not None else None
+        checkpoint.save(model, tmp, step, self.seed, env_rng, pending_update, generators)
         old = self.out / ".checkpoint.old"
         shutil.rmtree(old, ignore_errors=True)
         if self.ckpt.exists():
@@ -166,15 +169,34 @@ class _Run:
         os.replace(tmp, self.ckpt)
         shutil.rmtree(old, ignore_errors=True)
 
-    def resume_step(self) -> int:
-        """The step count of the folder's checkpoint, which must be of this run's seed."""
-        state_file = self.ckpt / "state.json"
-        if not state_file.is_file():
-            raise CheckpointNotFound(f"--resume: no checkpoint in {self.ckpt}")
-        state = json.loads(state_file.read_text())
+    def after_store(self, step: int) -> None:
+        """PaperSAC's hook: the periodic checkpoint, after the step's transition is stored."""
+        if step % self.settings.checkpoint_every == 0:
+            self.checkpoint(self.model, step, pending_update=step > self.settings.learning_starts)
+
+    def resume(self) -> tuple[Any, dict[str, Any], int | None]:
+        """The model of the folder's checkpoint, which must be of this run's seed, with the environment's
+        generators set to continue where it stopped; the checkpoint's ``state.json``; the seed to give
+        the next reset (that of the episode the checkpoint was taken in, if it was the first)."""
+        from fpctl.learn import checkpoint
+
+        try:
+            model, state = checkpoint.load(self.ckpt, self.env)
+        except checkpoint.CheckpointError as exc:
+            if not (self.ckpt / "state.json").is_file() and not (self.ckpt / "model.zip").is_file():
+                raise CheckpointNotFound(f"--resume: no checkpoint in {self.ckpt}") from None
+            raise TrainError(f"--resume: {exc}") from None
         if state["seed"] != self.seed:
             raise TrainError(f"--resume: the checkpoint is of seed {state['seed']}, not {self.seed}")
-        return int(state["step"])
+        env_rng = state["rng"].get("env")
+        if env_rng is not None:
+            try:
+                self.env.unwrapped.set_rng_state(env_rng["state"])
+            except (KeyError, TypeError, ValueError) as exc:
+                raise TrainError(f"--resume: {self.ckpt / 'state.json'}: bad environment generator state "
+                                 f"({exc})") from None
+        seed = env_rng.get("seed") if env_rng is not None else None
+        return model, state, None if seed is None else int(seed)
 
     def open_logs(self, resumed_at: int | None) -> None:
         """The CSV logs; on resume, their rows up to the checkpoint are kept."""
@@ -185,6 +207,26 @@ class _Run:
     def close_logs(self) -> None:
         self.episodes.close()
         self.evals.close()
+
+    def record_step(self, step: int, reward: float, info: dict[str, Any], done: bool) -> None:
+        """One environment step: the episode's log at its end, the greedy evaluation, the progress bar."""
+        if self.episode is None:
+            self.episode = Recorder(self.config.task.dt)
+        self.episode.add(reward, info)
+        if done:
+            ep = self.episode
+            m = episode_metrics(ep.rollout(), self.config, target_y=info["target_y"])
+            near = bool(ep.x and self.config.wall.x - ep.x[0] < 0.05)
+            self.episodes.write({"step": step, "episode": self.episodes.n + 1, "return": m.ret,
+                                 "pos_error": m.pos_error, "force_error": m.force_error,
+                                 "contact_ratio": m.contact_ratio, "near_wall": int(near)})
+            self.last = {"return": m.ret, "contact": m.contact_ratio}
+            ep.clear()
+        if step % self.settings.eval_every == 0:
+            ev = evaluate_greedy(self.greedy, self.config, self.settings.eval_episodes)
+            self.evals.write({"step": step} | ev)
+            self.last_eval = ev
+        self.tick(step)
 
     def tick(self, step: int) -> None:
         if self.bar is not None:
@@ -202,7 +244,7 @@ def _training_env(config: Config, s: SACSettings, scenario: Scenario | None = No
     from stable_baselines3.common.monitor import Monitor
 
     base = ForcePositionEnv(config, curriculum=s.curriculum, scenario=scenario)
-    return Monitor(WeightConditioned(base, (s.w_p_low, s.w_p_high)) if s.conditioned else base)
+    return Monitor(_ResetSnapshot(WeightConditioned(base, (s.w_p_low, s.w_p_high)) if s.conditioned else base))
 
 
 def _learn(run: _Run, model: Any, total: int, done_steps: int, resume: bool, progress: bool) -> None:
@@ -272,36 +314,215 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
     s = settings or load_sac_settings()
     total = int(steps if steps is not None else s.steps)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    th.set_num_threads(s.threads)
-    run = _Run(out, cfg, s, seed)
-    env = _training_env(cfg, s, scenario)
-    plain = scenario.to_plain() if scenario is not None else None
-    if resume:
-        done_steps = run.resume_step()
-        model = PaperSAC.load_checkpoint(run.ckpt / "model.zip", env)
-        try:
-            model.load_replay_buffer(run.ckpt / "replay_buffer.pkl")
-        except ModuleNotFoundError as exc:  # a buffer class pickled under a module path that has moved
-            raise TrainError(f"--resume: the replay buffer in {run.ckpt} was written by an older fpctl "
-                             f"({exc}); start a new run or export the checkpoint's policy") from None
-    else:
-        done_steps = 0
-        model = PaperSAC(env, s, seed=seed, tensorboard_log=str(out / "tb") if tensorboard else None)
-    run.greedy = _greedy(model, s, cfg)
-    write_atomic(out / "settings.json", json.dumps({"sac": s.__dict__, "config": cfg.to_dict(), "seed": seed,
-                                                   "steps": total} | ({"scenario": plain} if plain else {}),
-                                                  indent=2))
-    run.open_logs(done_steps if resume else None)
-    t0 = time.perf_counter()
-    _learn(run, model, total, done_steps, resume, progress)
-    elapsed = time.perf_counter() - t0
-    run.close_logs()
-    # The last checkpoint of the loop was written before the last gradient step: write the final model,
-    # so that the checkpoint, its export and policy.* below are the same network.
-    run.checkpoint(model, model.num_timesteps)
-    speed = {"steps_per_second": (model.num_timesteps - done_steps) / max(elapsed, 1e-9)}
-    return _export(model, out / "policy", cfg, seed, int(model.num_timesteps), s.eval_episodes, speed, plain)
+    with folder_lock(out):
+        th.set_num_threads(s.threads)
+        env = _training_env(cfg, s, scenario)
+        run = _Run(out, cfg, s, seed, env)
+        plain = scenario.to_plain() if scenario is not None else None
+        if resume:
+            model, _, reset_seed = run.resume()
+            if reset_seed is not None:
+                model.env.seed(reset_seed)
+            done_steps = int(model.num_timesteps)
+        else:
+            done_steps = 0
+            model = PaperSAC(env, s, seed=seed, tensorboard_log=str(out / "tb") if tensorboard else None)
+        run.model = model
+        model.after_store = run.after_store
+        run.greedy = _greedy(model, s, cfg)
+        write_atomic(out / "settings.json", json.dumps({"sac": s.__dict__, "config": cfg.to_dict(), "seed": seed,
+                                                       "steps": total} | ({"scenario": plain} if plain else {}),
+                                                      indent=2))
+        run.open_logs(done_steps if resume else None)
+        t0 = time.perf_counter()
+        _learn(run, model, total, done_steps, resume, progress)
+        elapsed = time.perf_counter() - t0
+        run.close_logs()
+        # The loop's last step has had its update: the final checkpoint has none pending, and it, its
+        # export and policy.* below are the same network.
+        run.checkpoint(model, model.num_timesteps, pending_update=False)
+        speed = {"steps_per_second": (model.num_timesteps - done_steps) / max(elapsed, 1e-9)}
+        return _export(model, out / "policy", cfg, seed, int(model.num_timesteps), s.eval_episodes, speed, plain)
+
+
+def _seed_generators(seed: int) -> tuple[Any, np.random.Generator]:
+    """A stacked run's own generators for one seed: of the policy's noise (torch) and of its minibatches."""
+    import torch as th
+
+    seq = np.random.SeedSequence([int(seed), 0x5AC])
+    noise = th.Generator().manual_seed(int(seq.generate_state(1, np.uint64)[0] >> np.uint64(1)))
+    return noise, np.random.default_rng(seq)
+
+
+class SeedStack:
+    """Several seeds' training runs side by side in one process (what ``fpctl train --seeds`` runs).
+
+    Each seed has its own environment, replay buffer, generators, networks and
+    optimisers, and its own run folder ``out/seed<N>`` with what :func:`train`
+    writes (logs, checkpoints, ``settings.json``, the exported policy); a seed's
+    run is one that :func:`train` could have given, in distribution (not bit for
+    bit: its noise and minibatches come from generators of its own). The gradient
+    steps of all seeds are one stacked computation
+    (:class:`fpctl.learn.fast.FastUpdate`), in which no seed's numbers reach
+    another's: a seed trained beside others ends with the weights it has trained
+    alone. Use it as a context manager (it holds the folders' locks); :meth:`run`
+    trains up to a step, :meth:`finish` writes the final checkpoints and policies.
+    """
+
+    def __init__(self, out: str | Path, seeds: list[int], total: int, config: Config | None = None,
+                 settings: SACSettings | None = None, resume: bool = False, progress: bool = True,
+                 scenario: Scenario | None = None) -> None:
+        import contextlib
+
+        self.config, self.settings = config or Config(), settings or load_sac_settings()
+        self.seeds = [int(x) for x in seeds]
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds):
+            raise TrainError(f"--seeds: give distinct seeds, got {self.seeds}")
+        if not self.settings.fast_update:
+            raise TrainError("--seeds trains the seeds as one stacked step: it needs fast_update = true")
+        self.out, self.total, self.resume, self.progress = Path(out), int(total), resume, progress
+        self.scenario = scenario
+        self._stack = contextlib.ExitStack()
+
+    def __enter__(self) -> SeedStack:
+        import torch as th
+
+        from fpctl.learn.fast import FastUpdate, actor_params
+        from fpctl.learn.sac import PaperSAC
+
+        s, cfg = self.settings, self.config
+        self._stack.enter_context(folder_lock(self.out))
+        th.set_num_threads(s.threads)
+        self.plain = self.scenario.to_plain() if self.scenario is not None else None
+        self.runs, self.models, self.gens, self.obs = [], [], [], []
+        for seed in self.seeds:
+            folder = self.out / f"seed{seed}"
+            self._stack.enter_context(folder_lock(folder))
+            env = _training_env(cfg, s, self.scenario)
+            run = _Run(folder, cfg, s, seed, env)
+            noise, sampler = _seed_generators(seed)
+            if self.resume:
+                model, state, reset_seed = run.resume()
+                try:
+                    noise.set_state(state["noise_state"])
+                    sampler.bit_generator.state = state["rng"]["sampler"]
+                except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+                    raise TrainError(f"--resume: {run.ckpt} is not a checkpoint of a --seeds run "
+                                     f"(no generator state: {exc})") from None
+            else:
+                model = PaperSAC(env, s, seed=seed)
+                reset_seed = seed
+            run.model, run.greedy = model, _greedy(model, s, cfg)
+            write_atomic(folder / "settings.json", json.dumps(
+                {"sac": s.__dict__, "config": cfg.to_dict(), "seed": seed, "steps": self.total,
+                 "stacked_with": self.seeds} | ({"scenario": self.plain} if self.plain else {}), indent=2))
+            run.open_logs(model.num_timesteps if self.resume else None)
+            self.runs.append(run)
+            self.models.append(model)
+            self.gens.append((noise, sampler))
+            self.obs.append(env.reset(seed=reset_seed)[0])
+        done = {m.num_timesteps for m in self.models}
+        if len(done) != 1:
+            raise TrainError(f"--resume: the seeds' checkpoints are at different steps {sorted(done)}")
+        self.step = self.first = done.pop()
+        self.update = FastUpdate(self.models, generators=self.gens)
+        self._actors = [p for m in self.models for p in actor_params(m.actor)]
+        if any(m.pending_update for m in self.models):
+            self._gradient_steps()
+            for m in self.models:
+                m.pending_update = False
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for run in getattr(self, "runs", []):
+            if getattr(run, "episodes", None) is not None:
+                run.close_logs()
+        self._stack.close()
+
+    def _gradient_steps(self) -> None:
+        for _ in range(self.settings.gradient_steps):
+            self.update(self.settings.batch_size)
+        for m in self.models:
+            m._n_updates += self.settings.gradient_steps
+
+    def _actions(self) -> np.ndarray:
+        """Every seed's stochastic action at its observation, noise from its own generator."""
+        import torch as th
+
+        from fpctl.learn.fast import _sample
+
+        with th.no_grad():
+            x = th.as_tensor(np.stack(self.obs), dtype=th.float32).unsqueeze(1)
+            shape = (1, self.models[0].action_space.shape[0])
+            eps = th.stack([th.empty(shape).normal_(generator=g) for g, _ in self.gens])
+            return _sample(self._actors, x, eps)[0][:, 0].numpy()
+
+    def run(self, until: int) -> None:
+        """Train every seed up to step ``until`` (logged, evaluated and checkpointed as :func:`train` does)."""
+        s = self.settings
+        for step in range(self.step + 1, until + 1):
+            actions = self._actions() if step > s.learning_starts else None  # SB3: random ones until then
+            for i, (run, model) in enumerate(zip(self.runs, self.models)):
+                a = model.action_space.sample() if actions is None else actions[i]
+                nobs, reward, term, trunc, info = run.env.step(a)
+                end = bool(term or trunc)
+                model.replay_buffer.add(self.obs[i][None], nobs[None], np.asarray(a)[None], np.array([reward]),
+                                        np.array([end]), [{"TimeLimit.truncated": bool(trunc and not term)}])
+                model.num_timesteps = step
+                run.record_step(step, float(reward), info, end)
+                if end:
+                    model._episode_num += 1
+                    nobs = run.env.reset()[0]
+                self.obs[i] = nobs
+            if step % s.checkpoint_every == 0:
+                for run, model, g in zip(self.runs, self.models, self.gens):
+                    run.checkpoint(model, step, step > s.learning_starts, g)
+            if step > s.learning_starts:
+                self._gradient_steps()
+            self.step = step
+
+    def finish(self, elapsed: float) -> dict[int, dict[str, Any]]:
+        """The final checkpoints (no update pending) and each seed's exported policy; their metadata."""
+        for run in self.runs:
+            run.close_logs()
+            run.episodes = None
+        speed = {"steps_per_second": len(self.models) * (self.step - self.first) / max(elapsed, 1e-9),
+                 "stacked_with": self.seeds}
+        metas = {}
+        for run, model, g in zip(self.runs, self.models, self.gens):
+            run.checkpoint(model, self.step, False, g)
+            metas[run.seed] = _export(model, run.out / "policy", self.config, run.seed, self.step,
+                                      self.settings.eval_episodes, speed, self.plain)
+        return metas
+
+
+def train_seeds(out: str | Path, seeds: list[int], steps: int | None = None, config: Config | None = None,
+                settings: SACSettings | None = None, resume: bool = False, progress: bool = True,
+                scenario: Scenario | None = None) -> dict[int, dict[str, Any]]:
+    """Train several seeds side by side in one process (:class:`SeedStack`); each seed's final metadata.
+
+    ``resume=True`` continues every seed from its checkpoint (they are taken at the same steps).
+    """
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    s = settings or load_sac_settings()
+    total = int(steps if steps is not None else s.steps)
+    with SeedStack(out, seeds, total, config, s, resume, progress, scenario) as stack:
+        t0 = time.perf_counter()
+        with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                      TimeRemainingColumn(), TextColumn("{task.fields[info]}"), disable=not progress) as bar:
+            for run in stack.runs:
+                run.bar, run.task = bar, bar.add_task(f"seed {run.seed}", total=total, completed=stack.step,
+                                                      info="")
+            stack.run(total)
+        return stack.finish(time.perf_counter() - t0)
 
 
 def export_checkpoint(run_dir: str | Path, out: str | Path, eval_episodes: int | None = None) -> dict[str, Any]:
@@ -315,15 +536,24 @@ def export_checkpoint(run_dir: str | Path, out: str | Path, eval_episodes: int |
     CheckpointNotFound
         The folder has no checkpoint.
     """
+    from fpctl.learn import checkpoint
+    from fpctl.learn.settings import SACSettings
+
     run_dir = Path(run_dir)
     ckpt = run_dir / "checkpoint"
-    if not (ckpt / "model.zip").is_file():
-        raise CheckpointNotFound(f"no checkpoint in {ckpt}")
-    state = json.loads((ckpt / "state.json").read_text())
-    info = json.loads((run_dir / "settings.json").read_text())
-    cfg = Config.from_dict(info["config"])
-    from fpctl.learn.sac import PaperSAC
-
-    model = PaperSAC.load_checkpoint(ckpt / "model.zip")
+    try:
+        state = checkpoint.read_state(ckpt)
+        info = json.loads((run_dir / "settings.json").read_text())
+        cfg = Config.from_dict(info["config"])
+        env = _training_env(cfg, SACSettings(**state["settings"]))
+        model, state = checkpoint.load(ckpt, env)
+    except checkpoint.OldCheckpoint as exc:
+        raise TrainError(str(exc)) from None
+    except checkpoint.CheckpointError as exc:
+        if not ckpt.is_dir() or not any(ckpt.iterdir()):
+            raise CheckpointNotFound(f"no checkpoint in {ckpt}") from None
+        raise TrainError(str(exc)) from None
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise TrainError(f"{run_dir / 'settings.json'}: cannot be read ({exc})") from None
     n = eval_episodes or model.settings.eval_episodes
-    return _export(model, Path(out), cfg, int(state["seed"]), int(state["step"]), n, scenario=info.get("scenario"))
+    return _export(model, Path(out), cfg, state["seed"], state["step"], n, scenario=info.get("scenario"))

@@ -3,14 +3,18 @@
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch as th
 from torch import nn
 
+from fpctl.config import Config
 from fpctl.env import ForcePositionEnv
 from fpctl.learn.policy import PolicyError, load_policy
 from fpctl.learn.sac import PaperSAC
@@ -86,8 +90,10 @@ def test_smoke_run_logs_checkpoints_resumes_and_exports(tmp_path):
     meta = train(out, seed=3, settings=s, progress=False)
     assert meta["steps"] == 1000
     for f in ("episodes.csv", "evals.csv", "settings.json", "policy.safetensors", "policy.json",
-              "checkpoint/model.zip", "checkpoint/replay_buffer.pkl", "checkpoint/state.json"):
+              "checkpoint/weights.safetensors", "checkpoint/buffer.npz", "checkpoint/state.json"):
         assert (out / f).is_file(), f
+    assert sorted(p.name for p in (out / "checkpoint").iterdir()) == ["buffer.npz", "state.json",
+                                                                     "weights.safetensors"]
     episodes = list(csv.DictReader(io.StringIO((out / "episodes.csv").read_text())))
     evals = list(csv.DictReader(io.StringIO((out / "evals.csv").read_text())))
     assert [int(r["step"]) for r in episodes] == [500, 1000]
@@ -166,39 +172,132 @@ def test_export_of_a_checkpoint(tmp_path):
     assert all(th.equal(v, b.state_dict()[k]) for k, v in a.state_dict().items())
 
 
-def test_a_checkpoint_loads_when_its_pickled_class_paths_no_longer_import(tmp_path):
-    """Checkpoints name the policy, settings and buffer classes by module path; fpctl supplies them instead."""
+class _Payload:
+    """Unpickling it creates the file ``path``: proof that something was unpickled."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def __reduce__(self):
+        return (Path.touch, (Path(self.path),))
+
+
+def _plant_pickles(run, marker):
+    """Pickles that would create ``marker`` in every place stable-baselines3 or numpy might read one."""
     import base64
     import pickle
     import zipfile
 
-    out = tmp_path / "run"
-    train(out, seed=5, settings=SACSettings(steps=300, **TINY), progress=False)
-    moved = base64.b64encode(pickle.dumps(_Missing())).decode()  # unpickles to an import of a module that is gone
-    src, dst = out / "checkpoint" / "model.zip", tmp_path / "model.zip"
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
-        for item in zin.infolist():
-            raw = zin.read(item.filename)
-            if item.filename == "data":
-                data = json.loads(raw)
-                for key in ("policy_class", "settings", "replay_buffer_class"):
-                    data[key][":serialized:"] = moved
-                raw = json.dumps(data).encode()
-            zout.writestr(item, raw)
-    with pytest.raises(ModuleNotFoundError):
-        PaperSAC.load(dst, device="cpu")  # what stable-baselines3 alone would do
-    model = PaperSAC.load_checkpoint(dst)
-    assert model.settings == SACSettings(steps=300, **TINY)
-    original = PaperSAC.load_checkpoint(src)
-    for k, v in original.actor.state_dict().items():
-        assert th.equal(v, model.actor.state_dict()[k]), k
+    raw = pickle.dumps(_Payload(marker))
+    ckpt = run / "checkpoint"
+    (ckpt / "replay_buffer.pkl").write_bytes(raw)
+    data = {k: {":serialized:": base64.b64encode(raw).decode()} for k in ("policy_class", "settings")}
+    with zipfile.ZipFile(ckpt / "model.zip", "w") as zf:
+        zf.writestr("data", json.dumps(data))
+        zf.writestr("policy.pth", raw)
+        zf.writestr("pytorch_variables.pth", raw)
+    (run / "policy.pkl").write_bytes(raw)
 
 
-class _Missing:
-    def __reduce__(self):
-        import importlib
+def test_a_crafted_pickle_in_a_run_folder_is_never_unpickled(tmp_path):
+    from fpctl.train import TrainError
 
-        return (importlib.import_module, ("fpctl_module_that_moved",))
+    run, marker = tmp_path / "run", tmp_path / "unpickled"
+    s = SACSettings(steps=300, **TINY)
+    train(run, seed=5, settings=s, progress=False)
+    assert _Payload(marker).__reduce__()[0] is Path.touch  # the payload is live: pickle.loads would create it
+    _plant_pickles(run, marker)
+    train(run, seed=5, settings=SACSettings(steps=400, **TINY), resume=True, progress=False)
+    export_checkpoint(run, tmp_path / "exported", eval_episodes=1)
+    assert not marker.exists()
+    # A buffer whose arrays are pickled objects: numpy is told never to unpickle, the load stops clearly.
+    buf = run / "checkpoint" / "buffer.npz"
+    np.savez(buf, observations=np.array([_Payload(marker)], dtype=object))
+    with pytest.raises(TrainError, match="buffer.npz"):
+        train(run, seed=5, settings=SACSettings(steps=500, **TINY), resume=True, progress=False)
+    # A folder written by an older fpctl (only stable-baselines3's pickles): refused, not loaded.
+    for name in ("weights.safetensors", "buffer.npz"):
+        (run / "checkpoint" / name).unlink()
+    for call in (lambda: train(run, seed=5, settings=s, resume=True, progress=False),
+                 lambda: export_checkpoint(run, tmp_path / "exported2")):
+        with pytest.raises(TrainError, match="older fpctl.*unpickling"):
+            call()
+    assert not marker.exists()
+
+
+def test_nothing_in_the_package_unpickles():
+    """No call that reads a pickle (or lets numpy, torch or stable-baselines3 read one) in fpctl's source."""
+    import re
+
+    import fpctl
+
+    banned = re.compile(r"pickle\.loads?\(|cloudpickle|joblib|torch\.load\(|\bth\.load\(|load_replay_buffer|"
+                        r"allow_pickle\s*=\s*True|\b(SAC|PaperSAC|model)\.load\(|shelve|marshal\.load")
+    np_load = re.compile(r"np\.load\((?![^)]*allow_pickle=False)")
+    hits = []
+    for path in Path(fpctl.__file__).parent.rglob("*.py"):
+        for n, line in enumerate(path.read_text().splitlines(), 1):
+            if banned.search(line) or np_load.search(line):
+                hits.append(f"{path.name}:{n}: {line.strip()}")
+    assert hits == []
+
+
+def test_resume_after_sigkill_continues_as_if_never_stopped(tmp_path):
+    """Killed right after a checkpoint and resumed, a run ends with the weights and logs of one that ran
+    straight through (same random streams), and its logs have each episode once."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from safetensors.numpy import load_file
+
+    tiny = dict(TINY, checkpoint_every=500, bf16=False, fast_update=True)  # the CLI reads rl/sac.toml: say all
+    straight = tmp_path / "straight"
+    train(straight, seed=3, settings=SACSettings(steps=1000, **tiny), progress=False)
+    killed = tmp_path / "killed"
+    sets = [a for k, v in tiny.items() for a in ("--sac-set", f"{k}={str(v).lower() if isinstance(v, bool) else v}")]
+    cmd = [sys.executable, "-c", "from fpctl.cli import main; raise SystemExit(main())", "train", "--seed", "3",
+           "--steps", "1000", "--out", str(killed), "--quiet", *sets]
+    state = killed / "checkpoint" / "state.json"
+    deadline = time.monotonic() + 120
+    with subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE) as proc:
+        while _checkpoint_step(state) != 500:
+            assert proc.poll() is None, proc.stderr.read().decode()
+            assert time.monotonic() < deadline
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGKILL)
+    assert json.loads(state.read_text())["pending_update"] is True
+    train(killed, seed=3, settings=SACSettings(steps=1000, **tiny), resume=True, progress=False)
+    a = load_file(straight / "checkpoint" / "weights.safetensors")
+    b = load_file(killed / "checkpoint" / "weights.safetensors")
+    assert sorted(a) == sorted(b)
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    for log in ("episodes.csv", "evals.csv"):
+        assert (killed / log).read_text() == (straight / log).read_text(), log
+    steps = [int(r["step"]) for r in csv.DictReader(io.StringIO((killed / "episodes.csv").read_text()))]
+    assert steps == [500, 1000]
+
+
+def _checkpoint_step(state):
+    try:  # the folder is swapped as a whole: for an instant there is none
+        return json.loads(state.read_text())["step"]
+    except (OSError, ValueError):
+        return None
+
+
+def test_one_writer_per_run_folder(tmp_path):
+    from fpctl._io import FolderInUse, folder_lock
+
+    run = tmp_path / "run"
+    s = SACSettings(steps=200, **TINY)
+    with folder_lock(run), pytest.raises(FolderInUse, match=rf"{run} is in use .*pid {os.getpid()}"):
+        train(run, seed=1, settings=s, progress=False)
+    assert not (run / "episodes.csv").exists()
+    (run / ".lock").write_text("999999999\n")  # left by a process that was killed: the lock itself is free
+    train(run, seed=1, settings=s, progress=False)
+    assert (run / "policy.json").is_file()
 
 
 def test_sac_controller_refuses_a_missing_policy():
@@ -278,3 +377,114 @@ def test_training_on_a_scenario_records_it(tmp_path):
     assert desc["training"]["scenario"]["name"] == "randomized"
     exported = export_checkpoint(out, tmp_path / "exp", eval_episodes=1)
     assert exported["training"]["scenario"]["name"] == "randomized"
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_the_fast_step_is_stable_baselines3s_step(compiled):
+    """One gradient step of fpctl.learn.fast equals stable-baselines3's own SAC.train step in float32, from the
+    same weights, minibatch and noise: every loss, every gradient, and (eagerly) the weights after Adam."""
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.logger import configure
+
+    from fpctl.learn.fast import FastUpdate
+
+    s = SACSettings(learning_starts=300, buffer_size=2000, batch_size=256, fast_update=True, bf16=False)
+    fast = PaperSAC(ForcePositionEnv(curriculum=True), s, seed=0)
+    fast.learn(300)  # random actions into the buffer, no update yet
+    ref = PaperSAC(ForcePositionEnv(curriculum=True), s, seed=1)
+    ref.policy.load_state_dict(fast.policy.state_dict())
+    ref.replay_buffer = fast.replay_buffer
+    for m in (fast, ref):
+        m.set_logger(configure(None, []))
+    fast._fast = FastUpdate(fast, compile=compiled)
+    before = {k: v.clone() for k, v in fast.policy.state_dict().items()}
+    grads = {}
+    for name, m in (("fast", fast), ("ref", ref)):
+        grads[name] = seen = {}
+        for opt in (m.actor.optimizer, m.critic.optimizer, m.ent_coef_optimizer):
+            opt.register_step_pre_hook(functools.partial(_record_grads, seen, m))
+        np.random.seed(7)
+        th.manual_seed(7)
+        if name == "fast":
+            m.train(1, 256)
+        else:
+            SAC.train(m, 1, 256)  # stable-baselines3's own step, with the same optimisers
+    trained = sum(len(g["params"]) for o in (ref.actor.optimizer, ref.critic.optimizer, ref.ent_coef_optimizer)
+                  for g in o.param_groups)
+    assert sorted(grads["fast"]) == sorted(grads["ref"]) and len(grads["ref"]) == trained == 39
+    for k, g in grads["ref"].items():
+        np.testing.assert_allclose(grads["fast"][k], g, rtol=1e-4, atol=1e-5 * max(1.0, float(g.abs().max())),
+                                   err_msg=k)
+    assert th.equal(fast.log_ent_coef, ref.log_ent_coef)
+    for (k, a), b in zip(fast.policy.state_dict().items(), ref.policy.state_dict().values()):
+        assert not th.equal(a, before[k]), f"{k} did not move"
+        if not compiled:  # Adam's first step is lr * g / |g|: where |g| ~ 1e-8, any reordering of a sum shows
+            np.testing.assert_allclose(a, b, atol=1e-5, err_msg=k)
+
+
+def _record_grads(seen, m, opt, *_):
+    own = {q for g in opt.param_groups for q in g["params"]}
+    seen.update({k: p.grad.clone() for k, p in zip(_names(m), _params(m)) if p.grad is not None and p in own})
+
+
+def _params(m):
+    return [p for p in m.policy.parameters()] + [m.log_ent_coef]
+
+
+def _names(m):
+    return [n for n, _ in m.policy.named_parameters()] + ["log_ent_coef"]
+
+
+SHORT = Config().with_overrides(["task.duration=1.0"])  # 100-step episodes: checkpoints at episode ends
+
+
+def test_stacked_seeds_are_each_a_run_of_their_own(tmp_path):
+    """``train_seeds``: a seed trained beside another ends with the weights, bit for bit, that it has trained
+    alone (no seed's batch, noise or gradients reach another), each seed writes a whole run folder, and a
+    stacked run stopped at a checkpoint and resumed ends as one that never stopped."""
+    from safetensors.numpy import load_file
+
+    from fpctl.train import train_seeds
+
+    tiny = dict(TINY, learning_starts=100, eval_every=200, checkpoint_every=200)
+    train_seeds(tmp_path / "pair", [1, 2], steps=400, config=SHORT, settings=SACSettings(**tiny), progress=False)
+    train_seeds(tmp_path / "alone", [1], steps=400, config=SHORT, settings=SACSettings(**tiny), progress=False)
+    train_seeds(tmp_path / "resumed", [1, 2], steps=200, config=SHORT, settings=SACSettings(**tiny),
+                progress=False)
+    assert json.loads((tmp_path / "resumed/seed2/checkpoint/state.json").read_text())["step"] == 200
+    train_seeds(tmp_path / "resumed", [1, 2], steps=400, config=SHORT, settings=SACSettings(**tiny), resume=True,
+                progress=False)
+    for seed in (1, 2):
+        run = tmp_path / "pair" / f"seed{seed}"
+        for f in ("episodes.csv", "evals.csv", "settings.json", "policy.safetensors", "policy.json",
+                  "checkpoint/weights.safetensors", "checkpoint/buffer.npz", "checkpoint/state.json"):
+            assert (run / f).is_file(), f
+        steps = [int(r["step"]) for r in csv.DictReader(io.StringIO((run / "episodes.csv").read_text()))]
+        assert steps == [100, 200, 300, 400]
+        assert load_policy(run / "policy")[1]["seed"] == seed
+    pair, alone = (load_file(tmp_path / p / "seed1/checkpoint/weights.safetensors") for p in ("pair", "alone"))
+    other = load_file(tmp_path / "pair/seed2/checkpoint/weights.safetensors")
+    assert not np.array_equal(pair["policy.actor.mu.weight"], other["policy.actor.mu.weight"])
+    for k in pair:
+        if k != "rng.torch":  # the process's global generator, which the stacked step does not use
+            np.testing.assert_array_equal(pair[k], alone[k], err_msg=k)
+    for seed in (1, 2):
+        a = load_file(tmp_path / "pair" / f"seed{seed}/checkpoint/weights.safetensors")
+        b = load_file(tmp_path / "resumed" / f"seed{seed}/checkpoint/weights.safetensors")
+        assert sorted(a) == sorted(b)
+        for k in set(a) - {"rng.torch"}:
+            np.testing.assert_array_equal(a[k], b[k], err_msg=f"seed {seed} {k}")
+        for log in ("episodes.csv", "evals.csv"):
+            assert (tmp_path / "pair" / f"seed{seed}" / log).read_text() == \
+                (tmp_path / "resumed" / f"seed{seed}" / log).read_text()
+
+
+def test_train_seeds_refuses_bad_input(tmp_path, capsys):
+    from fpctl.cli import main
+
+    for argv, msg in ((["--seeds", "1,1"], "distinct"), (["--seeds", "1,x"], "--seeds"),
+                      (["--seeds", "1,2", "--seed", "3"], "--seed and --seeds"),
+                      (["--seeds", "1,2", "--sac-set", "fast_update=false"], "fast_update")):
+        assert main(["train", *argv, "--out", str(tmp_path / "x"), "--steps", "10"]) == 2
+        err = capsys.readouterr().err
+        assert msg in err and "Traceback" not in err and len(err.strip().splitlines()) == 1

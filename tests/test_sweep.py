@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import pickle
 import re
 from dataclasses import asdict
 
@@ -171,8 +170,8 @@ def test_conditioned_training_exports_a_10_input_policy_the_controller_runs(tmp_
     s = SACSettings(**TINY, conditioned=True, relabel=relabel)
     train(tmp_path / "run", seed=0, steps=200, settings=s, progress=False)
     train(tmp_path / "run", seed=0, steps=300, settings=s, progress=False, resume=True)
-    buffer = type(pickle.loads((tmp_path / "run/checkpoint/replay_buffer.pkl").read_bytes()))  # resumed
-    assert (buffer.__name__ == "WeightRelabelBuffer") == (relabel > 0)
+    with np.load(tmp_path / "run/checkpoint/buffer.npz", allow_pickle=False) as buffer:  # resumed
+        assert ("dr_dw" in buffer.files) == (relabel > 0)  # the relabelling buffer's own array
     desc = json.loads((tmp_path / "run" / "policy.json").read_text())
     assert desc["architecture"]["obs_dim"] == 10 and desc["conditioned"] == {"w_p_range": [0.1, 0.9]}
     lo = make("sac", settings={"policy": str(tmp_path / "run" / "policy"), "w_p": 0.1})

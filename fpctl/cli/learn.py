@@ -27,12 +27,35 @@ def _cmd_train(args: argparse.Namespace) -> int:
     settings = sac_settings(args)
     if args.steps is not None and args.steps < 1:
         raise CLIError(f"--steps must be >= 1, got {args.steps}")
+    if args.seeds is not None:
+        return _train_seeds(args, cfg, settings)
+    args.seed = 42 if args.seed is None else args.seed
     out = Path(args.out) if args.out else Path("runs") / f"sac_seed{args.seed}"
     meta = train(out, seed=args.seed, steps=args.steps, config=cfg, settings=settings, resume=args.resume,
                  progress=not args.quiet, tensorboard=args.tensorboard, scenario=scenario_from(args))
     print(f"trained {meta['steps']} steps ({meta['steps_per_second']:.1f} steps/s); "
           f"{meta['metrics_protocol']}: {json.dumps(meta['metrics'])}")
     print(f"policy: {out / 'policy.safetensors'} + policy.json; logs: {out}/episodes.csv, evals.csv")
+    return 0
+
+
+def _train_seeds(args: argparse.Namespace, cfg: Any, settings: Any) -> int:
+    from fpctl.sweep import parse_seeds
+    from fpctl.train import train_seeds
+
+    if args.seed is not None:
+        raise CLIError("--seed and --seeds: give one of them")
+    if args.tensorboard:
+        raise CLIError("--tensorboard: not available with --seeds (each seed's episodes.csv and evals.csv are)")
+    seeds = parse_seeds(args.seeds)
+    out = Path(args.out) if args.out else Path("runs") / ("sac_seeds" + "_".join(map(str, seeds)))
+    metas = train_seeds(out, list(seeds), steps=args.steps, config=cfg, settings=settings, resume=args.resume,
+                        progress=not args.quiet, scenario=scenario_from(args))
+    for seed, meta in metas.items():
+        print(f"seed {seed}: trained {meta['steps']} steps; {meta['metrics_protocol']}: {json.dumps(meta['metrics'])}")
+    first = next(iter(metas.values()))
+    print(f"{len(metas)} seeds side by side, {first['steps_per_second']:.1f} steps/s in all; policies: "
+          f"{out}/seed<N>/policy.safetensors + policy.json; logs: {out}/seed<N>/episodes.csv, evals.csv")
     return 0
 
 
@@ -72,11 +95,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from fpctl import sweep
+    from fpctl._io import folder_lock
 
     jobs = _sweep_jobs(args)
     out = _sweep_out(args)
     console = Console(stderr=True)
-    with Progress(TextColumn(f"pareto {jobs[0].family}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+    with folder_lock(out), Progress(TextColumn(f"pareto {jobs[0].family}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   console=console, disable=args.quiet) as bar:
         task = bar.add_task("jobs", total=len(jobs))
 
@@ -88,7 +112,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             bar.advance(task)
 
         sweep.run_jobs(jobs, args.executor, workers=args.workers, address=args.address, on_done=done)
-    sweep.write_report(out)
+        sweep.write_report(out)
     print((out / "pareto.md").read_text())
     print(f"wrote {out / 'pareto.md'}, {out / 'pareto.json'}, {out / 'fig9.png'}")
     return 0
@@ -120,9 +144,12 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 def add_parsers(sub: Any) -> None:
     """``train``, ``sweep``, ``export`` and ``plot``."""
     p = sub.add_parser("train", help="train the paper's SAC (checkpoints, resume, logs, exported policy)")
-    p.add_argument("--seed", type=int, default=42, help="training seed (default 42)")
+    p.add_argument("--seed", type=int, help="training seed (default 42)")
+    p.add_argument("--seeds", metavar="S1,S2,...",
+                   help="train these seeds side by side in one process, as stacked networks (each its own "
+                        "run folder OUT/seed<N>; faster in all than one process per seed)")
     p.add_argument("--steps", type=int, help="environment steps (default rl/sac.toml's, the paper's 300000)")
-    p.add_argument("--out", help="run folder (default runs/sac_seedS)")
+    p.add_argument("--out", help="run folder (default runs/sac_seedS, or runs/sac_seedsS1_S2_... with --seeds)")
     p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
     p.add_argument("--sac-settings", metavar="FILE", help="SAC hyperparameters (TOML; default rl/sac.toml)")
     p.add_argument("--sac-set", action="append", default=[], metavar="FIELD=VALUE",

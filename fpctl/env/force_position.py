@@ -390,6 +390,19 @@ class ForcePositionEnv(gym.Env):
 
     # -- pickling: rebuild the model and the compiled stepper ------------------
 
+    def rng_state(self) -> dict[str, Any]:
+        """The states of the random generators that resets and sensors draw from (plain, JSON-able data).
+
+        With :meth:`set_rng_state`, a training run's checkpoint continues the same
+        streams; see :mod:`fpctl.learn.checkpoint`.
+        """
+        return {"np_random": self.np_random.bit_generator.state, "scenario": self._scenario_rng.bit_generator.state}
+
+    def set_rng_state(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`rng_state` returned (a malformed state raises ``ValueError``/``TypeError``)."""
+        for gen, key in ((self.np_random, "np_random"), (self._scenario_rng, "scenario")):
+            gen.bit_generator.state = state[key]
+
     def __getstate__(self) -> dict[str, Any]:
         st = self._stepper
         return {

@@ -8,7 +8,9 @@ Bottom to top:
   :class:`~fpctl.learn.nets.PolicyNet` (torch);
 - :mod:`fpctl.learn.policy` — policy files: safetensors weights and a JSON description;
 - :mod:`fpctl.learn.buffer` — the weight-relabelling replay buffer (stable-baselines3);
-- :mod:`fpctl.learn.sac` — :class:`~fpctl.learn.sac.PaperSAC`, the algorithm (stable-baselines3).
+- :mod:`fpctl.learn.fast` — the compiled gradient step (torch.compile);
+- :mod:`fpctl.learn.sac` — :class:`~fpctl.learn.sac.PaperSAC`, the algorithm (stable-baselines3);
+- :mod:`fpctl.learn.checkpoint` — training checkpoints that load without pickle.
 
 Nothing is imported here, so that reading a policy needs torch alone.
 """

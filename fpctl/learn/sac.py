@@ -14,10 +14,14 @@ has one), automatic entropy with target ``-2``, buffer 300,000, batch 256,
 (:class:`~fpctl.learn.settings.SACSettings`).
 
 :class:`PaperSAC` is stable-baselines3's ``SAC`` with the same algorithm and a
-faster :meth:`~PaperSAC.train`: fused Adam, one fused Polyak update
-(``torch._foreach_lerp_``), no gradients into the critics' weights from the
-actor loss (SB3 computes and discards them), and one host synchronisation per
-update for logging. The sequence of updates of each gradient step is SB3's own.
+faster :meth:`~PaperSAC.train`. By default (``fast_update``) each gradient step is
+:class:`fpctl.learn.fast.FastUpdate`'s: the two losses compiled with
+``torch.compile``. With ``fast_update = false`` it is SB3's step in eager PyTorch
+with fused Adam, one fused Polyak update (``torch._foreach_lerp_``), no gradients
+into the critics' weights from the actor loss (SB3 computes and discards them),
+and one host synchronisation per update for logging. Either way the sequence of
+updates of each gradient step is SB3's own. Checkpoints are
+:mod:`fpctl.learn.checkpoint`'s, never SB3's pickles.
 
 For weight-conditioned training, :class:`~fpctl.learn.buffer.WeightRelabelBuffer`
 (setting ``relabel``) replays stored transitions under new position weights.
@@ -25,10 +29,7 @@ For weight-conditioned training, :class:`~fpctl.learn.buffer.WeightRelabelBuffer
 
 from __future__ import annotations
 
-import json
-import zipfile
 from dataclasses import asdict
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -73,6 +74,17 @@ class PaperSACPolicy(SACPolicy):
         critic.q_networks = nets
         return critic.to(self.device)
 
+    def set_training_mode(self, mode: bool) -> None:
+        """As SB3's, skipped when the networks are in that mode already.
+
+        SB3 sets it twice per environment step (acting, then updating), each time by
+        walking every module: about 1 ms a step. LayerNorm and the rest of these
+        networks act alike in both modes, and a module's ``training`` flag is only ever
+        set here, for all of them at once.
+        """
+        if self.training != mode:
+            super().set_training_mode(mode)
+
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data["sac_settings"] = asdict(self.sac_settings)
@@ -94,10 +106,7 @@ class PaperSAC(SAC):
     """
 
     def __init__(self, env: Any, settings: SACSettings | None = None, seed: int | None = None,
-                 policy: Any = None, **kwargs: Any) -> None:
-        if policy is not None:  # stable-baselines3's load(): it restores the settings with the rest
-            super().__init__(policy, env, **kwargs)
-            return
+                 **kwargs: Any) -> None:
         if settings is None:
             raise TypeError("PaperSAC needs settings")
         self.settings = settings
@@ -114,23 +123,23 @@ class PaperSAC(SAC):
             policy_kwargs={"sac_settings": asdict(settings)}, **kwargs,
         )
 
-    @classmethod
-    def load_checkpoint(cls, path: str | Path, env: Any = None) -> PaperSAC:
-        """A saved model (``model.zip``) with its optimisers, on the CPU.
+    #: Called as ``after_store(step)`` once a step's transition is in the buffer, before that step's
+    #: gradient update: where a training run checkpoints (:mod:`fpctl.learn.checkpoint`).
+    after_store: Any = None
+    _fast: Any = None  # the compiled step (fpctl.learn.fast.FastUpdate), built at the first update
+    #: A checkpoint's step whose gradient update is still to do (set by :func:`fpctl.learn.checkpoint.load`).
+    pending_update: bool = False
 
-        The classes stable-baselines3 would unpickle by their module path (the
-        policy, the settings, the replay buffer's class) are given here instead,
-        the settings rebuilt from the plain copy in the file's policy arguments:
-        a checkpoint stays loadable when fpctl's modules move.
-        """
-        from stable_baselines3.common.buffers import ReplayBuffer
+    def _on_step(self) -> None:
+        super()._on_step()
+        if self.after_store is not None:
+            self.after_store(self.num_timesteps)
 
-        with zipfile.ZipFile(path) as zf:
-            data = json.loads(zf.read("data"))
-        settings = SACSettings(**data["policy_kwargs"]["sac_settings"])
-        custom = {"policy_class": PaperSACPolicy, "settings": settings,
-                  "replay_buffer_class": WeightRelabelBuffer if settings.relabel > 0 else ReplayBuffer}
-        return cls.load(path, env=env, device="cpu", custom_objects=custom)
+    def make_pending_update(self) -> None:
+        """The gradient update a checkpoint was taken before, if any (call once the logger is set up)."""
+        if self.pending_update:
+            self.pending_update = False
+            self.train(self.gradient_steps, self.batch_size)
 
     def _setup_model(self) -> None:
         super()._setup_model()
@@ -148,9 +157,22 @@ class PaperSAC(SAC):
         self.logger.record("train/critic_lr", self.settings.critic_lr)
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
-        """SB3's SAC gradient step, with fused optimisers and Polyak update, and lazy logging."""
+        """SB3's SAC gradient step, with fused optimisers and Polyak update, and lazy logging.
+
+        With ``fast_update`` (the default) the step is :class:`fpctl.learn.fast.FastUpdate`'s.
+        """
         self.policy.set_training_mode(True)
         self._update_learning_rate(None)
+        if self.settings.fast_update:
+            if self._fast is None:
+                from fpctl.learn.fast import FastUpdate
+
+                self._fast = FastUpdate(self)
+            stats = th.zeros(4)
+            for _ in range(gradient_steps):
+                stats += self._fast(batch_size)[0]
+            self._log_update(gradient_steps, stats)
+            return
         actor, critic, critic_target = self.actor, self.critic, self.critic_target
         log_alpha, target_entropy = self.log_ent_coef, float(self.target_entropy)
         stats = th.zeros(4)
@@ -193,6 +215,9 @@ class PaperSAC(SAC):
             with th.no_grad():
                 th._foreach_lerp_(self._target_params, self._critic_params, self.tau)
                 stats += th.stack([alpha.reshape(()), alpha_loss.detach(), critic_loss.detach(), actor_loss.detach()])
+        self._log_update(gradient_steps, stats)
+
+    def _log_update(self, gradient_steps: int, stats: th.Tensor) -> None:
         self._n_updates += gradient_steps
         stats = (stats / gradient_steps).tolist()
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")

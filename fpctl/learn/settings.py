@@ -44,6 +44,9 @@ class SACSettings(Settings):
                         "uniformly from [w_p_low, w_p_high], with the reward recomputed for it (exact: the "
                         "reward is affine in w_p). 0 trains on the weights the episodes were played with.",
                         lo=0.0, hi=1.0)
+    fast_update: bool = param(True, "", "The gradient step as two compiled graphs (fpctl.learn.fast: torch.compile "
+                           "of the critic and actor losses, the same step as stable-baselines3's); false: the "
+                           "eager step of fpctl.learn.sac.PaperSAC.train.")
     bf16: bool = param(False, "", "Mixed precision: the networks' forward passes in bfloat16 (torch.autocast; "
                     "weights, optimiser states and losses stay float32). Uses AMX/AVX-512-BF16 where present.")
 

@@ -1,0 +1,214 @@
+r"""SAC's gradient step as two compiled graphs: the losses written as functions of the weights.
+
+stable-baselines3's ``SAC.train`` runs each gradient step as some hundred small
+PyTorch operations, and on a CPU most of its time is the cost of launching them,
+not arithmetic. Here the same step is two functions of plain tensors, the critic
+loss and the actor loss, each compiled once with ``torch.compile`` (its
+backward pass too) so that the element-wise work between the matrix products is
+fused; the matrix products run in bfloat16 when ``bf16`` is set (AMX on recent
+x86 CPUs). The weights stay the stable-baselines3 modules' own parameters,
+updated by their own (fused) Adam optimisers, so checkpoints and the exported
+policy do not change.
+
+The step is stable-baselines3's, in its order and with its numbers:
+
+1. the actor samples :math:`a_\pi, \log\pi` at the minibatch's states (noise
+   :math:`\epsilon_1`) and, without gradients, at the next states (:math:`\epsilon_2`);
+2. the critics regress on :math:`r + \gamma (1-d)(\min_j \bar Q_j(s', a') - \alpha\log\pi(a'|s'))`
+   with the temperature :math:`\alpha = e^{\log\alpha}` of before this step;
+3. the actor minimises :math:`\alpha\log\pi - \min_j Q_j(s, a_\pi)` through the
+   critics as just updated;
+4. :math:`\log\alpha` follows :math:`-(\log\pi + \bar{\mathcal H})`;
+5. the target critics move by Polyak averaging.
+
+Stable-baselines3 updates :math:`\log\alpha` first, but nothing else in the step
+reads its new value, and the actor's weights are unchanged until step 3: the
+order here gives the same numbers (``tests/test_sac.py`` checks one step against
+stable-baselines3's own in float32, to 1e-5).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch as th
+from torch.nn import functional as F
+
+__all__ = ["FastUpdate", "actor_params", "critic_params"]
+
+_LOG_STD = (-20.0, 2.0)  # stable-baselines3's clamp of the actor's log standard deviation
+_EPS = 1e-6  # and its epsilon in the tanh correction
+_HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
+
+
+def _linear_ln(seq: Any) -> list[th.Tensor]:
+    """The parameters of a trunk (:func:`fpctl.learn.nets.trunk`) in the order :func:`_trunk` reads them."""
+    idx = (0, 1, 3, 4, 6)
+    return [t for i in idx for t in (seq[i].weight, seq[i].bias)]
+
+
+def actor_params(actor: Any) -> list[th.Tensor]:
+    """stable-baselines3 actor's parameters: trunk, ``mu``, ``log_std``."""
+    return _linear_ln(actor.latent_pi) + [actor.mu.weight, actor.mu.bias, actor.log_std.weight, actor.log_std.bias]
+
+
+def critic_params(critic: Any) -> list[th.Tensor]:
+    """Both critics' parameters, one after the other: trunk, head."""
+    return [t for q in critic.q_networks for t in _linear_ln(q) + [q[8].weight, q[8].bias]]
+
+
+def _layers(p: list[th.Tensor], n: int) -> list[th.Tensor]:
+    """The flat list of several networks' parameters (``n`` each, network after network) as ``n`` stacked
+    tensors, ``[networks, ...]``: one batched matrix product per layer for all of them."""
+    return [th.stack(p[i::n]) for i in range(n)]
+
+
+def _dense(x: th.Tensor, w: th.Tensor, b: th.Tensor) -> th.Tensor:
+    return th.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2))
+
+
+def _trunk(w: list[th.Tensor], x: th.Tensor) -> th.Tensor:
+    for k in (0, 4):
+        x = _dense(x, w[k], w[k + 1])
+        x = F.relu(F.layer_norm(x, (x.shape[-1],)) * w[k + 2].unsqueeze(1) + w[k + 3].unsqueeze(1))
+    return F.relu(_dense(x, w[8], w[9]))
+
+
+def _sample(p: list[th.Tensor], obs: th.Tensor, eps: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+    """Squashed-Gaussian actions and their log-densities (stable-baselines3's formulas) of every seed's
+    actor: ``obs`` ``[S, B, n_obs]``, ``eps`` ``[S, B, n_act]``; returns ``[S, B, n_act]``, ``[S, B, 1]``."""
+    w = _layers(p, 14)
+    z = _trunk(w, obs)
+    mu = _dense(z, w[10], w[11]).float()
+    log_std = _dense(z, w[12], w[13]).float().clamp(*_LOG_STD)
+    std = log_std.exp()
+    u = mu + eps * std
+    a = th.tanh(u)
+    logp = (-((u - mu) ** 2) / (2 * std**2) - log_std - _HALF_LOG_2PI).sum(-1, keepdim=True)
+    return a, logp - th.log(1 - a**2 + _EPS).sum(-1, keepdim=True)
+
+
+def _q(p: list[th.Tensor], obs: th.Tensor, act: th.Tensor) -> th.Tensor:
+    """Every seed's critics' ``Q(s, a)``, ``[S, n_critics, B, 1]``."""
+    w = _layers(p, 12)
+    n = w[0].shape[0] // obs.shape[0]  # critics per seed
+    x = th.cat([obs, act.to(obs.dtype)], -1).repeat_interleave(n, 0)
+    q = _dense(_trunk(w, x), w[10], w[11]).float()
+    return q.reshape(obs.shape[0], n, *q.shape[1:])
+
+
+def critic_loss(cp: list[th.Tensor], tp: list[th.Tensor], ap: list[th.Tensor], obs: th.Tensor, act: th.Tensor,
+                rew: th.Tensor, nobs: th.Tensor, dones: th.Tensor, eps2: th.Tensor, alpha: th.Tensor,
+                gamma: float, bf16: bool) -> tuple[th.Tensor, th.Tensor]:
+    """Σ_seeds 0.5 Σ_j mean (Q_j(s, a) - y)², the target ``y`` without gradients (``ap``, ``tp`` detached),
+    and each seed's term (detached).
+
+    Each seed's term depends on its own weights and minibatch only, so its
+    gradients are those of a run of that seed alone.
+    """
+    with th.autocast("cpu", dtype=th.bfloat16, enabled=bf16):
+        with th.no_grad():
+            next_a, next_logp = _sample(ap, nobs, eps2)
+            next_q = _q(tp, nobs, next_a).min(1).values - alpha * next_logp
+            target = rew + (1 - dones) * gamma * next_q
+        current = _q(cp, obs, act)
+    per_seed = 0.5 * ((current - target.unsqueeze(1)) ** 2).mean(dim=(2, 3)).sum(1)
+    return per_seed.sum(), per_seed.detach()
+
+
+def actor_loss(ap: list[th.Tensor], cp: list[th.Tensor], obs: th.Tensor, eps1: th.Tensor, alpha: th.Tensor,
+               bf16: bool) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+    """Σ_seeds mean(α log π - min_j Q_j(s, a_π)) through the critics ``cp`` (detached); also each seed's
+    loss and log π (detached)."""
+    with th.autocast("cpu", dtype=th.bfloat16, enabled=bf16):
+        a, logp = _sample(ap, obs, eps1)
+        min_q = _q(cp, obs, a).min(1).values
+    per_seed = (alpha * logp - min_q).mean(dim=(1, 2))
+    return per_seed.sum(), per_seed.detach(), logp.detach()
+
+
+class FastUpdate:
+    """The gradient step of one or several :class:`~fpctl.learn.sac.PaperSAC` (see the module's text).
+
+    Several models (one per training seed, same settings) are updated as one
+    stacked computation: each seed's weights, minibatch, noise, temperature and
+    optimisers are its own, and no seed's gradients depend on another's.
+
+    Parameters
+    ----------
+    models : PaperSAC or list of PaperSAC
+        Their networks, optimisers, temperatures, replay buffers and settings (``bf16``).
+    compile : bool
+        ``torch.compile`` the two losses (the first steps then take some seconds
+        to compile; the compiled code is cached on disk by PyTorch). False runs
+        the same functions eagerly.
+    generators : list of (torch.Generator, numpy.random.Generator), optional
+        Each seed's generators of the noise and of its minibatch's indices. Without
+        them (one model, as stable-baselines3's ``train``) the noise comes from
+        torch's global generator and the minibatch from the buffer's ``sample``.
+    """
+
+    def __init__(self, models: Any, compile: bool = True, generators: list[tuple[Any, Any]] | None = None) -> None:
+        self.models = list(models) if isinstance(models, (list, tuple)) else [models]
+        self.generators = generators
+        self.actor = [p for m in self.models for p in actor_params(m.actor)]
+        self.critic = [p for m in self.models for p in critic_params(m.critic)]
+        self.target = [p for m in self.models for p in critic_params(m.critic_target)]
+        self.bf16 = bool(self.models[0].settings.bf16)
+        self.critic_loss, self.actor_loss = critic_loss, actor_loss
+        if compile:
+            self.critic_loss = th.compile(critic_loss, dynamic=False)
+            self.actor_loss = th.compile(actor_loss, dynamic=False)
+
+    def _batches(self, batch_size: int) -> list[Any]:
+        if self.generators is None:
+            return [m.replay_buffer.sample(batch_size) for m in self.models]
+        out = []
+        for m, (_, rng) in zip(self.models, self.generators):
+            buf = m.replay_buffer
+            upper = buf.buffer_size if buf.full else buf.pos
+            out.append(buf._get_samples(rng.integers(0, upper, size=batch_size)))
+        return out
+
+    def _noise(self, shape: tuple[int, int]) -> th.Tensor:
+        if self.generators is None:
+            return th.empty((len(self.models), *shape)).normal_()
+        return th.stack([th.empty(shape).normal_(generator=g) for g, _ in self.generators])
+
+    def __call__(self, batch_size: int) -> th.Tensor:
+        """One step on a minibatch of ``batch_size`` from each model's buffer; returns each seed's
+        ``[alpha, alpha_loss, critic_loss, actor_loss]``, ``[S, 4]``."""
+        ms = self.models
+        batches = self._batches(batch_size)
+        obs = th.stack([d.observations for d in batches]).float()  # as SB3's feature extractor
+        nobs = th.stack([d.next_observations for d in batches]).float()
+        act, rew, dones = (th.stack([getattr(d, k) for d in batches]).float() for k in ("actions", "rewards", "dones"))
+        shape = (batch_size, ms[0].action_space.shape[0])
+        # The noise of both samples, in stable-baselines3's order and from its generator calls.
+        eps1 = self._noise(shape)
+        eps2 = self._noise(shape)
+        log_alpha = th.stack([m.log_ent_coef.detach() for m in ms]).reshape(-1, 1, 1)
+        alpha = th.exp(log_alpha)
+        c_loss, c_losses = self.critic_loss(self.critic, [p.detach() for p in self.target], [p.detach() for p in self.actor],
+                                  obs, act, rew, nobs, dones, eps2, alpha, float(ms[0].gamma), self.bf16)
+        for m in ms:
+            m.critic.optimizer.zero_grad(set_to_none=True)
+        c_loss.backward()
+        for m in ms:
+            m.critic.optimizer.step()
+        a_loss, a_losses, logp = self.actor_loss(self.actor, [p.detach() for p in self.critic], obs, eps1, alpha,
+                                                 self.bf16)
+        for m in ms:
+            m.actor.optimizer.zero_grad(set_to_none=True)
+        a_loss.backward()
+        for m in ms:
+            m.actor.optimizer.step()
+        with th.no_grad():
+            # The temperature's loss -mean(log_alpha (log_pi + H)) and its gradient, written out.
+            drive = (logp + float(ms[0].target_entropy)).mean(dim=(1, 2))
+            for i, m in enumerate(ms):
+                m.log_ent_coef.grad = -drive[i].reshape(m.log_ent_coef.shape).clone()
+                m.ent_coef_optimizer.step()
+            th._foreach_lerp_(self.target, self.critic, float(ms[0].tau))
+            return th.stack([alpha.reshape(-1), -(log_alpha.reshape(-1) * drive), c_losses, a_losses], 1)
