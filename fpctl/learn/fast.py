@@ -161,6 +161,39 @@ class FastUpdate:
             self.critic_loss = th.compile(critic_loss, dynamic=False)
             self.actor_loss = th.compile(actor_loss, dynamic=False)
 
+    @staticmethod
+    def _adam(optimisers: list[Any]) -> None:
+        """``step()`` of the seeds' like optimisers (same hyperparameters) as one fused Adam call.
+
+        The same update of the same state tensors (each optimiser's own, as its
+        ``state_dict`` saves them) as each ``step()`` in turn; the first step, which
+        creates the state, is theirs.
+        """
+        from torch.optim.adam import adam
+
+        group = optimisers[0].param_groups[0]
+        if len(optimisers) == 1 or not group.get("fused") or any(
+                len(o.param_groups) != 1 or len(o.state) != len(o.param_groups[0]["params"]) for o in optimisers):
+            for o in optimisers:
+                o.step()
+            return
+        lists: dict[str, list[th.Tensor]] = {"params": [], "grads": [], "exp_avgs": [], "exp_avg_sqs": [],
+                                             "state_steps": []}
+        for o in optimisers:
+            for p in o.param_groups[0]["params"]:
+                if p.grad is None:
+                    continue
+                st = o.state[p]
+                lists["params"].append(p)
+                lists["grads"].append(p.grad)
+                lists["exp_avgs"].append(st["exp_avg"])
+                lists["exp_avg_sqs"].append(st["exp_avg_sq"])
+                lists["state_steps"].append(st["step"])
+        beta1, beta2 = group["betas"]
+        adam(lists["params"], lists["grads"], lists["exp_avgs"], lists["exp_avg_sqs"], [],
+                           lists["state_steps"], fused=True, amsgrad=False, beta1=beta1, beta2=beta2,
+                           lr=group["lr"], weight_decay=group["weight_decay"], eps=group["eps"], maximize=False)
+
     def _batches(self, batch_size: int) -> list[Any]:
         if self.generators is None:
             return [m.replay_buffer.sample(batch_size) for m in self.models]
@@ -195,20 +228,18 @@ class FastUpdate:
         for m in ms:
             m.critic.optimizer.zero_grad(set_to_none=True)
         c_loss.backward()
-        for m in ms:
-            m.critic.optimizer.step()
+        self._adam([m.critic.optimizer for m in ms])
         a_loss, a_losses, logp = self.actor_loss(self.actor, [p.detach() for p in self.critic], obs, eps1, alpha,
                                                  self.bf16)
         for m in ms:
             m.actor.optimizer.zero_grad(set_to_none=True)
         a_loss.backward()
-        for m in ms:
-            m.actor.optimizer.step()
+        self._adam([m.actor.optimizer for m in ms])
         with th.no_grad():
             # The temperature's loss -mean(log_alpha (log_pi + H)) and its gradient, written out.
             drive = (logp + float(ms[0].target_entropy)).mean(dim=(1, 2))
             for i, m in enumerate(ms):
                 m.log_ent_coef.grad = -drive[i].reshape(m.log_ent_coef.shape).clone()
-                m.ent_coef_optimizer.step()
+            self._adam([m.ent_coef_optimizer for m in ms])
             th._foreach_lerp_(self.target, self.critic, float(ms[0].tau))
             return th.stack([alpha.reshape(-1), -(log_alpha.reshape(-1) * drive), c_losses, a_losses], 1)
