@@ -467,7 +467,7 @@ class SeedStack:
                 nobs, reward, term, trunc, info = run.env.step(a)
                 end = bool(term or trunc)
                 model.replay_buffer.add(self.obs[i][None], nobs[None], np.asarray(a)[None], np.array([reward]),
-                                        np.array([end]), [{"TimeLimit.truncated": bool(trunc and not term)}])
+                                        np.array([end]), [info | {"TimeLimit.truncated": bool(trunc and not term)}])
                 model.num_timesteps = step
                 run.record_step(step, float(reward), info, end)
                 if end:

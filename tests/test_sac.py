@@ -488,3 +488,15 @@ def test_train_seeds_refuses_bad_input(tmp_path, capsys):
         assert main(["train", *argv, "--out", str(tmp_path / "x"), "--steps", "10"]) == 2
         err = capsys.readouterr().err
         assert msg in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_stacked_seeds_train_the_weight_conditioned_policy_with_relabelling(tmp_path):
+    from fpctl.train import train_seeds
+
+    s = SACSettings(**dict(TINY, learning_starts=100), conditioned=True, relabel=1.0)
+    train_seeds(tmp_path, [3, 4], steps=200, config=SHORT, settings=s, progress=False)
+    for seed in (3, 4):
+        _, desc = load_policy(tmp_path / f"seed{seed}" / "policy")
+        assert desc["architecture"]["obs_dim"] == 10 and desc["conditioned"] == {"w_p_range": [0.1, 0.9]}
+        with np.load(tmp_path / f"seed{seed}/checkpoint/buffer.npz", allow_pickle=False) as buf:
+            assert "dr_dw" in buf.files and np.abs(buf["dr_dw"][:200]).max() > 0  # from each step's info

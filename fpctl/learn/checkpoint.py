@@ -117,8 +117,8 @@ def read_state(folder: Path) -> dict[str, Any]:
         raise CheckpointError(f"no checkpoint in {folder}")
     if not (folder / WEIGHTS).is_file():
         raise OldCheckpoint(f"{folder} holds a checkpoint of an older fpctl (model.zip, replay_buffer.pkl), which "
-                            f"is not loaded: unpickling a file can run code. Start a new run with the same --out "
-                            f"removed, or export it with the fpctl that wrote it")
+                            f"is not loaded: unpickling a file can run code. Train into another --out, or export "
+                            f"the run with the fpctl version that wrote it")
     try:
         state = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
