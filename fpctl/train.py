@@ -247,8 +247,8 @@ def _training_env(config: Config, s: SACSettings, scenario: Scenario | None = No
     return Monitor(_ResetSnapshot(WeightConditioned(base, (s.w_p_low, s.w_p_high)) if s.conditioned else base))
 
 
-def _learn(run: _Run, model: Any, total: int, done_steps: int, resume: bool, progress: bool) -> None:
-    """SB3's learning loop from ``done_steps`` to ``total``, logged, evaluated and checkpointed as it goes."""
+def _progress(show: bool) -> Any:
+    """The live progress display of training: one bar per seed, with its last episode and evaluation."""
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -258,10 +258,15 @@ def _learn(run: _Run, model: Any, total: int, done_steps: int, resume: bool, pro
         TimeRemainingColumn,
     )
 
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                    TimeRemainingColumn(), TextColumn("{task.fields[info]}"), disable=not show)
+
+
+def _learn(run: _Run, model: Any, total: int, done_steps: int, resume: bool, progress: bool) -> None:
+    """SB3's learning loop from ``done_steps`` to ``total``, logged, evaluated and checkpointed as it goes."""
     cb = _callback_class()(run)
-    with Progress(TextColumn(f"seed {run.seed}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                  TimeRemainingColumn(), TextColumn("{task.fields[info]}"), disable=not progress) as bar:
-        run.bar, run.task = bar, bar.add_task("train", total=total, completed=done_steps, info="")
+    with _progress(progress) as bar:
+        run.bar, run.task = bar, bar.add_task(f"seed {run.seed}", total=total, completed=done_steps, info="")
         if total > done_steps:
             model.learn(total - done_steps, callback=cb, reset_num_timesteps=not resume, progress_bar=False)
 
@@ -503,21 +508,11 @@ def train_seeds(out: str | Path, seeds: list[int], steps: int | None = None, con
 
     ``resume=True`` continues every seed from its checkpoint (they are taken at the same steps).
     """
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
     s = settings or load_sac_settings()
     total = int(steps if steps is not None else s.steps)
     with SeedStack(out, seeds, total, config, s, resume, progress, scenario) as stack:
         t0 = time.perf_counter()
-        with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                      TimeRemainingColumn(), TextColumn("{task.fields[info]}"), disable=not progress) as bar:
+        with _progress(progress) as bar:
             for run in stack.runs:
                 run.bar, run.task = bar, bar.add_task(f"seed {run.seed}", total=total, completed=stack.step,
                                                       info="")
