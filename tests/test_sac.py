@@ -500,3 +500,18 @@ def test_stacked_seeds_train_the_weight_conditioned_policy_with_relabelling(tmp_
         assert desc["architecture"]["obs_dim"] == 10 and desc["conditioned"] == {"w_p_range": [0.1, 0.9]}
         with np.load(tmp_path / f"seed{seed}/checkpoint/buffer.npz", allow_pickle=False) as buf:
             assert "dr_dw" in buf.files and np.abs(buf["dr_dw"][:200]).max() > 0  # from each step's info
+
+
+def test_the_compile_cache_is_private_to_the_user(tmp_path, monkeypatch):
+    import stat
+
+    from fpctl.learn.fast import private_compile_cache
+
+    monkeypatch.setenv("TORCHINDUCTOR_CACHE_DIR", "set")  # so that the teardown restores what it was before
+    monkeypatch.delenv("TORCHINDUCTOR_CACHE_DIR")
+    monkeypatch.setenv("FPCTL_CACHE", str(tmp_path / "cache"))
+    path = private_compile_cache()
+    assert path == tmp_path / "cache" / "torch-inductor" and os.environ["TORCHINDUCTOR_CACHE_DIR"] == str(path)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o700
+    monkeypatch.setenv("TORCHINDUCTOR_CACHE_DIR", str(tmp_path / "mine"))
+    assert private_compile_cache() == tmp_path / "mine"  # the user's own choice stands

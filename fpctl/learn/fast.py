@@ -30,12 +30,14 @@ stable-baselines3's own in float32, to 1e-5).
 from __future__ import annotations
 
 import math
+import os
+from pathlib import Path
 from typing import Any
 
 import torch as th
 from torch.nn import functional as F
 
-__all__ = ["FastUpdate", "actor_params", "critic_params"]
+__all__ = ["FastUpdate", "actor_params", "critic_params", "private_compile_cache"]
 
 _LOG_STD = (-20.0, 2.0)  # stable-baselines3's clamp of the actor's log standard deviation
 _EPS = 1e-6  # and its epsilon in the tanh correction
@@ -128,6 +130,26 @@ def actor_loss(ap: list[th.Tensor], cp: list[th.Tensor], obs: th.Tensor, eps1: t
     return per_seed.sum(), per_seed.detach(), logp.detach()
 
 
+def private_compile_cache() -> Path:
+    """Point PyTorch's compile cache at a folder only this user can write: ``<fpctl cache>/torch-inductor``.
+
+    Inductor's cache holds pickled graphs and compiled shared libraries that later
+    compiles load. Its default, ``/tmp/torchinductor_<user>``, is a name in a folder
+    every user can write, so another account can create it first. An explicit
+    ``TORCHINDUCTOR_CACHE_DIR`` is left as the user set it. Returns the folder.
+    """
+    chosen = os.environ.get("TORCHINDUCTOR_CACHE_DIR")
+    if chosen:
+        return Path(chosen)
+    from fpctl.physics import cache_dir
+
+    path = cache_dir() / "torch-inductor"
+    path.mkdir(parents=True, exist_ok=True, mode=0o700)
+    os.chmod(path, 0o700)
+    os.environ["TORCHINDUCTOR_CACHE_DIR"] = str(path)
+    return path
+
+
 class FastUpdate:
     """The gradient step of one or several :class:`~fpctl.learn.sac.PaperSAC` (see the module's text).
 
@@ -141,8 +163,8 @@ class FastUpdate:
         Their networks, optimisers, temperatures, replay buffers and settings (``bf16``).
     compile : bool
         ``torch.compile`` the two losses (the first steps then take some seconds
-        to compile; the compiled code is cached on disk by PyTorch). False runs
-        the same functions eagerly.
+        to compile; the compiled code is cached on disk by PyTorch, in
+        :func:`private_compile_cache`). False runs the same functions eagerly.
     generators : list of (torch.Generator, numpy.random.Generator), optional
         Each seed's generators of the noise and of its minibatch's indices. Without
         them (one model, as stable-baselines3's ``train``) the noise comes from
@@ -158,6 +180,7 @@ class FastUpdate:
         self.bf16 = bool(self.models[0].settings.bf16)
         self.critic_loss, self.actor_loss = critic_loss, actor_loss
         if compile:
+            private_compile_cache()
             self.critic_loss = th.compile(critic_loss, dynamic=False)
             self.actor_loss = th.compile(actor_loss, dynamic=False)
 
