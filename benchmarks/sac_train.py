@@ -56,7 +56,7 @@ def build(kind: str, warmup: int, bf16: bool = False, fast: bool = True, seeds: 
                     batch_size=256, buffer_size=300_000, seed=0, device="cpu")
     elif kind == "stack":  # fpctl train --seeds: no evaluations or checkpoints inside the timed steps
         s = SACSettings(learning_starts=warmup // 2, bf16=bf16, eval_every=10**8, checkpoint_every=10**8)
-        stack = SeedStack(tmp / f"stack{seeds}", list(range(seeds)), 10**8, settings=s, progress=False).__enter__()
+        stack = SeedStack(tmp / f"stack{seeds}", list(range(seeds)), 10**8, settings=s).__enter__()
         stack.run(warmup)
         return _Learner(stack=stack)
     else:

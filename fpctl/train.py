@@ -149,6 +149,8 @@ class _Run:
         self.last: dict[str, float] = {}
         self.last_eval: dict[str, float] = {}
         self.model: Any = None
+        self.episodes: _CSV | None = None  # the logs, once open_logs has opened them
+        self.evals: _CSV | None = None
         self.episode: Recorder | None = None  # the episode in progress
         self.greedy: Any = None  # the policy being trained, obs -> action (set once the model exists)
         self.bar: Any = None
@@ -182,9 +184,9 @@ class _Run:
 
         try:
             model, state = checkpoint.load(self.ckpt, self.env)
+        except checkpoint.MissingCheckpoint:
+            raise CheckpointNotFound(f"--resume: no checkpoint in {self.ckpt}") from None
         except checkpoint.CheckpointError as exc:
-            if not (self.ckpt / "state.json").is_file() and not (self.ckpt / "model.zip").is_file():
-                raise CheckpointNotFound(f"--resume: no checkpoint in {self.ckpt}") from None
             raise TrainError(f"--resume: {exc}") from None
         if state["seed"] != self.seed:
             raise TrainError(f"--resume: the checkpoint is of seed {state['seed']}, not {self.seed}")
@@ -205,8 +207,17 @@ class _Run:
         self.evals = _CSV(self.out / "evals.csv", EVAL_FIELDS, keep)
 
     def close_logs(self) -> None:
-        self.episodes.close()
-        self.evals.close()
+        """Close the logs (if open; again is a no-op)."""
+        for log in (self.episodes, self.evals):
+            if log is not None:
+                log.close()
+        self.episodes = self.evals = None
+
+    def write_settings(self, steps: int, scenario: dict[str, Any] | None, **extra: Any) -> None:
+        """``settings.json``: the resolved SAC settings, task config, seed, steps (and scenario, if any)."""
+        write_atomic(self.out / "settings.json", json.dumps(
+            {"sac": self.settings.__dict__, "config": self.config.to_dict(), "seed": self.seed, "steps": steps}
+            | extra | ({"scenario": scenario} if scenario else {}), indent=2))
 
     def record_step(self, step: int, reward: float, info: dict[str, Any], done: bool) -> None:
         """One environment step: the episode's log at its end, the greedy evaluation, the progress bar."""
@@ -335,9 +346,7 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
         run.model = model
         model.after_store = run.after_store
         run.greedy = _greedy(model, s, cfg)
-        write_atomic(out / "settings.json", json.dumps({"sac": s.__dict__, "config": cfg.to_dict(), "seed": seed,
-                                                       "steps": total} | ({"scenario": plain} if plain else {}),
-                                                      indent=2))
+        run.write_settings(total, plain)
         run.open_logs(done_steps if resume else None)
         t0 = time.perf_counter()
         _learn(run, model, total, done_steps, resume, progress)
@@ -375,7 +384,7 @@ class SeedStack:
     """
 
     def __init__(self, out: str | Path, seeds: list[int], total: int, config: Config | None = None,
-                 settings: SACSettings | None = None, resume: bool = False, progress: bool = True,
+                 settings: SACSettings | None = None, resume: bool = False,
                  scenario: Scenario | None = None) -> None:
         import contextlib
 
@@ -385,7 +394,7 @@ class SeedStack:
             raise TrainError(f"--seeds: give distinct seeds, got {self.seeds}")
         if not self.settings.fast_update:
             raise TrainError("--seeds trains the seeds as one stacked step: it needs fast_update = true")
-        self.out, self.total, self.resume, self.progress = Path(out), int(total), resume, progress
+        self.out, self.total, self.resume = Path(out), int(total), resume
         self.scenario = scenario
         self._stack = contextlib.ExitStack()
 
@@ -418,9 +427,7 @@ class SeedStack:
                 model = PaperSAC(env, s, seed=seed)
                 reset_seed = seed
             run.model, run.greedy = model, _greedy(model, s, cfg)
-            write_atomic(folder / "settings.json", json.dumps(
-                {"sac": s.__dict__, "config": cfg.to_dict(), "seed": seed, "steps": self.total,
-                 "stacked_with": self.seeds} | ({"scenario": self.plain} if self.plain else {}), indent=2))
+            run.write_settings(self.total, self.plain, stacked_with=self.seeds)
             run.open_logs(model.num_timesteps if self.resume else None)
             self.runs.append(run)
             self.models.append(model)
@@ -440,8 +447,7 @@ class SeedStack:
 
     def __exit__(self, *exc: object) -> None:
         for run in getattr(self, "runs", []):
-            if getattr(run, "episodes", None) is not None:
-                run.close_logs()
+            run.close_logs()
         self._stack.close()
 
     def _gradient_steps(self) -> None:
@@ -490,7 +496,6 @@ class SeedStack:
         """The final checkpoints (no update pending) and each seed's exported policy; their metadata."""
         for run in self.runs:
             run.close_logs()
-            run.episodes = None
         speed = {"steps_per_second": len(self.models) * (self.step - self.first) / max(elapsed, 1e-9),
                  "stacked_with": self.seeds}
         metas = {}
@@ -510,7 +515,7 @@ def train_seeds(out: str | Path, seeds: list[int], steps: int | None = None, con
     """
     s = settings or load_sac_settings()
     total = int(steps if steps is not None else s.steps)
-    with SeedStack(out, seeds, total, config, s, resume, progress, scenario) as stack:
+    with SeedStack(out, seeds, total, config, s, resume, scenario) as stack:
         t0 = time.perf_counter()
         with _progress(progress) as bar:
             for run in stack.runs:
@@ -532,23 +537,25 @@ def export_checkpoint(run_dir: str | Path, out: str | Path, eval_episodes: int |
         The folder has no checkpoint.
     """
     from fpctl.learn import checkpoint
-    from fpctl.learn.settings import SACSettings
 
     run_dir = Path(run_dir)
     ckpt = run_dir / "checkpoint"
+    run: dict[str, Any] = {}
+
+    def make_env(settings: SACSettings) -> Any:  # called by load once the checkpoint is known to be there
+        try:
+            run["info"] = json.loads((run_dir / "settings.json").read_text())
+            run["config"] = Config.from_dict(run["info"]["config"])
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise TrainError(f"{run_dir / 'settings.json'}: cannot be read ({exc})") from None
+        return _training_env(run["config"], settings)
+
     try:
-        state = checkpoint.read_state(ckpt)
-        info = json.loads((run_dir / "settings.json").read_text())
-        cfg = Config.from_dict(info["config"])
-        env = _training_env(cfg, SACSettings(**state["settings"]))
-        model, state = checkpoint.load(ckpt, env)
-    except checkpoint.OldCheckpoint as exc:
-        raise TrainError(str(exc)) from None
+        model, state = checkpoint.load(ckpt, make_env)
+    except checkpoint.MissingCheckpoint as exc:
+        raise CheckpointNotFound(str(exc)) from None
     except checkpoint.CheckpointError as exc:
-        if not ckpt.is_dir() or not any(ckpt.iterdir()):
-            raise CheckpointNotFound(f"no checkpoint in {ckpt}") from None
         raise TrainError(str(exc)) from None
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise TrainError(f"{run_dir / 'settings.json'}: cannot be read ({exc})") from None
+    cfg, info = run["config"], run["info"]
     n = eval_episodes or model.settings.eval_episodes
     return _export(model, Path(out), cfg, state["seed"], state["step"], n, scenario=info.get("scenario"))

@@ -25,6 +25,7 @@ resumed run makes the same sequence of updates as one that never stopped.
 
 from __future__ import annotations
 
+import io
 import json
 from dataclasses import asdict
 from pathlib import Path
@@ -35,7 +36,7 @@ import numpy as np
 from fpctl._io import write_atomic
 from fpctl.errors import FpctlError
 
-__all__ = ["FORMAT", "CheckpointError", "OldCheckpoint", "load", "read_state", "save"]
+__all__ = ["FORMAT", "CheckpointError", "MissingCheckpoint", "OldCheckpoint", "load", "read_state", "save"]
 
 FORMAT = "fpctl-sac-checkpoint"
 VERSION = 1
@@ -46,6 +47,10 @@ _BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "do
 
 class CheckpointError(FpctlError, ValueError):
     """A checkpoint folder is missing, corrupt, or does not fit the run."""
+
+
+class MissingCheckpoint(CheckpointError):
+    """The folder holds no checkpoint at all."""
 
 
 class OldCheckpoint(CheckpointError):
@@ -88,8 +93,6 @@ def save(model: Any, folder: Path, step: int, seed: int, env_rng: dict[str, Any]
     arrays = {k: getattr(buf, k)[:n] for k in _BUFFER_ARRAYS}
     if hasattr(buf, "dr_dw"):
         arrays["dr_dw"] = buf.dr_dw[:n]
-    import io
-
     raw = io.BytesIO()
     np.savez(raw, **arrays)
     write_atomic(folder / BUFFER, raw.getvalue())
@@ -114,7 +117,7 @@ def read_state(folder: Path) -> dict[str, Any]:
     """The checkpoint's ``state.json``, checked; :class:`OldCheckpoint` for stable-baselines3's format."""
     path = folder / STATE
     if not path.is_file() and not (folder / "model.zip").is_file():
-        raise CheckpointError(f"no checkpoint in {folder}")
+        raise MissingCheckpoint(f"no checkpoint in {folder}")
     if not (folder / WEIGHTS).is_file():
         raise OldCheckpoint(f"{folder} holds a checkpoint of an older fpctl (model.zip, replay_buffer.pkl), which "
                             f"is not loaded: unpickling a file can run code. Train into another --out, or export "
@@ -138,6 +141,9 @@ def read_state(folder: Path) -> dict[str, Any]:
 
 def load(folder: Path, env: Any) -> tuple[Any, dict[str, Any]]:
     """The :class:`~fpctl.learn.sac.PaperSAC` saved in ``folder``, on ``env``, and its ``state.json``.
+
+    ``env`` is the training environment, or a function that makes it from the
+    checkpoint's :class:`~fpctl.learn.settings.SACSettings`.
 
     Reads only safetensors, ``.npz`` without pickle, and JSON. The model's
     ``pending_update`` is True when the saved step's gradient update is still
@@ -165,7 +171,7 @@ def load(folder: Path, env: Any) -> tuple[Any, dict[str, Any]]:
         tensors = load_file(str(folder / WEIGHTS))
     except (SafetensorError, OSError, ValueError) as exc:
         raise CheckpointError(f"{folder / WEIGHTS}: corrupt safetensors file ({exc})") from None
-    model = PaperSAC(env, settings, seed=None)
+    model = PaperSAC(env(settings) if callable(env) else env, settings, seed=None)
     try:
         policy = {k[len("policy."):]: v for k, v in tensors.items() if k.startswith("policy.")}
         model.policy.load_state_dict(policy, strict=True)
