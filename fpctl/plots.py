@@ -180,6 +180,7 @@ def fig9(fronts: Mapping[str, Sequence[dict]], path, *, knees: Mapping[str, int]
         :func:`fpctl.sweep.collect` gives them.
     path : path
         Where to write the figure.
+        Rows with a ``ci`` entry (95 % intervals over training seeds) get error bars.
     knees : dict
         ``{family: index of its knee in fronts[family]}`` (:func:`fpctl.sweep.knee`).
     paper_range : dict
@@ -210,6 +211,12 @@ def fig9(fronts: Mapping[str, Sequence[dict]], path, *, knees: Mapping[str, int]
         force = np.array([r["force_error"] for r in rows])
         w = np.array([r["w_p"] for r in rows])
         ax.plot(pos, force, ls=styles.get(family, "-"), color=lines.get(family, "0.5"), lw=1.2, zorder=1)
+        if any(r.get("ci") for r in rows):  # 95 % intervals over training seeds
+            err = [[[v - r["ci"][m][0] if m in r.get("ci", {}) else 0.0 for r, v in zip(rows, vals)],
+                    [r["ci"][m][1] - v if m in r.get("ci", {}) else 0.0 for r, v in zip(rows, vals)]]
+                   for m, vals in (("pos_error", pos), ("force_error", force))]
+            ax.errorbar(pos, force, xerr=err[0], yerr=err[1], fmt="none", ecolor=lines.get(family, "0.5"),
+                        alpha=0.5, lw=0.9, capsize=2, zorder=1)
         sc = ax.scatter(pos, force, c=w, cmap="viridis", norm=norm, marker=markers.get(family, "o"), s=60,
                         edgecolors="k", linewidths=0.5, zorder=2, label=labels.get(family, family))
         k = knees[family]

@@ -160,8 +160,10 @@ class Job:
 
 def make_jobs(family: str, weights: Sequence[float], out: str | Path, *, seeds: Sequence[int] = (42,),
               steps: int = 0, config: Config | None = None, settings: dict[str, Any] | None = None,
-              policy: str | Path = "", episodes: int = 30, eval_seed: int = 1000) -> list[Job]:
-    """The jobs of a sweep of ``family`` over ``weights`` (and ``seeds`` for ``sac``)."""
+              policy: str | Path | Sequence[str | Path] = "", episodes: int = 30,
+              eval_seed: int = 1000) -> list[Job]:
+    """The jobs of a sweep of ``family`` over ``weights`` (and ``seeds`` for ``sac``; for ``conditioned``,
+    ``policy`` may be several policies, one per training seed)."""
     if family not in FAMILIES:
         raise SweepError(f"family must be one of {', '.join(FAMILIES)}, got {family!r}")
     if episodes < 1:
@@ -173,24 +175,41 @@ def make_jobs(family: str, weights: Sequence[float], out: str | Path, *, seeds: 
         return [Job("sac", w, str(out), seed=s, steps=int(steps), config=cfg, settings=dict(settings or {}),
                     episodes=episodes, eval_seed=eval_seed) for w in weights for s in seeds]
     if family == "conditioned":
-        from fpctl.learn.policy import PolicyError, load_policy, policy_paths
+        return _conditioned_jobs(weights, out, policy, cfg, settings, episodes, eval_seed)
+    mark = fingerprint("mpc") if family == "mpc" else ""
+    return [Job(family, w, str(out), config=cfg, settings=dict(settings or {}), episodes=episodes,
+                eval_seed=eval_seed, fingerprint=mark) for w in weights]
 
-        if not policy:
-            raise SweepError("--conditioned: the path of a weight-conditioned policy is required")
+
+def _conditioned_jobs(weights: Sequence[float], out: str | Path, policy: str | Path | Sequence[str | Path],
+                      cfg: dict[str, Any], settings: dict[str, Any] | None, episodes: int,
+                      eval_seed: int) -> list[Job]:
+    """One job per weight and weight-conditioned policy (several: one per training seed, each its own seed)."""
+    from fpctl.learn.policy import PolicyError, load_policy, policy_paths
+
+    policies = [policy] if isinstance(policy, (str, Path)) else list(policy)
+    if not policies or not all(str(p) for p in policies):
+        raise SweepError("--conditioned: the path of a weight-conditioned policy is required")
+    jobs, seen = [], {}
+    for p in policies:
         try:
-            _, desc = load_policy(policy)
+            _, desc = load_policy(p)
         except PolicyError as exc:
             raise SweepError(f"--conditioned: {exc}") from None
         if not desc.get("conditioned"):
-            raise SweepError(f"--conditioned: {policy} is not a weight-conditioned policy "
+            raise SweepError(f"--conditioned: {p} is not a weight-conditioned policy "
                              "(train one with fpctl train --conditioned)")
+        seed = int(desc.get("seed", 0))
+        if seed in seen:
+            raise SweepError(f"--conditioned: {p} and {seen[seed]} are both of training seed {seed}; give one "
+                             "policy per seed")
+        seen[seed] = p
         # The weights' hash is part of the job: a retrained policy at the same path is evaluated again.
-        digest = hashlib.sha256(policy_paths(policy)[0].read_bytes()).hexdigest()
-    else:
-        digest = ""
-    mark = fingerprint("mpc") if family == "mpc" else ""
-    return [Job(family, w, str(out), config=cfg, settings=dict(settings or {}), policy=str(policy),
-                policy_sha256=digest, episodes=episodes, eval_seed=eval_seed, fingerprint=mark) for w in weights]
+        digest = hashlib.sha256(policy_paths(p)[0].read_bytes()).hexdigest()
+        jobs += [Job("conditioned", w, str(out), seed=seed, config=cfg, settings=dict(settings or {}),
+                     policy=str(p), policy_sha256=digest, episodes=episodes, eval_seed=eval_seed)
+                 for w in weights]
+    return jobs
 
 
 def _summary(result: Any) -> dict[str, float | None]:
@@ -284,6 +303,11 @@ def run_job(job: Job) -> dict[str, Any]:
     cfg = Config.from_dict(job.config)
     t0 = time.perf_counter()
     ctrl, extra = _POINTS[job.family](job, cfg)
+    return _evaluate_point(job, cfg, ctrl, extra, t0)
+
+
+def _evaluate_point(job: Job, cfg: Config, ctrl: Controller, extra: dict[str, Any], t0: float) -> dict[str, Any]:
+    """Evaluate a point's controller, write its ``result.json`` and return it."""
     res = evaluate(job.family, cfg, episodes=job.episodes, seed=job.eval_seed, controller=ctrl)
     result = {"job": job.key(), "family": job.family, "w_p": job.w_p, "seed": job.seed,
               "metrics": _summary(res), "seconds": time.perf_counter() - t0} | extra
@@ -293,6 +317,72 @@ def run_job(job: Job) -> dict[str, Any]:
         result["report"] = report
     _save_result(job, result)
     return result
+
+
+def _stackable(group: Sequence[Job]) -> bool | None:
+    """Whether the seeds of ``group`` can train as one stack: ``False`` (fresh), ``True`` (resume), ``None`` (no).
+
+    They can when none has a checkpoint yet, or when all have a stacked run's
+    checkpoint (its own generators saved) at the same step; a point trained alone
+    before (or a mix) is resumed alone.
+    """
+    from fpctl.learn import checkpoint
+
+    steps = set()
+    for job in group:
+        try:
+            state = checkpoint.read_state(job.dir / "checkpoint")
+        except checkpoint.MissingCheckpoint:
+            steps.add(None)
+            continue
+        except checkpoint.CheckpointError:
+            return None  # told by the point itself, trained alone
+        if "sampler" not in state["rng"]:
+            return None
+        steps.add(state["step"])
+    if steps == {None}:
+        return False
+    return True if len(steps) == 1 else None
+
+
+def run_group(group: Sequence[Job]) -> list[dict[str, Any]]:
+    """Run the seeds of one weight of a SAC sweep: trained side by side (:class:`fpctl.train.SeedStack`),
+    then each evaluated as :func:`run_job` does. A group of one, or one that cannot be stacked
+    (see :func:`_stackable`), runs point by point."""
+    todo = [j for j in group if _finished(j) is None]
+    stack = _stackable(todo) if len(todo) > 1 and todo[0].family == "sac" else None
+    if stack is None:
+        return [run_job(j) for j in group]
+    from fpctl.train import SeedStack
+
+    first = todo[0]
+    cfg = Config.from_dict(first.config)
+    train_cfg = cfg.with_overrides([f"reward.w_p={first.w_p!r}"])
+    t0 = time.perf_counter()
+    seeds = [j.seed for j in todo]
+    with SeedStack(first.out, seeds, first.steps, train_cfg, SACSettings(**first.settings), resume=stack,
+                   folders=[j.dir for j in todo]) as runs:
+        runs.run(first.steps)
+        metas = runs.finish(time.perf_counter() - t0)
+    for j in todo:
+        ctrl = make("sac", cfg, settings={"policy": str(j.dir / "policy")})
+        _evaluate_point(j, cfg, ctrl, {"train_steps": metas[j.seed]["steps"], "resumed": stack,
+                                       "stacked_with": seeds}, t0)
+    return [run_job(j) for j in group]  # every point now has its result.json
+
+
+def groups(jobs: Sequence[Job]) -> list[list[int]]:
+    """The jobs' indices in the units they run in: the seeds of one weight of a SAC sweep together (when its
+    settings have the stacked step, ``fast_update``), every other job alone."""
+    units: dict[str, list[int]] = {}
+    for i, job in enumerate(jobs):
+        key = job.key()
+        if job.family == "sac" and job.settings.get("fast_update", True):
+            key.pop("seed")
+        else:
+            key["index"] = i
+        units.setdefault(json.dumps(key, sort_keys=True, default=str), []).append(i)
+    return list(units.values())
 
 
 def _save_result(job: Job, result: dict[str, Any]) -> None:
@@ -332,16 +422,42 @@ def run_jobs(jobs: Sequence[Job], executor: str = "local", *, workers: int | Non
         if on_done:
             on_done(jobs[i], result)
 
-    executors.run(run_job, [jobs[i] for i in todo], lambda k, result: done(todo[k], result), executor,
+    units = groups([jobs[i] for i in todo])
+
+    def unit_done(k: int, unit_results: list[dict[str, Any]]) -> None:
+        for i, result in zip(units[k], unit_results):
+            done(todo[i], result)
+
+    executors.run(run_group, [[jobs[todo[i]] for i in unit] for unit in units], unit_done, executor,
                   workers=workers, address=address)
     return [results[i] for i in range(len(jobs))]
+
+
+def interval(values: Sequence[float]) -> tuple[float, float] | None:
+    """95 % bootstrap interval of the mean of ``values`` (per-seed results); ``None`` for fewer than two.
+
+    Percentile bootstrap (:func:`scipy.stats.bootstrap`, 9,999 resamples, fixed
+    seed): with three seeds it is close to their range, which is what three seeds
+    can say.
+    """
+    from scipy.stats import bootstrap
+
+    v = np.asarray([x for x in values if x is not None], dtype=float)
+    if v.size < 2:
+        return None
+    if np.ptp(v) == 0.0:
+        return float(v[0]), float(v[0])
+    ci = bootstrap((v,), np.mean, confidence_level=0.95, n_resamples=9999, method="percentile",
+                   random_state=np.random.default_rng(0)).confidence_interval
+    return float(ci.low), float(ci.high)
 
 
 def collect(out: str | Path) -> dict[str, list[dict[str, Any]]]:
     """Every family's front found under ``out``: per weight, the mean over training seeds.
 
-    Returns ``{family: [{"w_p", "seeds", "train_steps", <metric>: mean, ...}, ...]}``
-    sorted by weight.
+    Returns ``{family: [{"w_p", "seeds", "train_steps", <metric>: mean, "ci": {<metric>: [low, high]},
+    "by_seed": {<metric>: [value per seed]}, ...}, ...]}`` sorted by weight; ``ci`` (95 % bootstrap
+    interval over seeds, :func:`interval`) is empty with one seed.
     """
     out = Path(out)
     fronts: dict[str, list[dict[str, Any]]] = {}
@@ -355,11 +471,17 @@ def collect(out: str | Path) -> dict[str, list[dict[str, Any]]]:
             by_w.setdefault(float(r["w_p"]), []).append(r)
         rows = []
         for w in sorted(by_w):
-            rs = by_w[w]
-            row: dict[str, Any] = {"w_p": w, "seeds": sorted(int(r.get("policy_seed", r["seed"])) for r in rs),
+            rs = sorted(by_w[w], key=lambda r: int(r.get("policy_seed", r["seed"])))
+            row: dict[str, Any] = {"w_p": w, "seeds": [int(r.get("policy_seed", r["seed"])) for r in rs],
                                    "train_steps": int(sum(r.get("train_steps", 0) for r in rs))}
+            row["ci"], row["by_seed"] = {}, {}
             for m in METRICS:
-                row[m] = _mean([r["metrics"].get(m) for r in rs])
+                vals = [r["metrics"].get(m) for r in rs]
+                row[m] = _mean(vals)
+                row["by_seed"][m] = vals
+                ci = interval(vals)
+                if ci is not None:
+                    row["ci"][m] = list(ci)
             rows.append(row)
         if rows:
             fronts[family] = rows
@@ -388,11 +510,20 @@ def _ratio(a: float, b: float) -> float:
     return a / b
 
 
-def comparison_rows(fronts: dict[str, list[dict[str, Any]]]) -> list[dict[str, Any]]:
-    """The conditioned policy against the per-weight sweep, at the weights both have.
+def _matches(cond: float, per: dict[str, Any], m: str) -> bool:
+    """The conditioned error is no worse than the per-weight one: at most the top of its 95 % interval
+    over seeds, or at most 10 % above its mean."""
+    top = per["ci"].get(m, [per[m], per[m]])[1] if per.get("ci") else per[m]
+    return bool(cond <= max(top, 1.1 * per[m]))
 
-    Each row has both errors of both and their ratios (conditioned / per-weight);
-    ``within_10pct`` is true when neither error is more than 10 % worse.
+
+def comparison_rows(fronts: dict[str, list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    """The conditioned policies against the per-weight sweep, at the weights both have.
+
+    Each row has both errors of both (means over seeds), their ratios (conditioned /
+    per-weight) and the per-weight 95 % intervals; ``within_10pct`` is true when
+    neither conditioned error is more than 10 % worse, ``matches`` when neither is
+    above the per-weight interval's top or 10 % above its mean (:func:`_matches`).
     """
     if "sac" not in fronts or "conditioned" not in fronts:
         return []
@@ -405,8 +536,23 @@ def comparison_rows(fronts: dict[str, list[dict[str, Any]]]) -> list[dict[str, A
         rp, rf = _ratio(c["pos_error"], s["pos_error"]), _ratio(c["force_error"], s["force_error"])
         rows.append({"w_p": c["w_p"], "pos_sac": s["pos_error"], "pos_cond": c["pos_error"], "pos_ratio": rp,
                      "force_sac": s["force_error"], "force_cond": c["force_error"], "force_ratio": rf,
-                     "within_10pct": bool(rp <= 1.1 and rf <= 1.1)})
+                     "pos_sac_ci": s.get("ci", {}).get("pos_error"),
+                     "force_sac_ci": s.get("ci", {}).get("force_error"),
+                     "pos_cond_ci": c.get("ci", {}).get("pos_error"),
+                     "force_cond_ci": c.get("ci", {}).get("force_error"),
+                     "within_10pct": bool(rp <= 1.1 and rf <= 1.1),
+                     "matches": _matches(c["pos_error"], s, "pos_error") and _matches(c["force_error"], s,
+                                                                                     "force_error")})
     return rows
+
+
+def _ci(mean: float, ci: list[float] | None, fmt: str) -> str:
+    """A mean, with its 95 % interval over seeds when there is one."""
+    return f"{mean:{fmt}}" + (f" [{ci[0]:{fmt}}, {ci[1]:{fmt}}]" if ci else "")
+
+
+def _cell(row: dict[str, Any], m: str, fmt: str) -> str:
+    return _ci(row[m], row.get("ci", {}).get(m), fmt)
 
 
 def markdown(fronts: dict[str, list[dict[str, Any]]]) -> str:
@@ -414,30 +560,37 @@ def markdown(fronts: dict[str, list[dict[str, Any]]]) -> str:
     lines = []
     for family, rows in fronts.items():
         k = knee(rows)
-        lines += [f"### {LABELS[family]}", "",
-                  "| w_p | pos err (m) | force err (N) | contact | return | safety steps | training seeds | train steps |",
-                  "|---|---|---|---|---|---|---|---|"]
+        lines += [f"### {LABELS[family]}", ""]
+        if any(r.get("ci") for r in rows):
+            lines += ["Means over the training seeds, with 95 % bootstrap intervals over seeds in brackets.", ""]
+        lines += [("| w_p | pos err (m) | force err (N) | contact | return | safety steps | training seeds "
+                   "| train steps |"), "|---|---|---|---|---|---|---|---|"]
         for i, r in enumerate(rows):
             w = f"**{r['w_p']:g} (knee)**" if i == k else f"{r['w_p']:g}"
             seeds = "—" if family == "mpc" else ",".join(map(str, r["seeds"]))
             steps = "—" if family == "mpc" else str(r["train_steps"])
-            lines.append(f"| {w} | {r['pos_error']:.4f} | {r['force_error']:.3f} | {r['contact_ratio']:.4f} | "
-                         f"{r['ret']:.1f} | {r['safety_steps']:.2f} | {seeds} | {steps} |")
+            lines.append(f"| {w} | {_cell(r, 'pos_error', '.4f')} | {_cell(r, 'force_error', '.3f')} | "
+                         f"{r['contact_ratio']:.4f} | {r['ret']:.1f} | {r['safety_steps']:.2f} | {seeds} | "
+                         f"{steps} |")
         lines.append("")
     comp = comparison_rows(fronts)
     if comp:
         total = sum(r["train_steps"] for r in fronts["sac"])
         cond_steps = max(r["train_steps"] for r in fronts["conditioned"])
         ok = sum(r["within_10pct"] for r in comp)
+        match = sum(r["matches"] for r in comp)
         lines += ["### Conditioned policy vs one SAC per weight", "",
-                  (f"Training steps: {cond_steps} (one conditioned run) vs {total} (the per-weight sweep). "
-                   f"Within 10 % on both errors at {ok} of {len(comp)} weights."), "",
+                  (f"Training steps: {cond_steps} (the conditioned runs) vs {total} (the per-weight sweep). "
+                   f"Within 10 % on both errors at {ok} of {len(comp)} weights; no worse than the per-weight "
+                   f"95 % interval's top (or 10 % above its mean) on both errors at {match} of {len(comp)}."), "",
                   ("| w_p | pos per-weight | pos conditioned | ratio | force per-weight | force conditioned | ratio "
-                   "| within 10 % |"), "|---|---|---|---|---|---|---|---|"]
+                   "| within 10 % | within interval or 10 % |"), "|---|---|---|---|---|---|---|---|---|"]
         for r in comp:
-            lines.append(f"| {r['w_p']:g} | {r['pos_sac']:.4f} | {r['pos_cond']:.4f} | {r['pos_ratio']:.2f} | "
-                         f"{r['force_sac']:.3f} | {r['force_cond']:.3f} | {r['force_ratio']:.2f} | "
-                         f"{'yes' if r['within_10pct'] else 'no'} |")
+            lines.append(f"| {r['w_p']:g} | {_ci(r['pos_sac'], r['pos_sac_ci'], '.4f')} | "
+                         f"{_ci(r['pos_cond'], r['pos_cond_ci'], '.4f')} | "
+                         f"{r['pos_ratio']:.2f} | {_ci(r['force_sac'], r['force_sac_ci'], '.3f')} | "
+                         f"{_ci(r['force_cond'], r['force_cond_ci'], '.3f')} | {r['force_ratio']:.2f} | {'yes' if r['within_10pct'] else 'no'} | "
+                         f"{'yes' if r['matches'] else 'no'} |")
         lines.append("")
     lines.append(f"Paper's reported range: position {PAPER_RANGE['pos_error'][0]}–{PAPER_RANGE['pos_error'][1]} m, "
                  f"force {PAPER_RANGE['force_error'][0]}–{PAPER_RANGE['force_error'][1]} N.")

@@ -381,11 +381,13 @@ class SeedStack:
     another's: a seed trained beside others ends with the weights it has trained
     alone. Use it as a context manager (it holds the folders' locks); :meth:`run`
     trains up to a step, :meth:`finish` writes the final checkpoints and policies.
+    ``folders`` puts the seeds' runs elsewhere than ``out/seed<N>`` (one per seed,
+    in order; ``out`` is then neither used nor locked), as the sweep does.
     """
 
     def __init__(self, out: str | Path, seeds: list[int], total: int, config: Config | None = None,
                  settings: SACSettings | None = None, resume: bool = False,
-                 scenario: Scenario | None = None) -> None:
+                 scenario: Scenario | None = None, folders: list[str | Path] | None = None) -> None:
         import contextlib
 
         self.config, self.settings = config or Config(), settings or load_sac_settings()
@@ -395,6 +397,9 @@ class SeedStack:
         if not self.settings.fast_update:
             raise TrainError("--seeds trains the seeds as one stacked step: it needs fast_update = true")
         self.out, self.total, self.resume = Path(out), int(total), resume
+        if folders is not None and len(folders) != len(self.seeds):
+            raise TrainError(f"SeedStack: {len(folders)} folders for {len(self.seeds)} seeds")
+        self.folders = None if folders is None else [Path(f) for f in folders]
         self.scenario = scenario
         self._stack = contextlib.ExitStack()
 
@@ -405,12 +410,13 @@ class SeedStack:
         from fpctl.learn.sac import PaperSAC
 
         s, cfg = self.settings, self.config
-        self._stack.enter_context(folder_lock(self.out))
+        if self.folders is None:  # out/seed<N>; a caller that names the folders holds what is above them
+            self._stack.enter_context(folder_lock(self.out))
         th.set_num_threads(s.threads)
         self.plain = self.scenario.to_plain() if self.scenario is not None else None
         self.runs, self.models, self.gens, self.obs = [], [], [], []
-        for seed in self.seeds:
-            folder = self.out / f"seed{seed}"
+        for k, seed in enumerate(self.seeds):
+            folder = self.out / f"seed{seed}" if self.folders is None else self.folders[k]
             self._stack.enter_context(folder_lock(folder))
             env = _training_env(cfg, s, self.scenario)
             run = _Run(folder, cfg, s, seed, env)

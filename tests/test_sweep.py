@@ -222,6 +222,69 @@ def test_half_finished_sweep_resumes(tmp_path):
     assert sweep.run_jobs(jobs[1:], workers=1)[0]["seconds"] > 0
 
 
+def test_the_seeds_of_a_weight_train_side_by_side_and_resume_so(tmp_path):
+    from fpctl.train import SeedStack
+
+    settings = asdict(SACSettings(**TINY))
+    jobs = sweep.make_jobs("sac", (0.3, 0.7), tmp_path, seeds=(1, 2), steps=200, settings=settings, episodes=1)
+    jobs += sweep.make_jobs("mpc", (0.3, 0.7), tmp_path, episodes=1)
+    assert sweep.groups(jobs) == [[0, 1], [2, 3], [4], [5]]  # one unit per weight's seeds; the MPC's points alone
+    eager = sweep.make_jobs("sac", (0.3,), tmp_path, seeds=(1, 2), steps=200, episodes=1,
+                            settings=settings | {"fast_update": False})
+    assert sweep.groups(eager) == [[0], [1]]  # the eager step cannot stack
+    # The sweep was killed while the seeds of w_p = 0.3 trained: their checkpoints at step 100.
+    cfg = Config().with_overrides(["reward.w_p=0.3"])
+    with SeedStack(tmp_path, [1, 2], 200, cfg, SACSettings(**TINY), folders=[jobs[0].dir, jobs[1].dir]) as stack:
+        stack.run(150)
+    results = sweep.run_jobs(jobs[:2], workers=1)
+    for seed, r in zip((1, 2), results):
+        assert r["seed"] == seed and r["resumed"] is True and r["train_steps"] == 200
+        assert r["stacked_with"] == [1, 2]
+        assert json.loads((tmp_path / "sac" / f"wp0.300_seed{seed}" / "policy.json").read_text())["seed"] == seed
+    assert results[0]["metrics"] != results[1]["metrics"]
+    # A point trained alone before (no stacked generators in its checkpoint) is resumed alone.
+    from fpctl.train import train
+
+    alone = sweep.make_jobs("sac", (0.5,), tmp_path, seeds=(1, 2), steps=200, settings=settings, episodes=1)
+    train(alone[0].dir, seed=1, steps=100, config=Config().with_overrides(["reward.w_p=0.5"]),
+          settings=SACSettings(**TINY), progress=False)
+    assert sweep._stackable(alone) is None
+    results = sweep.run_jobs(alone, workers=1)
+    assert results[0]["resumed"] is True and "stacked_with" not in results[0] and results[1]["resumed"] is False
+
+
+def test_interval_and_the_comparison_with_it():
+    lo, hi = sweep.interval([1.0, 2.0, 4.0])
+    assert 1.0 <= lo < 7 / 3 < hi <= 4.0
+    assert sweep.interval([3.0]) is None and sweep.interval([2.0, 2.0]) == (2.0, 2.0)
+    per = {"w_p": 0.5, "pos_error": 0.2, "force_error": 1.0, "ci": {"pos_error": [0.1, 0.3], "force_error": [0.9, 1.05]}}
+    cond = {"w_p": 0.5, "pos_error": 0.29, "force_error": 1.09}
+    (row,) = sweep.comparison_rows({"sac": [per], "conditioned": [cond]})
+    assert row["matches"] and not row["within_10pct"]  # inside the position interval, force within 10 %
+    (row,) = sweep.comparison_rows({"sac": [per], "conditioned": [dict(cond, force_error=1.11)]})
+    assert not row["matches"]  # above both the interval's top and 1.1 x the mean
+    assert "0.2000 [0.1000, 0.3000]" in sweep.markdown({"sac": [per | {
+        "seeds": [1, 2, 3], "train_steps": 3, "contact_ratio": 0.9, "ret": 1.0, "safety_steps": 0.0}]})
+
+
+def test_several_conditioned_policies_one_per_seed(tmp_path):
+    from fpctl.train import train_seeds
+
+    s = SACSettings(**TINY, conditioned=True)
+    train_seeds(tmp_path / "c", [3, 4], steps=150, settings=s, progress=False)
+    policies = [tmp_path / "c" / f"seed{k}" / "policy" for k in (3, 4)]
+    jobs = sweep.make_jobs("conditioned", (0.2, 0.8), tmp_path / "sweep", policy=policies, episodes=1)
+    assert [(j.w_p, j.seed) for j in jobs] == [(0.2, 3), (0.8, 3), (0.2, 4), (0.8, 4)]
+    sweep.run_jobs(jobs, workers=1)
+    (front,) = sweep.collect(tmp_path / "sweep").values()
+    assert [r["seeds"] for r in front] == [[3, 4], [3, 4]]
+    for r in front:
+        lo, hi = r["ci"]["pos_error"]
+        assert min(r["by_seed"]["pos_error"]) <= lo <= r["pos_error"] <= hi <= max(r["by_seed"]["pos_error"])
+    with pytest.raises(sweep.SweepError, match="both of training seed 3"):
+        sweep.make_jobs("conditioned", (0.2,), tmp_path / "sweep", policy=[policies[0], policies[0]])
+
+
 def test_conditioned_points_are_evaluated_again_when_the_policy_changes(tmp_path):
     from fpctl.train import train
 

@@ -74,7 +74,8 @@ def _sweep_jobs(args: argparse.Namespace) -> list[Any]:
                        "per weight)")
     out = _sweep_out(args)
     if args.conditioned:
-        return sweep.make_jobs("conditioned", weights, out, policy=args.conditioned, config=cfg,
+        policies = [p.strip() for p in args.conditioned.split(",")]
+        return sweep.make_jobs("conditioned", weights, out, policy=policies, config=cfg,
                                episodes=args.episodes)
     if args.controller:
         if args.controller != "mpc":
@@ -166,8 +167,9 @@ def add_parsers(sub: Any) -> None:
 
     p = sub.add_parser("sweep", help="`fpctl sweep pareto`: the position-force front (Fig. 9)",
                        description="Evaluate a family at several position weights w_p (w_F = 1 - w_p): by default "
-                                   "train one SAC per weight and seed; --conditioned POLICY evaluates one "
-                                   "weight-conditioned policy at every weight; --controller mpc rescales the "
+                                   "train one SAC per weight and seed (the seeds of a weight side by side in one "
+                                   "process); --conditioned POLICY,... evaluates weight-conditioned policies "
+                                   "at every weight; --controller mpc rescales the "
                                    "MPC's cost weights. Finished points are kept and skipped when run again. "
                                    "Writes pareto.md, pareto.json and fig9.png (every family found in --out).")
     p.add_argument("what", choices=("pareto",), help="pareto: the position-force front")
@@ -176,7 +178,9 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--seeds", default="42", help="training seeds, comma-separated (default 42)")
     p.add_argument("--steps", type=int, help="training steps per point (default rl/sac.toml's, 300000)")
     add_executor_args(p, "the points")
-    p.add_argument("--conditioned", metavar="POLICY", help="evaluate this weight-conditioned policy (no training)")
+    p.add_argument("--conditioned", metavar="POLICY[,POLICY...]",
+                   help="evaluate these weight-conditioned policies (no training; one per training seed, "
+                        "e.g. runs/c/seed42/policy,runs/c/seed43/policy)")
     p.add_argument("--controller", help="evaluate a classical controller's front instead (mpc)")
     p.add_argument("--episodes", type=int, default=30, help="evaluation episodes per point (default 30)")
     p.add_argument("--out", help="sweep folder (default runs/pareto)")
