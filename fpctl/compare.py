@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from fpctl import executors
-from fpctl._io import write_atomic
+from fpctl._io import check_output, whole_folder, write_atomic
 from fpctl.config import Config
 from fpctl.controllers import Controller, get_spec, make
 from fpctl.env import ForcePositionEnv
@@ -122,6 +122,8 @@ def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int 
 
     for n in names:
         get_spec(n)  # unknown names fail before any work
+    if out is not None:
+        check_output(out)  # so does an output folder that cannot be written
     seeded = {n for n in names if sac_seeds and get_spec(n).load().trained}
     units = [(n, s) for n in names for s in (list(sac_seeds) if n in seeded else [None])]
     with Progress(TextColumn("{task.description:>12}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
@@ -141,7 +143,8 @@ def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int 
         else:
             results[n] = per_unit[(n, None)]
     if out is not None:
-        write_results(results, config, out, seed, scenario)
+        with whole_folder(out) as tmp:  # the old result or the new one, never a mix
+            write_results(results, config, tmp, seed, scenario)
     return results
 
 

@@ -32,7 +32,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from fpctl._io import folder_lock, write_atomic
+from fpctl._io import check_output, folder_lock, write_atomic
 from fpctl.config import Config
 from fpctl.env import ForcePositionEnv, WeightConditioned
 from fpctl.errors import FpctlError
@@ -329,7 +329,7 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
     cfg = config or Config()
     s = settings or load_sac_settings()
     total = int(steps if steps is not None else s.steps)
-    out = Path(out)
+    out = check_output(out)
     with folder_lock(out):
         th.set_num_threads(s.threads)
         env = _training_env(cfg, s, scenario)
@@ -410,6 +410,8 @@ class SeedStack:
         from fpctl.learn.sac import PaperSAC
 
         s, cfg = self.settings, self.config
+        for folder in [self.out] if self.folders is None else self.folders:
+            check_output(folder)
         if self.folders is None:  # out/seed<N>; a caller that names the folders holds what is above them
             self._stack.enter_context(folder_lock(self.out))
         th.set_num_threads(s.threads)
@@ -545,6 +547,9 @@ def export_checkpoint(run_dir: str | Path, out: str | Path, eval_episodes: int |
     from fpctl.learn import checkpoint
 
     run_dir = Path(run_dir)
+    if eval_episodes is not None and eval_episodes < 1:
+        raise TrainError(f"--episodes: must be >= 1, got {eval_episodes}")
+    check_output(f"{out}.json", "--out", folder=False)
     ckpt = run_dir / "checkpoint"
     run: dict[str, Any] = {}
 
@@ -552,7 +557,9 @@ def export_checkpoint(run_dir: str | Path, out: str | Path, eval_episodes: int |
         try:
             run["info"] = json.loads((run_dir / "settings.json").read_text())
             run["config"] = Config.from_dict(run["info"]["config"])
-        except (OSError, ValueError, KeyError, TypeError) as exc:
+        except KeyError as exc:
+            raise TrainError(f"{run_dir / 'settings.json'}: no {exc} entry (not a run folder of fpctl train?)") from None
+        except (OSError, ValueError, TypeError) as exc:
             raise TrainError(f"{run_dir / 'settings.json'}: cannot be read ({exc})") from None
         return _training_env(run["config"], settings)
 

@@ -96,10 +96,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from fpctl import sweep
-    from fpctl._io import folder_lock
+    from fpctl._io import check_output, folder_lock
 
     jobs = _sweep_jobs(args)
-    out = _sweep_out(args)
+    out = check_output(_sweep_out(args))
     console = Console(stderr=True)
     with folder_lock(out), Progress(TextColumn(f"pareto {jobs[0].family}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   console=console, disable=args.quiet) as bar:
@@ -136,7 +136,9 @@ def _cmd_plot(args: argparse.Namespace) -> int:
         for f in ("episodes.csv", "evals.csv"):
             if not (r / f).is_file():
                 raise CLIError(f"{r}: no {f} (is it a run folder of fpctl train, or rl/logs/seedN?)")
-    out = Path(args.out) if args.out else Path("results") / "training"
+    from fpctl._io import check_output
+
+    out = check_output(Path(args.out) if args.out else Path("results") / "training")
     for p in training_figures(runs, out):
         print(p)
     return 0
