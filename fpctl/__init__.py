@@ -33,8 +33,11 @@ ENV_ID = "fpctl/ForcePosition-v0"
 
 
 def _register() -> None:
+    # No max_episode_steps: the environment truncates itself after its config's task.duration (500 steps by
+    # default), so that gymnasium.make(ENV_ID, config=...) honours a changed duration; a caller's own
+    # max_episode_steps= still adds gymnasium's TimeLimit.
     if ENV_ID not in _gym.registry:
-        _gym.register(id=ENV_ID, entry_point="fpctl.env:ForcePositionEnv", max_episode_steps=500)
+        _gym.register(id=ENV_ID, entry_point="fpctl.env:ForcePositionEnv")
 
 
 _register()

@@ -94,16 +94,20 @@ def test_sb3_env_checker():
     check_env(ForcePositionEnv(), warn=True)
 
 
-def test_registered_with_time_limit():
-    env = gym.make(fpctl.ENV_ID)
-    assert env.spec.max_episode_steps == 500
+@pytest.mark.parametrize(("overrides", "steps"), [([], 500), (["task.duration=10"], 1000),
+                                                (["task.duration=1", "task.dt=0.02"], 50)])
+def test_registered_env_truncates_after_the_configs_duration(overrides, steps):
+    env = gym.make(fpctl.ENV_ID, config=Config().with_overrides(overrides))
     env.reset(seed=3)
     n, trunc = 0, False
     while not trunc:
         *_, term, trunc, _ = env.step(env.action_space.sample())
         n += 1
         assert not term
-    assert n == 500
+    assert n == steps
+    capped = gym.make(fpctl.ENV_ID, max_episode_steps=7)  # a caller's own limit is gymnasium's TimeLimit
+    capped.reset(seed=3)
+    assert [capped.step(capped.action_space.sample())[3] for _ in range(7)][-1]
 
 
 def _episode(env, seed, n=120):

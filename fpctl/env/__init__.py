@@ -6,7 +6,7 @@
 - :func:`~fpctl.env.render.render_arm` (:mod:`fpctl.env.render`): the ``rgb_array`` frame.
 """
 
-from fpctl.env.force_position import ForcePositionEnv, ResetOptionError
+from fpctl.env.force_position import ForcePositionEnv, ResetOptionError, SimulationDiverged
 from fpctl.env.wrappers import WeightConditioned
 
-__all__ = ["ForcePositionEnv", "ResetOptionError", "WeightConditioned"]
+__all__ = ["ForcePositionEnv", "ResetOptionError", "SimulationDiverged", "WeightConditioned"]

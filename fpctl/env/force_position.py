@@ -18,13 +18,28 @@ from fpctl.model import ArmModel, arm_from_config
 from fpctl.physics import make_stepper
 from fpctl.scenario import Scenario, generator
 
-__all__ = ["ForcePositionEnv", "ResetOptionError"]
+__all__ = ["ForcePositionEnv", "ResetOptionError", "SimulationDiverged"]
 
 _OPTION_KEYS = ("q", "v", "target_y", "ee", "w_p")
+#: The largest magnitude each reset option may have (its unit): the config's own bound for the target height and
+#: the start position, a few turns for the angles, ten times the observation's velocity scale for the speeds.
+_OPTION_BOUNDS = {"q": 100.0, "v": 100.0, "target_y": 10.0, "ee": 10.0}
 
 
 class ResetOptionError(FpctlError, ValueError):
     """A ``reset(options=...)`` entry is unknown or invalid."""
+
+
+class SimulationDiverged(FpctlError, FloatingPointError):
+    """The simulated state left physical bounds (a joint speed above :data:`MAX_JOINT_SPEED`, or not finite).
+
+    With the default 1 ms physics sub-step it does not happen; a long sub-step
+    (``task.dt / task.substeps``) makes the semi-implicit Euler integration unstable.
+    """
+
+
+#: rad/s; a joint faster than this (or a state that is not finite) stops the episode: the integration diverged.
+MAX_JOINT_SPEED = 1e4
 
 
 @dataclass(frozen=True, slots=True)
@@ -94,8 +109,10 @@ class ForcePositionEnv(gym.Env):
     curriculum is on), the target height (only with ``task.randomize_target``),
     then ``x``, then ``y``.
 
-    **Episode end.** Truncated after 5 s (500 steps, ``max_episode_steps`` of
-    the registration); never terminated.
+    **Episode end.** Truncated after ``task.duration`` (5 s: 500 steps), by the
+    environment itself, whether made directly or by ``gymnasium.make`` (the
+    registration sets no ``max_episode_steps``, so a changed duration holds); never
+    terminated.
 
     **Physics.** 10 semi-implicit Euler sub-steps of 1 ms per control step,
     the wall force recomputed every sub-step (:mod:`fpctl.physics`).
@@ -125,7 +142,8 @@ class ForcePositionEnv(gym.Env):
     ``reset(options=...)`` replays any scenario: ``q`` (rad) and ``v`` (rad/s)
     give the start explicitly (``v`` defaults to zero), or ``ee`` gives a start
     position ``(x, y)`` (m) solved with the configured elbow; ``target_y`` (m)
-    sets the target height; ``w_p`` (in ``[0, 1]``) sets the reward's position
+    sets the target height (``|q|``, ``|v|`` at most 100, ``|target_y|``,
+    ``|x|``, ``|y|`` at most 10, as the config's fields); ``w_p`` (in ``[0, 1]``) sets the reward's position
     weight for this episode (``w_F = 1 - w_p``; without it, the config's).
     ``info`` holds every reward term (``r_x``, ``r_y``,
     ``r_safe``, ``r_smooth``) and the reward's derivative with respect to the
@@ -245,15 +263,19 @@ class ForcePositionEnv(gym.Env):
         return self._obs.copy(), self._info(0.0, 0.0, 0.0, 0.0, 0.0)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
-        a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
-        if not (math.isfinite(a[0]) and math.isfinite(a[1])):
+        a = np.asarray(action, dtype=np.float64).reshape(2)
+        if not (math.isfinite(a[0]) and math.isfinite(a[1])):  # before the clip, which would hide an inf
             raise ValueError(f"action must be finite, got {action!r}")
+        a = np.clip(a, -1.0, 1.0)
         np.multiply(a, self.tau_max, out=self._tau)
         if self._delay is not None or self._torque_noise is not None:
             self._actuate()
         st = self._stepper
         st.step(self._tau)
         self._t += 1
+        v0, v1 = float(st.v[0]), float(st.v[1])
+        if not (abs(v0) < MAX_JOINT_SPEED and abs(v1) < MAX_JOINT_SPEED):  # also catches NaN
+            self._diverged(v0, v1)
         c = self._c
         fx = float(st.force[0])
         x, y = float(st.p[0]), float(st.p[1])
@@ -297,6 +319,13 @@ class ForcePositionEnv(gym.Env):
         if self._torque_noise is not None:
             self._tau += self._torque_noise * self.np_random.standard_normal(2)
             np.clip(self._tau, -self.tau_max, self.tau_max, out=self._tau)
+
+    def _diverged(self, v0: float, v1: float) -> None:
+        st, sub = self._stepper, self.config.task.dt / self.config.task.substeps
+        raise SimulationDiverged(
+            f"task.dt / task.substeps: the simulation diverged at step {self._t} (q = [{float(st.q[0]):.3g}, "
+            f"{float(st.q[1]):.3g}] rad, q_dot = [{v0:.3g}, {v1:.3g}] rad/s); the physics sub-step is "
+            f"{sub * 1e3:g} ms, make it shorter (the default is 1 ms: task.dt = 0.01, task.substeps = 10)")
 
     def _write_obs(self) -> None:
         st, o, c = self._stepper, self._obs, self._c
@@ -384,7 +413,10 @@ class ForcePositionEnv(gym.Env):
             try:
                 q = self.arm.ik(x, y, init.elbow)
             except ValueError as exc:
-                raise ResetOptionError(f"start position ({x:g}, {y:g}) m: {exc}") from None
+                source = ("ee" if "ee" in options else "init.near_wall_d_range, init.near_wall_y_range" if near
+                          else "init.x_range, init.y_range")
+                raise ResetOptionError(f"{source}: the start position ({x:g}, {y:g}) m cannot be reached: {exc}"
+                                       ) from None
         v = _finite_vector(options["v"], "v", "rad/s") if "v" in options else np.zeros(2)
         return q, v, target
 
@@ -453,6 +485,9 @@ def _finite_vector(value: Any, name: str, unit: str) -> np.ndarray:
         raise ResetOptionError(f"{name} must be 2 numbers ({unit}), got {value!r}") from None
     if a.shape != (2,) or not np.all(np.isfinite(a)):
         raise ResetOptionError(f"{name} must be 2 finite numbers ({unit}), got {value!r}")
+    bound = _OPTION_BOUNDS[name]
+    if np.any(np.abs(a) > bound):
+        raise ResetOptionError(f"{name} must be 2 numbers in [-{bound:g}, {bound:g}] ({unit}), got {value!r}")
     return a
 
 
@@ -461,4 +496,7 @@ def _finite_scalar(value: Any, name: str, unit: str) -> float:
         raise ResetOptionError(f"{name} must be a number ({unit}), got {value!r}")
     if not math.isfinite(float(value)):
         raise ResetOptionError(f"{name} must be finite ({unit}), got {value!r}")
+    bound = _OPTION_BOUNDS.get(name)
+    if bound is not None and abs(float(value)) > bound:
+        raise ResetOptionError(f"{name} must be in [-{bound:g}, {bound:g}] ({unit}), got {value!r}")
     return float(value)
