@@ -25,6 +25,13 @@ __all__ = ["FORMAT", "PolicyError", "export_policy", "load_policy", "policy_path
 FORMAT = "fpctl-sac-actor"
 VERSION = 1
 
+#: What a policy file may describe, checked before anything is allocated: every layer's width and the
+#: input and output sizes at most MAX_WIDTH, at most MAX_PARAMETERS in all, a JSON file of at most MAX_JSON bytes.
+MAX_WIDTH = 4096
+MAX_PARAMETERS = 20_000_000
+MAX_JSON = 1_000_000
+_FLOATS = {"F16": th.float16, "BF16": th.bfloat16, "F32": th.float32, "F64": th.float64}
+
 
 class PolicyError(FpctlError, ValueError):
     """A policy file is missing, corrupt, or does not match its description."""
@@ -89,29 +96,72 @@ def load_policy(path: str | Path) -> tuple[PolicyNet, dict[str, Any]]:
     for p in (w_path, j_path):
         if not p.is_file():
             raise PolicyError(f"policy file not found: {p}")
+    if j_path.stat().st_size > MAX_JSON:
+        raise PolicyError(f"{j_path}: {j_path.stat().st_size} bytes; a policy description is at most {MAX_JSON}")
     try:
         desc = json.loads(j_path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise PolicyError(f"{j_path}: not valid JSON ({exc})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        raise PolicyError(f"{j_path}: not valid JSON ({type(exc).__name__}: {str(exc)[:80]})") from None
     if not isinstance(desc, dict) or desc.get("format") != FORMAT:
         raise PolicyError(f"{j_path}: not an fpctl policy description (format must be {FORMAT!r})")
     if desc.get("version") != VERSION:
         raise PolicyError(f"{j_path}: version {desc.get('version')!r} is not supported (expected {VERSION})")
-    try:
-        arch = desc["architecture"]
-        net = PolicyNet(int(arch["obs_dim"]), int(arch["act_dim"]), tuple(int(h) for h in arch["hidden"]))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise PolicyError(f"{j_path}: bad architecture entry ({exc})") from None
+    obs_dim, act_dim, widths = _architecture(desc, j_path)
+    with th.device("meta"):  # the declared network's tensors, shapes only: nothing is allocated
+        shapes = {k: tuple(v.shape) for k, v in PolicyNet(obs_dim, act_dim, widths).state_dict().items()}
+    _check_header(w_path, shapes, j_path.name)
     try:
         tensors = load_file(str(w_path))
     except (SafetensorError, OSError, ValueError) as exc:
         raise PolicyError(f"{w_path}: corrupt safetensors file ({exc})") from None
-    try:
-        net.load_state_dict(tensors, strict=True)
-    except RuntimeError as exc:
-        raise PolicyError(f"{w_path}: weights do not match the architecture in {j_path.name}: "
-                          f"{str(exc).splitlines()[0]}") from None
     if not all(th.isfinite(t).all() for t in tensors.values()):
         raise PolicyError(f"{w_path}: weights are not finite")
+    net = PolicyNet(obs_dim, act_dim, widths)
+    net.load_state_dict({k: v.float() for k, v in tensors.items()}, strict=True)  # names and shapes checked above
     net.eval()
     return net, desc
+
+
+def _architecture(desc: dict[str, Any], j_path: Path) -> tuple[int, int, tuple[int, int, int]]:
+    """The description's input size, output size and three hidden widths, bounded (:data:`MAX_WIDTH`,
+    :data:`MAX_PARAMETERS`)."""
+    arch = desc.get("architecture")
+    if not isinstance(arch, dict):
+        raise PolicyError(f"{j_path}: architecture must be a table with obs_dim, act_dim and hidden")
+    widths = arch.get("hidden")
+    if not isinstance(widths, list) or len(widths) != 3:
+        raise PolicyError(f"{j_path}: architecture.hidden must be a list of 3 layer widths (the paper's trunk), "
+                          f"got {str(widths)[:60]}")
+    sizes = {"obs_dim": arch.get("obs_dim"), "act_dim": arch.get("act_dim")}
+    sizes |= {f"hidden[{i}]": h for i, h in enumerate(widths)}
+    for name, n in sizes.items():
+        if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= MAX_WIDTH:
+            raise PolicyError(f"{j_path}: architecture.{name} must be a whole number in [1, {MAX_WIDTH}], "
+                              f"got {str(n)[:40]}")
+    obs_dim, act_dim, (h1, h2, h3) = sizes["obs_dim"], sizes["act_dim"], widths
+    params = (obs_dim + 3) * h1 + (h1 + 3) * h2 + (h2 + 1) * h3 + (h3 + 1) * act_dim
+    if params > MAX_PARAMETERS:
+        raise PolicyError(f"{j_path}: the architecture has {params:,} parameters; at most {MAX_PARAMETERS:,}")
+    return obs_dim, act_dim, (h1, h2, h3)
+
+
+def _check_header(w_path: Path, shapes: dict[str, tuple[int, ...]], described_in: str) -> None:
+    """The weights file holds exactly the tensors of ``shapes``, each floating point: read from its header."""
+    from safetensors import SafetensorError, safe_open
+
+    try:
+        with safe_open(str(w_path), framework="pt") as f:
+            found = {k: (f.get_slice(k).get_dtype(), tuple(f.get_slice(k).get_shape())) for k in f.keys()}  # noqa: SIM118
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise PolicyError(f"{w_path}: corrupt safetensors file ({exc})") from None
+    if set(found) != set(shapes):
+        missing, extra = sorted(set(shapes) - set(found)), sorted(set(found) - set(shapes))
+        raise PolicyError(f"{w_path}: weights do not match the architecture in {described_in}: "
+                          f"missing {missing[:4]}, unexpected {extra[:4]}")
+    for k, (dtype, shape) in found.items():
+        if dtype not in _FLOATS:
+            raise PolicyError(f"{w_path}: tensor {k} is {dtype}; weights must be floating point "
+                              f"({', '.join(_FLOATS)})")
+        if shape != shapes[k]:
+            raise PolicyError(f"{w_path}: weights do not match the architecture in {described_in}: tensor {k} "
+                              f"has shape {list(shape)}, the architecture needs {list(shapes[k])}")
