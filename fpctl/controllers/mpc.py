@@ -52,6 +52,8 @@ it never raises into the control loop.
 
 from __future__ import annotations
 
+import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -95,6 +97,12 @@ class MPCSettings(Settings):
     max_iter: int = param(1, "", "SQP iterations per control step (1: real-time iteration).", lo=1, hi=1000)
     first_iter: int = param(30, "", "Iterations of the first, cold solve of an episode.", lo=1, hi=1000)
     max_cpu_time: float = param(0.05, "s", "Solver time limit per step (ipopt).", lo=1e-4)
+    time_budget: float = param(0.005, "s", "Time the real-time iterations of one control step may take (CPU time "
+                               "of the solving thread): iterations stop once it is spent, and an iterate that "
+                               "ends after it is not used (the fallback acts if none ended within it).",
+                               lo=1e-5, hi=10.0)
+    cold_time_budget: float = param(0.5, "s", "The same for a cold solve (the first of an episode, with the arm at "
+                                    "rest, or the first after the planned delay changes).", lo=1e-5, hi=100.0)
     stiffness_observer: float = param(0.2, "", "In contact, the rate (per step, 0-1) at which the model's wall "
                                       "stiffness follows the one measured from force and penetration (0: the "
                                       "nominal stiffness).", lo=0.0, hi=1.0)
@@ -156,6 +164,7 @@ class MPC(Controller):
             self.model_mismatch = f"wall.model={self.config.wall.model!r} (the MPC plans with the paper's law)"
         self.failures = 0
         self.steps = 0
+        self.budget_hits = 0  # solves stopped by their time budget (time_budget, cold_time_budget, max_cpu_time)
         self._build()
         self._reset()
 
@@ -322,10 +331,10 @@ class MPC(Controller):
         A = ca.jacobian(gg, w)
         lin = ca.Function("mpc_lin", [w, P], [H, grad, A, gg, ca.sumsqr(r)])
         if self.settings.codegen:
-            from fpctl.physics import compile_function
+            from fpctl.physics import load_compiled
 
             try:
-                lin = ca.external("mpc_lin", str(compile_function(lin, "mpc_lin")))
+                lin = load_compiled(lin, "mpc_lin", lambda path: ca.external("mpc_lin", str(path)))
             except (RuntimeError, OSError) as exc:
                 import warnings
 
@@ -394,9 +403,11 @@ class MPC(Controller):
         self._lam_w = None
 
     def report(self) -> dict[str, Any]:
-        """Counters for ``fpctl compare``: solver failures (fallback applied) and QP backups, over all steps."""
+        """Counters for ``fpctl compare``: solver failures (fallback applied), QP backups and solves stopped by
+        their time budget, over all steps."""
         backups = sum(s.step.backups for p in self._problems.values() for s in p.values() if isinstance(s, _Iterate))
-        return {"count_solver_failures": self.failures, "count_qp_backups": backups, "count_steps": self.steps}
+        return {"count_solver_failures": self.failures, "count_qp_backups": backups,
+                "count_budget_hits": self.budget_hits, "count_steps": self.steps}
 
     def _wall_for_model(self, s: Any, x: float, vx: float) -> tuple[float, float]:
         """The wall the model plans against: its surface and stiffness, as the arm observes them.
@@ -449,6 +460,7 @@ class MPC(Controller):
         else:
             w0 = self._shift(self._w)
         solver = self._solvers[self.settings.first_iter if first else self.settings.max_iter]
+        budget = self.settings.cold_time_budget if first else self.settings.time_budget
         x_wall = self.config.wall.x if x_wall is None else x_wall
         k_wall = self.config.wall.stiffness if k_wall is None else k_wall
         D = self.settings.max_delay
@@ -456,7 +468,8 @@ class MPC(Controller):
                             self._d_hat + self._tau_int])
         try:
             if isinstance(solver, _Iterate):
-                w = solver(w0, p)
+                w, over = solver(w0, p, budget)
+                self.budget_hits += over
                 ok = w is not None
                 if w is None:
                     return None, False
@@ -469,6 +482,7 @@ class MPC(Controller):
                 stats = solver.stats()
                 ok = bool(stats.get("success")) or stats.get("return_status") in (
                     "Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded")
+                self.budget_hits += stats.get("return_status") == "Maximum_CpuTime_Exceeded"
                 self._lam_g, self._lam_w = np.array(sol["lam_g"]).ravel(), np.array(sol["lam_x"]).ravel()
         except RuntimeError:
             return None, False
@@ -585,17 +599,29 @@ class _GaussNewton:
 
 
 class _Iterate:
-    """``n`` Gauss–Newton iterations; ``None`` as soon as one fails."""
+    """Up to ``n`` Gauss–Newton iterations within a time budget.
+
+    Returns ``(w, over)``: the last iterate that ended within ``budget`` seconds
+    of the solving thread's CPU time (``None`` if one failed first, or none ended
+    in time) and whether the budget stopped the iterations. CPU time, not the wall
+    clock, so that other processes on the machine do not change a rollout: it is
+    the time a dedicated core would take.
+    """
 
     def __init__(self, step: _GaussNewton, n: int) -> None:
         self.step, self.n = step, n
 
-    def __call__(self, w: np.ndarray, p: np.ndarray) -> np.ndarray | None:
+    def __call__(self, w: np.ndarray, p: np.ndarray, budget: float = math.inf) -> tuple[np.ndarray | None, bool]:
+        start = time.thread_time()
+        best = None
         for _ in range(self.n):
             w = self.step(w, p)
             if w is None:
-                return None
-        return w
+                return None, False
+            if time.thread_time() - start > budget:
+                return best, True
+            best = w
+        return best, False
 
 
 class _quiet_stdout:
