@@ -96,11 +96,13 @@ def main(argv: list[str] | None = None) -> None:
         ("fpctl, compiled", fpctl.ENV_ID, {"backend": "compiled"}),
         ("fpctl, pinocchio", fpctl.ENV_ID, {"backend": "pinocchio"}),
     ]
-    have_mujoco = importlib.util.find_spec("mujoco") is not None
-    if have_mujoco:
+    console = Console()
+    missing = [m for m in ("mujoco", "imageio") if importlib.util.find_spec(m) is None]  # gymnasium's MuJoCo envs
+    if missing:
+        console.print(f"[yellow]{REACHER} skipped: {', '.join(missing)} not installed (pip install -e '.[dev]')")
+    else:
         cases.append((REACHER, REACHER, {}))
 
-    console = Console()
     console.print(
         f"[bold]env steps/s[/bold]: {args.repeats} x {args.steps} steps, one process, random actions, "
         f"Python {platform.python_version()}, gymnasium {gym.__version__}, fpctl {fpctl.__version__}, "
@@ -129,8 +131,6 @@ def main(argv: list[str] | None = None) -> None:
             r_med = f"{med / statistics.median(ref):.2f}x"
         table.add_row(label, dt, f"{best:,.0f}", f"{med:,.0f}", r_best, r_med)
     console.print(table)
-    if not have_mujoco:
-        console.print(f"[yellow]mujoco is not importable: {REACHER} not measured (pip install mujoco)[/yellow]")
 
 
 if __name__ == "__main__":

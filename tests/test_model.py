@@ -197,6 +197,26 @@ def test_dynamics_and_kinematics_match_spong(arm: ArmModel, params: dict, states
         np.testing.assert_allclose(arm.ee_velocity(q, v), J @ v, rtol=0, atol=ATOL)
 
 
+def test_shipped_urdf_in_mujoco_matches_the_model(arm: ArmModel, states: tuple) -> None:
+    """MuJoCo reads the same URDF (its inertias are valid ones) and gives the same mass matrix and bias
+    forces (Coriolis, centrifugal and gravity: ``C(q, v) v + G(q)``) at 200 states; an independent engine."""
+    mujoco = pytest.importorskip("mujoco")
+    m = mujoco.MjModel.from_xml_path(str(default_urdf()))
+    m.opt.gravity[:] = (0.0, -9.81, 0.0)  # fpctl's arm moves in x-y with y up
+    d = mujoco.MjData(m)
+    full = np.zeros((m.nv, m.nv))
+    for q, v in zip(*states):
+        d.qpos[:], d.qvel[:] = q, v
+        mujoco.mj_forward(m, d)
+        if hasattr(d, "qM"):  # MuJoCo 3: mj_fullM(m, dst, qM)
+            mujoco.mj_fullM(m, full, d.qM)
+        else:  # MuJoCo 4: mj_fullM(m, d, dst)
+            mujoco.mj_fullM(m, d, full)
+        np.testing.assert_allclose(full, arm.M(q), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(d.qfrc_bias, arm.C(q, v) + arm.G(q), rtol=0, atol=1e-11)
+    np.testing.assert_allclose(m.dof_damping, arm.damping, rtol=0, atol=0)
+
+
 def test_forward_dynamics_matches_closed_form(arm: ArmModel, params: dict, states: tuple) -> None:
     """``forward_dynamics`` solves ``M a = tau - D v + J^T F - C - G`` with the URDF's damping."""
     rng = np.random.default_rng(7)

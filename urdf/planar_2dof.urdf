@@ -5,6 +5,11 @@
   inertias (uniform slender rods, m l^2 / 12 about the centre of mass), joint
   viscous damping (N m s / rad) and effort limits (N m).
 
+  ixx, the inertia about a rod's own axis, is 1e-6 kg m^2 (a rod of about 1 mm
+  radius) rather than the ideal rod's 0: the arm never turns about x, so the
+  planar dynamics do not depend on it, and every rigid-body engine (MuJoCo
+  included) needs an inertia with positive principal moments.
+
   Both joints turn about z; the arm moves in the x-y plane with y up. Pinocchio's
   gravity is set to -y by fpctl.model. The frame "ee" sits at the tip of link 2.
 -->
@@ -16,7 +21,7 @@
       <origin xyz="0.25 0 0" rpy="0 0 0"/>
       <mass value="2.0"/>
       <!-- slender rod along x: I = m l^2 / 12 = 2.0 * 0.5^2 / 12 about y and z -->
-      <inertia ixx="0.0" ixy="0" ixz="0" iyy="0.041666666666666664" iyz="0" izz="0.041666666666666664"/>
+      <inertia ixx="1e-6" ixy="0" ixz="0" iyy="0.041666666666666664" iyz="0" izz="0.041666666666666664"/>
     </inertial>
   </link>
 
@@ -25,7 +30,7 @@
       <origin xyz="0.2 0 0" rpy="0 0 0"/>
       <mass value="1.5"/>
       <!-- I = 1.5 * 0.4^2 / 12 -->
-      <inertia ixx="0.0" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/>
+      <inertia ixx="1e-6" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/>
     </inertial>
   </link>
 
