@@ -51,3 +51,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except FpctlError as exc:
         print(f"fpctl {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader went away (`fpctl model --json | head`): stop quietly
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit's flush
+        return 1

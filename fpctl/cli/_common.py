@@ -84,13 +84,13 @@ def scenario_from(args: argparse.Namespace) -> Any:
     return scenario
 
 
-def controller_names(text: str) -> list[str]:
+def controller_names(text: str, option: str = "--controllers") -> list[str]:
     """Registered controller names from ``"a,b"``; an unknown one lists the known ones."""
     from fpctl.controllers import get_spec
 
     names = [n.strip() for n in text.split(",") if n.strip()]
     if not names:
-        raise CLIError("--controllers: give at least one name")
+        raise CLIError(f"{option}: give at least one name")
     for n in names:
         get_spec(n)
     return names

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from fpctl._io import check_output, whole_folder
 from fpctl.cli._common import (
     CLIError,
     add_config_args,
@@ -79,7 +80,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     names = controller_names(args.controllers)
     families = robustness.parse_families(args.families, args.values)
     scenarios = [load_scenario(t.strip()) for t in args.scenarios.split(",") if t.strip() and t.strip() != "none"]
-    out = Path(args.out)
+    out = check_output(args.out)
     base = plant_overrides(args.plant_set) if args.plant_set else None
     plan = robustness.make_plan(names, cfg, families, scenarios, out, episodes=args.episodes, seed=args.seed,
                                 base=base)
@@ -118,21 +119,25 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     from fpctl.rollout import run_episode
 
     cfg = config_from(args)
-    (name,) = controller_names(args.controller)
+    names = controller_names(args.controller, "--controller")
+    if len(names) != 1:
+        raise CLIError(f"--controller: one controller per rollout, got {len(names)} ({args.controller}); "
+                       "fpctl compare runs several")
+    name = names[0]
+    out = check_output(Path(args.out) if args.out else Path("results") / f"rollout__{name}__seed{args.seed}")
     env = ForcePositionEnv(cfg, scenario=scenario_from(args))
     ctrl = make(name, cfg)  # told the nominal task only
     ro = run_episode(env, ctrl, args.seed)
     plant = ro.extra["plant"]
     m = episode_metrics(ro, plant, target_y=ro.extra["target_y"])
-    out = Path(args.out) if args.out else Path("results") / f"rollout__{name}__seed{args.seed}"
     title = f"{name}, seed {args.seed}: pos err {m.pos_error:.4f} m, force err {m.force_error:.3f} N, " \
             f"contact {m.contact_ratio:.3f}"
-    fig6(env.arm, ro, plant, out / "fig6.png", title)
-    fig7(ro, plant, out / "fig7.png", title)
-    files = ["fig6.png", "fig7.png"]
-    if args.gif:
-        gif(env.arm, ro, plant, out / "rollout.gif")
-        files.append("rollout.gif")
+    files = ["fig6.png", "fig7.png"] + (["rollout.gif"] if args.gif else [])
+    with whole_folder(out) as tmp:
+        fig6(env.arm, ro, plant, tmp / "fig6.png", title)
+        fig7(ro, plant, tmp / "fig7.png", title)
+        if args.gif:
+            gif(env.arm, ro, plant, tmp / "rollout.gif")
     print(title)
     print(f"written to {out}/: {', '.join(files)}")
     return 0
@@ -141,6 +146,12 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
 def _cmd_tune(args: argparse.Namespace) -> int:
     from fpctl.tune import tune
 
+    if args.train_episodes < 1:
+        raise CLIError(f"--train-episodes: must be >= 1, got {args.train_episodes}")
+    if args.maxiter < 1:
+        raise CLIError(f"--maxiter: must be >= 1, got {args.maxiter}")
+    if args.out:
+        check_output(args.out, folder=False)
     cfg = config_from(args)
     settings, prov = tune(args.name, cfg, n_train=args.train_episodes, maxiter=args.maxiter,
                           out=Path(args.out) if args.out else None)

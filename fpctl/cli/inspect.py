@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from fpctl.cli._common import add_config_args, add_plant_args, config_from, floats, scenario_from
+from fpctl.cli._common import CLIError, add_config_args, add_plant_args, config_from, floats, scenario_from
 from fpctl.config import Config
 
 __all__ = ["add_parsers", "model_report"]
@@ -54,7 +54,12 @@ def _cmd_model(args: argparse.Namespace) -> int:
     v = floats(args.v, 2, "--v") if args.v else None
     tau = floats(args.tau, 2, "--tau") if args.tau else None
     f = floats(args.f_ext, 2, "--f-ext") if args.f_ext else None
-    rep = model_report(cfg, q, v, tau, f)
+    with np.errstate(over="ignore", invalid="ignore"):
+        rep = model_report(cfg, q, v, tau, f)
+    bad = [k for k, val in rep.items() if not isinstance(val, str) and not np.all(np.isfinite(np.asarray(val)))]
+    if bad:
+        raise CLIError(f"--q/--v/--tau/--f-ext: the dynamics at this state are not finite numbers "
+                       f"({', '.join(bad)} overflow); give a state of physical size")
     if args.json:
         print(json.dumps(rep, indent=2))
         return 0
