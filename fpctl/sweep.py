@@ -348,7 +348,7 @@ def _stackable(group: Sequence[Job]) -> bool | None:
 def run_group(group: Sequence[Job]) -> list[dict[str, Any]]:
     """Run the seeds of one weight of a SAC sweep: trained side by side (:class:`fpctl.train.SeedStack`),
     then each evaluated as :func:`run_job` does. A group of one, or one that cannot be stacked
-    (see :func:`_stackable`), runs point by point."""
+    (see ``_stackable``), runs point by point."""
     todo = [j for j in group if _finished(j) is None]
     stack = _stackable(todo) if len(todo) > 1 and todo[0].family == "sac" else None
     if stack is None:
@@ -523,7 +523,7 @@ def comparison_rows(fronts: dict[str, list[dict[str, Any]]]) -> list[dict[str, A
     Each row has both errors of both (means over seeds), their ratios (conditioned /
     per-weight) and the per-weight 95 % intervals; ``within_10pct`` is true when
     neither conditioned error is more than 10 % worse, ``matches`` when neither is
-    above the per-weight interval's top or 10 % above its mean (:func:`_matches`).
+    above the per-weight interval's top or 10 % above its mean.
     """
     if "sac" not in fronts or "conditioned" not in fronts:
         return []
