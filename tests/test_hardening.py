@@ -256,7 +256,11 @@ _VALUES = st.one_of(
 _SETS = st.lists(st.tuples(st.one_of(st.sampled_from(_KEYS), st.text(max_size=15)), _VALUES), max_size=3)
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+#: Examples per fuzz test: a few dozen in the default run; FPCTL_FUZZ_EXAMPLES=2000 for a long search.
+FUZZ = int(os.environ.get("FPCTL_FUZZ_EXAMPLES", "60"))
+
+
+@settings(max_examples=FUZZ, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(sets=_SETS, command=st.sampled_from(["model", "episode"]), seed=st.integers(-5, 2**40))
 def test_fuzzed_command_lines_exit_0_or_2_and_never_trace_back(sets, command, seed, capsys):
     argv = [command] + [a for k, v in sets for a in ("--set", f"{k}={v}")]
@@ -276,7 +280,7 @@ def test_fuzzed_command_lines_exit_0_or_2_and_never_trace_back(sets, command, se
 _PATHS = st.sampled_from(["", "afile", "afile/sub", "adir", "missing/deeper", "bin.toml", ".", "a\nb"])
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=max(FUZZ // 3, 10), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(config=_PATHS, out=_PATHS, episodes=st.integers(-3, 1), seed=st.integers(-3, 2**31))
 def test_fuzzed_paths_and_counts_exit_0_or_2(config, out, episodes, seed, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
