@@ -9,6 +9,7 @@ and the rollout figures (Figs. 6–7). The commands that regenerate each are on
 :doc:`/reproduction`.
 """
 
+import tempfile
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -20,6 +21,7 @@ from fpctl.plots import fig8
 results = compare(["sac", "pid", "impedance", "hybrid", "mpc"], Config(), episodes=30, show_progress=False,
                   sac_seeds=[42, 43, 44])
 print(markdown_table(results))
+out = Path(tempfile.mkdtemp())  # the figures are written here, not into the source tree
 over = results["sac"].info["over_seeds"]
 print("SAC over seeds 42-44 (mean of per-seed means [95 % bootstrap interval]):")
 for m in ("pos_error", "force_error", "contact_ratio", "ret"):
@@ -27,9 +29,9 @@ for m in ("pos_error", "force_error", "contact_ratio", "ret"):
 
 # %%
 # Fig. 8: the controllers side by side over the 30 episodes (SAC: 90, three seeds).
-fig8(results, "fig8.png")
+fig8(results, out / "fig8.png")
 plt.figure(figsize=(12, 3.5))
-plt.imshow(plt.imread("fig8.png"))
+plt.imshow(plt.imread(out / "fig8.png"))
 plt.axis("off")
 plt.show()
 
@@ -38,7 +40,7 @@ plt.show()
 from fpctl.plots import training_figures
 
 root = Path(__import__("fpctl").__file__).resolve().parent.parent / "rl" / "logs"
-for path in training_figures([root / f"seed{s}" for s in (42, 43, 44)], "training"):
+for path in training_figures([root / f"seed{s}" for s in (42, 43, 44)], out / "training"):
     plt.figure(figsize=(8, 4) if "fig5" not in path.name else (14, 4))
     plt.imshow(plt.imread(path))
     plt.axis("off")
@@ -53,9 +55,9 @@ from fpctl.rollout import run_episode
 
 env = ForcePositionEnv()
 ro = run_episode(env, make("sac"), 1000)
-fig6(env.arm, ro, env.config, "fig6.png", "SAC seed 42, start seed 1000")
-fig7(ro, env.config, "fig7.png", "SAC seed 42, start seed 1000")
-for f in ("fig6.png", "fig7.png"):
+fig6(env.arm, ro, env.config, out / "fig6.png", "SAC seed 42, start seed 1000")
+fig7(ro, env.config, out / "fig7.png", "SAC seed 42, start seed 1000")
+for f in (out / "fig6.png", out / "fig7.png"):
     plt.figure(figsize=(10, 5))
     plt.imshow(plt.imread(f))
     plt.axis("off")
