@@ -1,6 +1,6 @@
 """Controllers behind one interface, and the registry the CLI lists them from.
 
-Every controller sees the environment's 9-number observation (SPEC §4) and
+Every controller sees the environment's 9-number observation (task §4) and
 returns an action in ``[-1, 1]²`` (torque over the URDF's effort limits):
 
 >>> import numpy as np
@@ -14,20 +14,31 @@ True
 (2,)
 
 A new controller subclasses :class:`Controller`, writes ``_act`` (and ``_reset``
-if it keeps state), and registers itself with :func:`register`; see the worked
-example in the documentation.
+if it keeps state), and is found in one of three ways, each imported only when
+used: registered in the same process with :func:`register`; named on the
+command line as ``module:Class`` (``fpctl compare --controllers
+mypkg.ctl:JointPD``; the current folder is searched too); or installed by a
+package that declares an entry point in the group ``fpctl.controllers``
+(:data:`ENTRY_POINT_GROUP`), which makes its name known to every ``fpctl``
+command. See the worked example in the documentation.
 """
 
 from __future__ import annotations
 
 import importlib
+import os
+import sys
 from dataclasses import dataclass
 from typing import Any, Callable
 
 from fpctl.config import Config
 from fpctl.controllers.base import Controller, ControllerError, ForceTare, WallEstimate
 
-__all__ = ["Controller", "ControllerError", "ControllerSpec", "ForceTare", "WallEstimate", "fingerprint", "get_spec", "make", "names", "register"]
+__all__ = ["ENTRY_POINT_GROUP", "Controller", "ControllerError", "ControllerSpec", "ForceTare", "WallEstimate",
+           "fingerprint", "get_spec", "make", "names", "register"]
+
+#: The entry-point group through which an installed package adds controllers (name = "module:Class").
+ENTRY_POINT_GROUP = "fpctl.controllers"
 
 
 @dataclass(frozen=True)
@@ -39,8 +50,20 @@ class ControllerSpec:
     description: str
 
     def load(self) -> type[Controller]:
+        """The class (imported now); :class:`ControllerError` when it cannot be, or is not a :class:`Controller`."""
         module, _, attr = self.entry_point.partition(":")
-        return getattr(importlib.import_module(module), attr)
+        try:
+            obj = importlib.import_module(module)
+        except ImportError as exc:
+            raise ControllerError(f"controller {self.name!r}: cannot import {module!r} ({exc})") from None
+        for part in attr.split("."):
+            if not hasattr(obj, part):
+                raise ControllerError(f"controller {self.name!r}: {module!r} has no {attr!r}")
+            obj = getattr(obj, part)
+        if not (isinstance(obj, type) and issubclass(obj, Controller)):
+            raise ControllerError(f"controller {self.name!r}: {self.entry_point} is not a subclass of "
+                                  "fpctl.controllers.Controller")
+        return obj
 
 
 _REGISTRY: dict[str, ControllerSpec] = {}
@@ -72,21 +95,47 @@ def register(name: str, entry_point: str | Callable[..., Controller], descriptio
     _REGISTRY[name] = ControllerSpec(name, entry_point, description)
 
 
+def _installed() -> dict[str, ControllerSpec]:
+    """The controllers that installed packages declare in :data:`ENTRY_POINT_GROUP` (none imported)."""
+    from importlib.metadata import entry_points
+
+    found = {}
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name not in _REGISTRY and ep.name not in found:
+            dist = getattr(ep, "dist", None)
+            found[ep.name] = ControllerSpec(ep.name, ep.value, f"from the installed package {dist.name}" if dist
+                                            else "from an installed package")
+    return found
+
+
 def names() -> list[str]:
-    """Registered controller names, sorted."""
-    return sorted(_REGISTRY)
+    """Known controller names, sorted: the registered ones and those of installed packages' entry points."""
+    return sorted(set(_REGISTRY) | set(_installed()))
 
 
 def get_spec(name: str) -> ControllerSpec:
-    """The registry entry of ``name``; an unknown name lists the known ones."""
-    try:
+    """The entry of ``name``: registered, an installed entry point, or ``"module:Class"``.
+
+    An unknown name lists the known ones.
+    """
+    if name in _REGISTRY:
         return _REGISTRY[name]
-    except KeyError:
-        raise ControllerError(f"unknown controller {name!r}; known: {', '.join(names())}") from None
+    installed = _installed()
+    if name in installed:
+        return installed[name]
+    module, sep, attr = name.partition(":")
+    if sep and module and attr:
+        if os.getcwd() not in sys.path:  # as `python -m` does: a module in the current folder is found
+            sys.path.append(os.getcwd())
+        spec = ControllerSpec(name, name, "")
+        spec.load()  # a wrong module or class is told now, before any work
+        return spec
+    raise ControllerError(f"unknown controller {name!r}; known: {', '.join(names())} (or give module:Class, or "
+                          f"install a package with a {ENTRY_POINT_GROUP!r} entry point)")
 
 
 def make(name: str, config: Any = None, settings: Any = None, **kwargs: Any) -> Controller:
-    """Build the controller ``name`` for the task ``config`` (default SPEC's).
+    """Build the controller ``name`` for the task ``config`` (default: the task's defaults).
 
     Parameters
     ----------

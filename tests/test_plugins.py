@@ -1,0 +1,94 @@
+"""Controllers from outside fpctl: ``--controllers module:Class`` and an installed package's entry point."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import subprocess
+import sys
+import zipfile
+
+import pytest
+
+from fpctl.cli import main
+from fpctl.controllers import ControllerError, get_spec, names
+
+CONTROLLER = '''
+from fpctl.controllers import Controller
+
+
+class JointPD(Controller):
+    """Gravity compensation and a joint PD towards a point 1 cm behind the wall, at the target height."""
+
+    def _reset(self):
+        self.q_goal = None
+
+    def _act(self, obs):
+        s = self.state(obs)
+        if self.q_goal is None:
+            self.q_goal = self.arm.ik(self.config.wall.x + 0.01, self.arm.fk(s.q)[1] + s.y_err)
+        return self.arm.G(s.q) + 60.0 * (self.q_goal - s.q) - 6.0 * s.v
+
+
+class NotAController:
+    pass
+'''
+
+
+def _compare(capsys, tmp_path, name: str) -> dict:
+    out = tmp_path / "cmp"
+    assert main(["compare", "--controllers", f"{name},pid", "--episodes", "2", "--quiet", "--out", str(out),
+                 "--workers", "1"]) == 0, capsys.readouterr().err
+    capsys.readouterr()
+    return json.loads((out / "summary.json").read_text())["controllers"]
+
+
+def test_module_colon_class_from_the_current_folder(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "path", list(sys.path))
+    (tmp_path / "my_ctl.py").write_text(CONTROLLER)
+    got = _compare(capsys, tmp_path, "my_ctl:JointPD")
+    assert set(got) == {"my_ctl:JointPD", "pid"}
+    assert got["my_ctl:JointPD"]["aggregates"]["contact_ratio"]["mean"] > 0.5  # it reaches the wall; PID does not
+    for bad, message in [("my_ctl:NotAController", "is not a subclass of fpctl.controllers.Controller"),
+                         ("my_ctl:Missing", "has no 'Missing'"), ("no_such_module:X", "cannot import 'no_such_module'")]:
+        assert main(["compare", "--controllers", bad, "--episodes", "1"]) == 2
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1
+
+
+def _wheel(tmp_path):
+    """A real wheel of a one-module package that declares a ``fpctl.controllers`` entry point."""
+    whl = tmp_path / "fpctl_joint_pd-0.1-py3-none-any.whl"
+    info = "fpctl_joint_pd-0.1.dist-info"
+    files = {
+        "fpctl_joint_pd.py": CONTROLLER,
+        f"{info}/METADATA": "Metadata-Version: 2.1\nName: fpctl-joint-pd\nVersion: 0.1\n",
+        f"{info}/WHEEL": "Wheel-Version: 1.0\nGenerator: hand\nRoot-Is-Purelib: true\nTag: py3-none-any\n",
+        f"{info}/entry_points.txt": "[fpctl.controllers]\njoint_pd = fpctl_joint_pd:JointPD\n",
+    }
+    files[f"{info}/RECORD"] = "".join(f"{k},,\n" for k in files) + f"{info}/RECORD,,\n"
+    with zipfile.ZipFile(whl, "w") as z:
+        for k, v in files.items():
+            z.writestr(k, v)
+    return whl
+
+
+def test_an_installed_entry_point_is_a_controller_name(tmp_path, monkeypatch, capsys):
+    site = tmp_path / "site"
+    pip = subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-index",
+                          "--target", str(site), str(_wheel(tmp_path))], capture_output=True, text=True, check=False)
+    if pip.returncode != 0:
+        pytest.skip(f"pip cannot install a wheel here: {pip.stderr.strip()[:200]}")
+    monkeypatch.setattr(sys, "path", [str(site), *sys.path])
+    importlib.invalidate_caches()
+    assert "joint_pd" in names()
+    assert get_spec("joint_pd").entry_point == "fpctl_joint_pd:JointPD"
+    assert "fpctl_joint_pd" not in sys.modules  # listed, not imported
+    got = _compare(capsys, tmp_path, "joint_pd")
+    assert got["joint_pd"]["aggregates"]["contact_ratio"]["mean"] > 0.5
+    assert main(["controllers"]) == 0
+    assert "joint_pd" in capsys.readouterr().out
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p != str(site)])
+    with pytest.raises(ControllerError, match="unknown controller 'joint_pd'"):
+        get_spec("joint_pd")
