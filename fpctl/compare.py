@@ -1,4 +1,4 @@
-"""The evaluation protocol (SPEC §7): every controller, the same starts, the same metrics.
+"""The evaluation protocol (task §7): every controller, the same starts, the same metrics.
 
 :func:`evaluate` runs the protocol (episode ``i`` reset with seed ``seed + i``,
 curriculum off, each episode recorded by :func:`fpctl.rollout.run_episode`) for
@@ -38,7 +38,7 @@ from fpctl.scenario import Scenario
 
 __all__ = ["PAPER", "ControllerResult", "compare", "evaluate", "markdown_table", "solve_time_lines"]
 
-#: The paper's reported greedy results (SPEC §9).
+#: The paper's reported greedy results (task §9).
 PAPER = {
     "sac": {"pos_error": 0.0494, "force_error": 0.4689, "contact_ratio": 0.9657, "ret": 3845.1},
     "pid": {"pos_error": 0.4473, "force_error": 17.3194, "contact_ratio": 0.0031, "ret": -7218.7},
@@ -67,7 +67,7 @@ class ControllerResult:
 def evaluate(name: str, config: Config, episodes: int = 30, seed: int = 1000,
              settings: Any = None, controller: Controller | None = None,
              progress: Callable[[], None] | None = None, scenario: Scenario | None = None) -> ControllerResult:
-    """The SPEC §7 protocol for one controller: ``episodes`` resets with seeds ``seed + i``.
+    """The task §7 protocol for one controller: ``episodes`` resets with seeds ``seed + i``.
 
     The controller is built for the nominal task ``config``; the simulated plant is
     ``config`` with ``scenario``'s draws for each episode (:mod:`fpctl.scenario`),
@@ -110,7 +110,7 @@ def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int 
     With ``sac_seeds``, each trained controller (``sac``, ``sac_dr``) is evaluated
     once per training seed's policy; its
     episodes are pooled for the table and figure, and ``info["over_seeds"]`` holds
-    SPEC §7's aggregate over seeds: the mean of per-seed means with a 95 % bootstrap
+    task §7's aggregate over seeds: the mean of per-seed means with a 95 % bootstrap
     interval.
 
     ``workers`` (default 1: in this process) and ``executor`` (``local`` or
@@ -203,7 +203,7 @@ def _evaluate_in_chunks(units: list, config: Config, episodes: int, seed: int, s
 
 
 def _over_seeds(name: str, per_seed: dict[int, ControllerResult]) -> ControllerResult:
-    """One controller evaluated with several training seeds: pooled episodes, SPEC §7's aggregate over seeds."""
+    """One controller evaluated with several training seeds: pooled episodes, task §7's aggregate over seeds."""
     from dataclasses import asdict
 
     over = aggregate_seeds({s: r.episodes for s, r in per_seed.items()})
@@ -215,17 +215,18 @@ def _over_seeds(name: str, per_seed: dict[int, ControllerResult]) -> ControllerR
     return ControllerResult(name, pooled, seeds, info=info, plants=plants)
 
 
-def table_rows(results: dict[str, ControllerResult]) -> list[list[str]]:
-    """Rows of Table 1: each metric's mean ± std, and the paper's value where it reports one."""
+def table_rows(results: dict[str, ControllerResult], wide: bool = True) -> list[list[str]]:
+    """Rows of Table 1: each metric's mean ± std, and the paper's value where it reports one.
+
+    ``wide=False``: the columns of :data:`COMPACT_METRICS` only (``fpctl compare`` without ``--wide``;
+    its header is :data:`COMPACT_HEADERS`), in fewer digits.
+    """
+    metrics = TABLE_METRICS if wide else COMPACT_METRICS
     rows = []
     for name, res in results.items():
-        row = [name]
-        for m in TABLE_METRICS:
-            a = res.aggregates[m]
-            row.append(_pm(a))
-        rows.append(row)
+        rows.append([name] + [_pm(res.aggregates[m]) if wide else _short(res.aggregates[m], m) for m in metrics])
         if name in PAPER:
-            rows.append([f"{name} (paper)"] + [_num(PAPER[name].get(m, math.nan)) for m in TABLE_METRICS])
+            rows.append([f"{name} (paper)"] + [_num(PAPER[name].get(m, math.nan)) for m in metrics])
     return rows
 
 
@@ -241,8 +242,22 @@ def _pm(a: Aggregate) -> str:
     return f"{a.mean:.4g} ± {a.std:.2g}"
 
 
+_SHORT = {"pos_error": ".4f", "force_error": ".3f", "contact_ratio": ".3f", "ret": ".0f", "safety_steps": ".2f"}
+
+
+def _short(a: Aggregate, metric: str) -> str:
+    """The compact table's cell: mean and std in the metric's fixed format."""
+    if a.n == 0:
+        return "–"
+    fmt = _SHORT[metric]
+    return f"{a.mean:{fmt}} ±{a.std:{fmt}}"
+
+
 HEADERS = ["controller", "pos err (m)", "force err (N)", "contact", "return", "1st contact (s)", "peak |F| (N)",
            "safety steps", "ss |y err| (m)", "ss F rms (N)", "mean |τ| (N m)"]
+#: The columns of the terminal table without ``--wide`` (the paper's four, and the safety steps).
+COMPACT_METRICS = ("pos_error", "force_error", "contact_ratio", "ret", "safety_steps")
+COMPACT_HEADERS = ["controller", "pos err (m)", "force err (N)", "contact", "return", "safety"]
 
 
 def solve_time_lines(results: dict[str, ControllerResult]) -> list[str]:

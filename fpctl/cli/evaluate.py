@@ -25,7 +25,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from fpctl.compare import HEADERS, compare, solve_time_lines, table_rows
+    from fpctl.compare import COMPACT_HEADERS, HEADERS, compare, solve_time_lines, table_rows
 
     cfg = config_from(args)
     names = controller_names(args.controllers)
@@ -43,14 +43,17 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                       executor=args.executor, address=args.address)
     table = Table(title=f"{args.episodes} episodes, seeds {args.seed}..{args.seed + args.episodes - 1} "
                         "(mean ± std; the paper's values in their own rows)")
-    for h in HEADERS:
-        table.add_column(h, justify="right")
-    for row in table_rows(results):
+    for h in HEADERS if args.wide else COMPACT_HEADERS:
+        table.add_column(h, justify="right", no_wrap=True)
+    for row in table_rows(results, wide=args.wide):
         table.add_row(*row, style="dim" if row[0].endswith("(paper)") else None)
     con = Console()
     if not con.is_terminal:
         con = Console(width=180)  # a pipe or a log: do not squeeze the table into 80 columns
     con.print(table)
+    if not args.wide:
+        con.print(f"mean ± std over episodes; all columns: --wide; full precision: {out}/episodes.csv, "
+                  "summary.json")
     for line in solve_time_lines(results):
         con.print(line)
     for n, r in results.items():
@@ -165,7 +168,7 @@ def add_parsers(sub: Any) -> None:
     from fpctl.controllers import names
 
     known = ", ".join(names())
-    p = sub.add_parser("compare", help="run the evaluation protocol (SPEC §7) for several controllers",
+    p = sub.add_parser("compare", help="run the evaluation protocol (task §7) for several controllers",
                        description="Every controller on the same starts; prints Table 1 and writes per-episode "
                                    "CSV, summary JSON, table1.md and Fig. 8 to --out.")
     p.add_argument("--controllers", default=",".join(names()),
@@ -174,6 +177,9 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--seed", type=int, default=1000, help="seed of episode 0; episode i uses seed+i (default 1000)")
     p.add_argument("--out", help="output folder (default results/compare__NAMES__seedS)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--wide", action="store_true",
+                   help="all ten columns in the terminal (first contact, peak force, steady-state errors, mean "
+                        "torque); without it the five that fit 100 columns")
     p.add_argument("--sac-seeds", help="evaluate the shipped SAC policy of each of these training seeds "
                                        "(e.g. 42,43,44) and aggregate over seeds; default: seed 42 only")
     add_executor_args(p, "the episodes, in chunks of consecutive seeds (results identical to --workers 1)")
