@@ -39,28 +39,80 @@ def _save(fig, path) -> None:
 
 
 def fig8(results, path) -> None:
-    """Fig. 8: box plots of position error, force error, contact ratio and return per controller."""
+    """Fig. 8: box plots of position error, force error, contact ratio and return per controller.
+
+    The errors are on logarithmic axes (the controllers differ by orders of
+    magnitude); contact ratio and return are zoomed on the controllers that reach
+    the wall, and a controller far below that range is marked at the bottom edge
+    with its median.
+    """
     plt = _plt()
-    metrics = [("pos_error", "position error (m)"), ("force_error", "force error (N)"),
-               ("contact_ratio", "contact ratio"), ("ret", "return")]
-    fig, axes = plt.subplots(1, 4, figsize=(14, 3.6))
+    metrics = [("pos_error", "position error (m)", "log"), ("force_error", "force error (N)", "log"),
+               ("contact_ratio", "contact ratio", "zoom"), ("ret", "return", "zoom")]
+    fig, axes = plt.subplots(1, 4, figsize=(15, 4.0), layout="constrained")
     names = list(results)
-    for ax, (m, label) in zip(axes, metrics):
-        data = [[getattr(e, m) for e in results[n].episodes] for n in names]
-        ax.boxplot(data, showmeans=True)
-        ax.set_xticks(range(1, len(names) + 1), names, rotation=30)
+    for ax, (m, label, scale) in zip(axes, metrics):
+        data = [np.array([getattr(e, m) for e in results[n].episodes], dtype=float) for n in names]
+        data = [d[np.isfinite(d)] for d in data]
+        if scale == "log":
+            floor = min((d[d > 0].min() for d in data if (d > 0).any()), default=1e-6)
+            data = [np.maximum(d, floor) for d in data]  # a zero error sits on the axis' floor
+            ax.set_yscale("log")
+            _plain_log_ticks(ax.yaxis)
+        ax.boxplot(data, showmeans=True, widths=0.6)
+        if scale == "zoom":
+            _zoom_on_the_working(ax, data, names)
+        ax.set_xticks(range(1, len(names) + 1), names, rotation=35, ha="right", rotation_mode="anchor")
         ax.set_title(label)
-        ax.grid(alpha=0.3)
-    fig.suptitle(f"Evaluation over {len(results[names[0]].episodes)} episodes (SPEC §7)")
+        ax.grid(alpha=0.3, which="both" if scale == "log" else "major")
+    counts = {n: len(results[n].episodes) for n in names}
+    base = min(counts.values())
+    more = ", ".join(f"{n}: {c}" for n, c in counts.items() if c != base)
+    fig.suptitle(f"Evaluation over {base} episodes per controller (task §7)"
+                 + (f"; {more} (the policies of several training seeds)" if more else ""))
     _save(fig, path)
+
+
+def _plain_log_ticks(axis) -> None:
+    """Tick labels of a logarithmic axis as plain numbers (0.02, 0.5, 10), at 1, 2 and 5 of each decade."""
+    from matplotlib.ticker import FuncFormatter, LogLocator
+
+    plain = FuncFormatter(lambda v, _: f"{v:g}")
+    axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+    axis.set_minor_locator(LogLocator(subs=(3.0, 4.0, 6.0, 7.0, 8.0, 9.0)))
+    axis.set_major_formatter(plain)
+    axis.set_minor_formatter(FuncFormatter(lambda v, _: ""))
+
+
+def _zoom_on_the_working(ax, data, names) -> None:
+    """Limit the y axis to the controllers whose median is within the upper half of the medians' range; mark
+    the others at the bottom edge with their median."""
+    med = np.array([np.median(d) if d.size else np.nan for d in data])
+    hi, lo = np.nanmax(med), np.nanmin(med)
+    working = [d for d, mm in zip(data, med) if mm >= lo + 0.5 * (hi - lo)]
+    if len(working) == len(data):
+        return
+    low = min(np.percentile(d, 1) for d in working if d.size)
+    top = max(d.max() for d in working if d.size)
+    pad = 0.08 * (top - low) or 0.01 * abs(top) or 1.0
+    bottom = low - pad
+    ax.set_ylim(bottom, top + pad)
+    for i, (mm, n) in enumerate(zip(med, names), start=1):
+        if mm < bottom:
+            ax.annotate(f"{n}\n{mm:.4g} ▼", (i, bottom), xytext=(0, 4), textcoords="offset points", ha="center",
+                        va="bottom", fontsize=8, color="tab:red")
 
 
 def fig6(arm, rollout, config, path, title: str = "") -> None:
     """Fig. 6: the EE path coloured by time with the arm drawn, and F_x(t)."""
     plt = _plt()
-    fig, (ax, axf) = plt.subplots(1, 2, figsize=(11, 4.4), gridspec_kw={"width_ratios": [1.1, 1]})
-    sc = ax.scatter(rollout.x, rollout.y, c=rollout.t, s=6, cmap="viridis")
+    fig, (ax, axf) = plt.subplots(1, 2, figsize=(11, 4.4), gridspec_kw={"width_ratios": [1.1, 1]},
+                                  layout="constrained")
+    t_move = _motion_time(rollout)  # the path's colours span the time it moves, not the whole episode
+    sc = ax.scatter(rollout.x, rollout.y, c=np.minimum(rollout.t, t_move), s=6, cmap="viridis", vmin=0.0,
+                    vmax=t_move)
     fig.colorbar(sc, ax=ax, label="t (s)")
+    ax.set_title(f"EE path, coloured until it stops ({t_move:.2f} s)", fontsize=10)
     for k, alpha in ((0, 0.35), (len(rollout.x) // 10, 0.6), (len(rollout.x) - 1, 1.0)):
         pts = arm.points(rollout.q[k])
         ax.plot(pts[:, 0], pts[:, 1], "-o", color="tab:blue", alpha=alpha, lw=3)
@@ -81,22 +133,44 @@ def fig6(arm, rollout, config, path, title: str = "") -> None:
     _save(fig, path)
 
 
+def _motion_time(rollout) -> float:
+    """When the end effector has covered 99 % of its path (s): the time worth a colour scale."""
+    p = np.column_stack([rollout.x, rollout.y])
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+    if arc[-1] <= 0.0:
+        return float(rollout.t[-1])
+    k = int(np.searchsorted(arc, 0.99 * arc[-1]))
+    return float(max(rollout.t[min(k, len(rollout.t) - 1)], 5 * rollout.dt))
+
+
 def fig7(rollout, config, path, title: str = "") -> None:
-    """Fig. 7: x(t), y(t), F_x(t) with the contact onset marked."""
+    """Fig. 7: x(t), y(t), F_x(t) with the contact onset marked, and the onset zoomed in on F_x."""
     plt = _plt()
-    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True, layout="constrained")
     contact = np.abs(rollout.F_x) > config.task.contact_threshold
     onset = rollout.t[np.argmax(contact)] if contact.any() else None
     ty = rollout.extra.get("target_y", config.task.target_y)
-    for ax, data, ref, label in ((axes[0], rollout.x, config.wall.x, "x (m)"), (axes[1], rollout.y, ty, "y (m)"),
-                                 (axes[2], rollout.F_x, config.task.target_force, "F_x (N)")):
-        ax.plot(rollout.t, data)
-        ax.axhline(ref, color="r", ls="--", lw=1)
+    panels = ((axes[0], rollout.x, config.wall.x, "x (m)", "wall x_wall"),
+              (axes[1], rollout.y, ty, "y (m)", "target y*"),
+              (axes[2], rollout.F_x, config.task.target_force, "F_x (N)", "target F_x*"))
+    for ax, data, ref, label, ref_label in panels:
+        ax.plot(rollout.t, data, label=label.split(" ")[0])
+        ax.axhline(ref, color="r", ls="--", lw=1, label=ref_label)
         if onset is not None:
             ax.axvline(onset, color="k", ls=":", lw=1, label=f"contact onset {onset:.2f} s")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-    axes[0].legend(loc="lower right")
+        ax.legend(loc="upper right" if ax is not axes[0] else "lower right", fontsize=8)
+    if onset is not None:  # the impact and the settling, which the 5 s axis squeezes into a few pixels
+        ins = axes[2].inset_axes([0.42, 0.12, 0.3, 0.62])
+        window = (rollout.t >= onset - 0.05) & (rollout.t <= onset + 0.4)
+        ins.plot(rollout.t[window], rollout.F_x[window])
+        ins.axhline(config.task.target_force, color="r", ls="--", lw=1)
+        ins.axvline(onset, color="k", ls=":", lw=1)
+        ins.set_title("onset, zoomed", fontsize=8)
+        ins.tick_params(labelsize=7)
+        ins.grid(alpha=0.3)
+        axes[2].indicate_inset_zoom(ins, edgecolor="0.4")
     axes[-1].set_xlabel("t (s)")
     fig.suptitle(title)
     _save(fig, path)
@@ -221,9 +295,11 @@ def fig9(fronts: Mapping[str, Sequence[dict]], path, *, knees: Mapping[str, int]
                         edgecolors="k", linewidths=0.5, zorder=2, label=labels.get(family, family))
         k = knees[family]
         ax.scatter([pos[k]], [force[k]], s=260, facecolors="none", edgecolors="tab:red", linewidths=1.8, zorder=3)
-        ax.annotate(f"knee ({family}) w_p={w[k]:g}", (pos[k], force[k]),
-                    xytext=(-10, -18) if family == "conditioned" else (8, 8), textcoords="offset points",
-                    fontsize=8, color="tab:red")
+        offset = {"sac": (28, 26), "conditioned": (-40, -34), "mpc": (34, 16)}.get(family, (28, 26))
+        ax.annotate(f"knee ({family}) w_p={w[k]:g}", (pos[k], force[k]), xytext=offset, textcoords="offset points",
+                    fontsize=8, color="tab:red", ha="left" if offset[0] > 0 else "right",
+                    arrowprops={"arrowstyle": "-", "color": "tab:red", "lw": 0.8, "shrinkB": 9},
+                    bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.8})
     if sc is not None:
         fig.colorbar(sc, ax=ax, label="position weight w_p")
     from matplotlib.ticker import FuncFormatter, LogLocator
@@ -239,7 +315,7 @@ def fig9(fronts: Mapping[str, Sequence[dict]], path, *, knees: Mapping[str, int]
     ax.set_ylabel("force error (N)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(loc="best", fontsize=8)
-    ax.set_title("Position–force trade-off (Fig. 9), greedy, SPEC §7 protocol")
+    ax.set_title("Position–force trade-off (Fig. 9), greedy, task §7 protocol")
     _save(fig, path)
 
 

@@ -4,8 +4,7 @@ The wall law and a contact transient
 
 The paper's wall is a spring–damper whose damper acts only while the end
 effector presses in, clipped at 60 N (:mod:`fpctl.contact`). We draw the law,
-then press the arm into the wall with a constant torque and watch the force
-settle.
+then push the arm into the wall with 15 N and watch the force settle.
 """
 
 import matplotlib.pyplot as plt
@@ -28,19 +27,32 @@ ax.grid(alpha=0.3)
 plt.show()
 
 # %%
-# A contact transient: start 1 mm short of the wall, push with a constant torque.
+# A contact transient: start 1 mm short of the wall, at rest, and push along
+# ``x`` with 15 N through the Jacobian, ``τ = G(q) + Jᵀ f``, with a light spring
+# and damper holding the height (``f_y``). The wall stops the end effector and
+# its force settles at the 15 N pushed: the spring compresses by 7.5 mm.
 env = ForcePositionEnv()
+arm = env.arm
 obs, info = env.reset(options={"ee": [0.719, 0.4]})
-t, fx = [], []
+y0 = info["y"]
+t, fx, depth = [], [], []
 for _ in range(150):
-    obs, r, *_, info = env.step([0.25, 0.1])
+    q, v = obs[0:2], obs[2:4] * env.config.task.velocity_scale
+    ydot = (arm.J(q) @ v)[1]
+    f = np.array([15.0, 200.0 * (y0 - arm.fk(q)[1]) - 20.0 * ydot])
+    tau = arm.G(q) + arm.J(q).T @ f - 1.0 * v
+    obs, r, *_, info = env.step(tau / env.tau_max)
     t.append(info["t"])
     fx.append(info["F_x"])
-plt.figure(figsize=(7, 3.5))
-plt.plot(t, fx)
-plt.xlabel("t (s)")
-plt.ylabel("F_x (N)")
-plt.title("Constant torque against the wall")
-plt.grid(alpha=0.3)
+    depth.append(info["x"] - env.config.wall.x)
+fig, ax = plt.subplots(figsize=(7, 3.5))
+ax.plot(t, fx, label="F_x (N)")
+ax.axhline(env.config.task.target_force, color="k", ls=":", lw=1, label="−15 N")
+ax.set_xlabel("t (s)")
+ax.set_ylabel("F_x (N)")
+ax.set_title("Pushing 15 N into the wall")
+ax.legend()
+ax.grid(alpha=0.3)
 plt.show()
-print(f"final force {fx[-1]:.2f} N, steps in contact {sum(abs(f) > 0.5 for f in fx)} of {len(fx)}")
+print(f"final force {fx[-1]:.2f} N, penetration {depth[-1] * 1e3:.2f} mm, "
+      f"steps in contact {sum(abs(f) > 0.5 for f in fx)} of {len(fx)}")
