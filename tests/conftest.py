@@ -7,8 +7,10 @@ from pathlib import Path
 
 import pytest
 
-SHARED = Path(__file__).resolve().parents[2] / "shared"
-GOLDEN = SHARED / "reference" / "golden_rollouts.json"
+#: Three 500-step rollouts of the task produced by an implementation written independently of fpctl
+#: (free-space motion; approach, press and track; slamming into the wall past the force clip): each start,
+#: the actions, and after every step the observation, the reward and F_x.
+GOLDEN = Path(__file__).resolve().parent / "data" / "golden_rollouts.json"
 
 
 @pytest.fixture(scope="session")
