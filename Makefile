@@ -19,7 +19,7 @@ setup: $(STAMP)
 
 demo: $(STAMP)
 	$(VENV)/bin/fpctl model
-	$(VENV)/bin/fpctl compare --out results/demo
+	$(VENV)/bin/fpctl compare --controllers pid,impedance,hybrid,mpc,sac --sac-seeds 42,43,44 --out results/demo
 	$(VENV)/bin/fpctl rollout --controller hybrid --seed 1000 --out results/demo/rollout_hybrid
 
 test: $(STAMP)

@@ -1,7 +1,7 @@
 """NMPC solve times and closed-loop metrics, per solver, in one run.
 
 For each solver of :class:`fpctl.controllers.mpc.MPCSettings` (the shipped
-``baselines/mpc.toml`` settings otherwise), runs the SPEC §7 protocol and reports
+``baselines/mpc.toml`` settings otherwise), runs the task §7 protocol and reports
 the median and 99th percentile of the solve time per control step (wall clock,
 ``time.perf_counter`` around each ``act``) beside the closed-loop metrics.
 

@@ -32,17 +32,204 @@ def config_tables() -> str:
     parts = []
     for section, rows in rows_by_section.items():
         parts.append(f"``[{section}]``\n{'^' * (len(section) + 6)}\n\n")
-        parts.append(_rst_table(["field", "default", "unit", "allowed", "meaning", "SPEC"], rows))
+        parts.append(_rst_table(["field", "default", "unit", "allowed", "meaning", "§"], rows))
         parts.append("\n")
     return "".join(parts)
 
 
+def spec_page() -> str:
+    """The task's specification, for users, with every number read from the config and the URDF."""
+    from fpctl.config import Config
+    from fpctl.learn.settings import load_sac_settings
+    from fpctl.model import ArmModel
+
+    c, arm, s = Config(), ArmModel(), load_sac_settings()
+    w, t, r, i = c.wall, c.task, c.reward, c.init
+    (l1, l2), (tm1, tm2), (d1, d2) = arm.link_lengths, arm.effort_limit, arm.damping
+    m1, m2 = (float(x.mass) for x in arm.model.inertias[1:3])
+    lc1, lc2 = (float(x.lever[0]) for x in arm.model.inertias[1:3])
+    n_steps = round(t.duration / t.dt)
+    sub_ms = t.dt / t.substeps * 1e3
+    f_safe = r.safety_fraction * w.f_max
+    g = abs(c.arm.gravity)
+    return f"""\
+§1 Frames and the arm
+---------------------
+
+- World frame: ``x`` horizontal, towards the wall; ``y`` vertical, up; gravity
+  ``(0, -{g:g})`` m/s² (``arm.gravity``): the arm moves in a vertical plane.
+- Joint angles: ``q1`` is link 1's angle from ``+x``, counter-clockwise; ``q2`` is
+  link 2's angle relative to link 1. The end effector (EE) is at
+  ``x = l1 cos q1 + l2 cos(q1 + q2)``, ``y = l1 sin q1 + l2 sin(q1 + q2)``.
+- The arm is ``urdf/planar_2dof.urdf`` (revolute joints about ``z``), the only place its
+  numbers live: ``l1 = {l1:g}`` m, ``l2 = {l2:g}`` m, masses ``{m1:g}`` and ``{m2:g}`` kg, each link
+  a uniform slender rod (centre of mass at ``{lc1:g}`` and ``{lc2:g}`` m, inertia ``m l²/12``
+  about it), joint viscous damping ``{d1:g}`` and ``{d2:g}`` N m s/rad, torque limits
+  ``τ_max = ({tm1:g}, {tm2:g})`` N m. The frame ``ee`` is at the tip of link 2.
+- Dynamics: ``M(q) q̈ + C(q, q̇) + G(q) = τ - D q̇ + J(q)ᵀ F``, with ``M``, ``C``, ``G``
+  and ``J`` (the EE's translational Jacobian in world axes) from Pinocchio
+  (:mod:`fpctl.model`).
+- The action is ``a ∈ [-1, 1]²``: the joint torque divided by ``τ_max``, clipped.
+
+§2 The wall
+-----------
+
+- The plane ``x = x_wall = {w.x:g}`` m (``wall.x``), infinite in ``y``; only the EE
+  touches it. Penetration ``δ = x_ee - x_wall``, normal speed ``v_n = ẋ_ee``.
+- The paper's law (``wall.model = "paper"``, the default):
+  ``F_x = -min(k δ + d max(v_n, 0), F_max)`` when ``δ ≥ 0``, else 0, with
+  ``k = {w.stiffness:g}`` N/m, ``d = {w.damping:g}`` N s/m, ``F_max = {w.f_max:g}`` N; ``F_y = 0``.
+- ``wall.model = "hunt_crossley"``: ``F = k δ^n (1 + 3/2 α v_n)`` with ``n = {w.hc_exponent:g}``,
+  ``α = {w.hc_alpha:g}``; ``wall.friction`` adds Coulomb friction along ``y``.
+- The target force is ``F_x* = {t.target_force:g}`` N (the wall pushes back on the EE);
+  the EE is *in contact* when ``|F_x| > {t.contact_threshold:g}`` N.
+
+§3 Time
+-------
+
+- Control period ``{t.dt:g}`` s; an episode lasts ``{t.duration:g}`` s (``{n_steps}`` steps) and is
+  then truncated; it never terminates early.
+- The physics takes ``{t.substeps}`` semi-implicit Euler sub-steps of ``{sub_ms:g}`` ms per control
+  step (``v += a h``, then ``q += v h``), the wall force recomputed at each sub-step's
+  start, the action held over the period.
+- The observation, the reward, the contact flag and the metrics of a step use the
+  force at the state reached at the end of the step (a force sensor read at
+  ``{1 / t.dt:g}`` Hz).
+
+§4 Observation
+--------------
+
+Nine numbers::
+
+    [q1, q2, q̇1/{t.velocity_scale:g}, q̇2/{t.velocity_scale:g}, F_x/F_max, F_y/F_max,
+     clip(y_err, -1, 1), clip(d_wall, 0, 1), contact]
+
+with ``y_err = y* - y_ee`` (m), ``d_wall = x_wall - x_ee`` (m) and ``contact`` 0 or 1. The
+joint velocities are scaled (``task.velocity_scale``), not clipped. Every controller
+gets exactly this, plus the URDF's model and the nominal task.
+
+§5 Reward
+---------
+
+Once per control step, after it:
+
+- in free space (``|F_x| ≤ {t.contact_threshold:g}`` N): ``r_x = -{r.distance:g} d² + {r.progress:g} Δx``, with
+  ``d = max(d_wall, 0)`` and ``Δx`` the step's progress towards the wall (m);
+- in contact: ``r_x = w_F (-{r.force:g} (F_x - F_x*)²) + {r.contact_bonus:g}``;
+- always: ``r_y = w_p (-{r.height:g} y_err²)``; ``r_safe = -{r.safety_penalty:g}`` when
+  ``|F_x| > {r.safety_fraction:g} F_max`` (``{f_safe:g}`` N); ``r_smooth = -{r.smooth:g} ‖a‖²``;
+- ``R = r_x + r_y + r_safe + r_smooth``, ``w_F = 1 - w_p``, ``w_p = {r.w_p:g}`` by default.
+
+A perfect episode scores about +4000; the paper's SAC +3845.1, its PID -7218.7.
+
+§6 Starts
+---------
+
+- At rest, the EE drawn uniformly from ``x ∈ [{i.x_range[0]:g}, {i.x_range[1]:g}]``,
+  ``y ∈ [{i.y_range[0]:g}, {i.y_range[1]:g}]`` m, elbow ``{i.elbow}`` (``q2 < 0``).
+- Target height ``y* = {t.target_y:g}`` m; with ``task.randomize_target`` drawn from
+  ``[{t.target_y_range[0]:g}, {t.target_y_range[1]:g}]``.
+- Training only (the curriculum): with probability ``{i.curriculum_prob:g}`` the start is near the wall
+  instead, ``d_wall ∈ [{i.near_wall_d_range[0]:g}, {i.near_wall_d_range[1]:g}]`` m,
+  ``y ∈ [{i.near_wall_y_range[0]:g}, {i.near_wall_y_range[1]:g}]`` m.
+- ``reset(seed=s)`` gives the same episode on every run and machine.
+
+§7 Evaluation protocol and metrics
+----------------------------------
+
+- 30 episodes, episode ``i`` reset with seed ``1000 + i``, curriculum off,
+  deterministic policies (SAC: ``tanh(μ)``); every controller meets the same starts.
+- ``pos_error`` (m): mean over the episode of ``‖p_ee - p*‖``, ``p* = (x_wall, y*)``.
+- ``force_error`` (N): mean ``|F_x - F_x*|`` over contact steps; ``|F_x*|`` for an episode
+  without contact.
+- ``contact_ratio``: fraction of steps in contact; ``return``: sum of rewards with the
+  default weights.
+- Also: first-contact time, peak ``|F_x|``, steps over the safety limit, steady-state
+  (last 2 s) mean ``|y_err|`` and force RMS error, mean ``‖τ‖``, and for optimising
+  controllers the solve time per step (median, 99th percentile).
+- Aggregates: mean, std, median and IQR over episodes; over training seeds, the mean
+  of the per-seed means with a 95 % bootstrap interval.
+
+§8 The paper's figures
+----------------------
+
+Figs. 1–4: training return, position error, force error and contact ratio per
+episode (mean ± std over seeds 42, 43, 44); Fig. 5: the greedy evaluation every 5,000
+steps; Fig. 6: one rollout's EE path and ``F_x(t)``; Fig. 7: ``x(t)``, ``y(t)``,
+``F_x(t)`` with the contact onset; Fig. 8: the controllers side by side over the 30
+episodes; Fig. 9: the position–force front for ``w_p = 0.1 … 0.9``; Table 1: the
+comparison. :doc:`/reproduction` gives the command of each.
+
+§9 The paper's SAC
+------------------
+
+Actor ``Linear(9, {s.hidden1}) → LayerNorm → ReLU → Linear({s.hidden1}, {s.hidden2}) → LayerNorm → ReLU →
+Linear({s.hidden2}, {s.hidden3}) → ReLU`` and heads ``μ``, ``log σ`` (``Linear({s.hidden3}, 2)``), a tanh-squashed
+Gaussian; two critics with the same trunk on state and action (11 inputs). Adam,
+learning rates ``{s.actor_lr:g}`` (actor) and ``{s.critic_lr:g}`` (critics), automatic entropy with target
+``{s.target_entropy:g}``, buffer {s.buffer_size:,}, batch {s.batch_size}, ``τ = {s.tau:g}``, ``γ = {s.gamma:g}``,
+{s.steps:,} steps, seeds 42, 43, 44 (``rl/sac.toml``). The paper reports position error 0.0494 m, force error 0.4689 N,
+contact ratio 0.9657 and return +3845.1 for SAC; 0.4473 m, 17.3194 N, 0.0031 and -7218.7
+for its PID.
+
+§10 The paper's PID
+-------------------
+
+A Cartesian PID on the EE's position error towards ``p*``, through ``Jᵀ``, with no force
+feedback and no knowledge of the wall: the paper's baseline, reproduced as such.
+
+§11 Reference rollouts
+----------------------
+
+``tests/data/golden_rollouts.json`` holds three 500-step rollouts made by an
+implementation of this page written independently of fpctl (free-space motion;
+approach, press and track; slamming into the wall past the force clip). Replayed
+through ``reset(options=...)`` and ``step``, the environment reproduces their
+observations to 1e-5 and rewards to 1e-4 at every step, on both physics backends
+(``tests/test_env.py``).
+"""
+
+
+def task_card(dest: Path) -> str:
+    """The task at a glance: an animation of one episode (the project's own renderer) and a summary box."""
+    from fpctl import ENV_ID
+    from fpctl.controllers import make
+    from fpctl.env import ForcePositionEnv
+    from fpctl.plots import gif
+    from fpctl.rollout import run_episode
+
+    env = ForcePositionEnv()
+    ro = run_episode(env, make("hybrid"), 1000)
+    gif(env.arm, ro, env.config, dest / "task.gif", fps=20)
+    c = env.config
+    n = round(c.task.duration / c.task.dt)
+    rows = [
+        ["Action space", f"``{env.action_space}``: joint torques over the URDF's effort limits"],
+        ["Observation space", f"``{env.observation_space}``: q, q̇/{c.task.velocity_scale:g}, F/F_max, height "
+                              "error, distance to the wall, contact flag (§4)"],
+        ["Make", f'``gymnasium.make("{ENV_ID}")`` (after ``import fpctl``)'],
+        ["Reward", f"approach the wall, then hold F_x at {c.task.target_force:g} N and the EE at "
+                   f"y* = {c.task.target_y:g} m; a penalty above {c.reward.safety_fraction * c.wall.f_max:g} N (§5)"],
+        ["Episode", f"{n} steps of {c.task.dt:g} s, truncated, never terminated (§3)"],
+        ["Start", f"at rest, the EE drawn in x ∈ [{c.init.x_range[0]:g}, {c.init.x_range[1]:g}], "
+                  f"y ∈ [{c.init.y_range[0]:g}, {c.init.y_range[1]:g}] m (§6)"],
+    ]
+    return (".. figure:: /_generated/task.gif\n   :alt: the arm reaching the wall and pressing it\n   :width: 420px\n\n"
+            "   One episode (start seed 1000, the hybrid controller): the arm, the wall, the target point "
+            "(the red circle, on the wall at the target height) and the wall's force on the end effector (the green "
+            "arrow), drawn by ``fpctl rollout --gif``.\n\n"
+            + _rst_table(["", ""], rows).replace(":header-rows: 1", ":header-rows: 0").replace(
+                "   * -  \n     -  \n", "", 1) + "\n")
+
+
 def settings_table(cls: type, title: str) -> str:
     from dataclasses import fields
+    from typing import get_type_hints
 
     from fpctl.config import range_text
 
-    rows = [[f"``{f.name}``", f"``{f.default!r}``", _esc(f.metadata["unit"]), range_text(f.metadata),
+    hints = get_type_hints(cls)
+    rows = [[f"``{f.name}``", f"``{f.default!r}``", _esc(f.metadata["unit"]), range_text(f.metadata, hints[f.name]),
              _esc(f.metadata["doc"])] for f in fields(cls)]
     return f"{title}\n{'^' * len(title)}\n\n" + _rst_table(["setting", "default", "unit", "allowed", "meaning"],
                                                            rows) + "\n"
@@ -179,6 +366,8 @@ def generate(dest: Path) -> None:
     root = Path(__file__).resolve().parent.parent
     files = {
         "config_tables.rst": config_tables(),
+        "spec.rst": spec_page(),
+        "task_card.rst": task_card(dest),
         "controller_settings.rst": "".join(settings_table(c, t) for c, t in (
             (PIDSettings, "pid"), (ImpedanceSettings, "impedance"), (HybridSettings, "hybrid"),
             (MPCSettings, "mpc"), (SACSettings, "sac (rl/sac.toml)"))),

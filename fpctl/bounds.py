@@ -17,7 +17,7 @@ contact time of *every* controller, and
 
 (the step during which the wall is reached can at best already count as in
 contact). :func:`contact_ratio_bound` evaluates this bound over the evaluation
-protocol's starts (SPEC §7).
+protocol's starts (task §7).
 
 >>> from fpctl.bounds import min_time_to_wall
 >>> round(min_time_to_wall(seed=1000), 3)  # doctest: +SKIP
@@ -78,7 +78,7 @@ def min_time_to_wall(seed: int | None = None, config: Config | None = None, q0: 
         Start of ``env.reset(seed=seed)`` (curriculum off). Exactly one of
         ``seed`` and ``q0`` is given.
     config : Config, optional
-        Task configuration (default: SPEC's).
+        Task configuration (default: the task's defaults).
     q0 : array_like, optional
         Joint angles (rad) of the start, at rest.
     intervals : int
@@ -173,9 +173,9 @@ def contact_ratio_bound(seeds: range | list[int] | None = None, config: Config |
     Parameters
     ----------
     seeds : iterable of int, optional
-        Reset seeds (default: SPEC §7's, ``1000 … 1029``).
+        Reset seeds (default: task §7's, ``1000 … 1029``).
     config : Config, optional
-        Task configuration (default: SPEC's).
+        Task configuration (default: the task's defaults).
     max_impact_speed, intervals
         Passed to :func:`min_time_to_wall`.
 

@@ -2,7 +2,7 @@
 
 One typed, validated, frozen object describes the task.
 
-Every number of ``SPEC.md`` is a field here, with its unit, default and allowed
+Every number of of the task specification (the docs' *The task* page) is a field here, with its unit, default and allowed
 range. The arm's own parameters (lengths, masses, inertias, damping, effort
 limits) are *not*: they live in the URDF, whose path is ``arm.urdf``.
 
@@ -10,7 +10,7 @@ A :class:`Config` is built once, at the edge (TOML file, command line), and
 checked there:
 
 >>> from fpctl.config import Config
->>> cfg = Config()                                   # SPEC defaults
+>>> cfg = Config()                                   # the task's defaults
 >>> cfg.wall.stiffness
 2000.0
 >>> cfg = cfg.with_overrides(["wall.stiffness=5000", "reward.w_p=0.7"])
@@ -99,10 +99,14 @@ def param(
     return field(default=default, metadata=meta)
 
 
-def range_text(meta: dataclasses.Field.metadata) -> str:  # type: ignore[name-defined]
-    """The allowed values of a :func:`param` field, in words (``">= 0 and <= 1"``)."""
+def range_text(meta: dataclasses.Field.metadata, kind: Any = float) -> str:  # type: ignore[name-defined]
+    """The allowed values of a :func:`param` field of type ``kind``, in words (``">= 0 and <= 1"``)."""
     if meta["choices"]:
         return "one of " + ", ".join(repr(c) for c in meta["choices"])
+    if kind is bool:
+        return "true or false"
+    if kind is str:
+        return "text"
     lo, hi = meta["lo"], meta["hi"]
     parts = []
     if lo is not None:
@@ -187,7 +191,7 @@ def _in_range(where: str, meta: Any, value: float, unit: str) -> None:
 
 @dataclass(frozen=True)
 class ArmConfig(Section):
-    """The arm: which URDF, which frame, which gravity (SPEC §1), and how the real one differs from it."""
+    """The arm: which URDF, which frame, which gravity (task §1), and how the real one differs from it."""
 
     _name = "arm"
     urdf: str = param("", "", "Path of the arm's URDF; empty: the shipped urdf/planar_2dof.urdf.")
@@ -204,7 +208,7 @@ class ArmConfig(Section):
 
 @dataclass(frozen=True)
 class WallConfig(Section):
-    """The wall at ``x = x_wall`` and its contact law (SPEC §2)."""
+    """The wall at ``x = x_wall`` and its contact law (task §2)."""
 
     _name = "wall"
     model: str = param("paper", "", "Contact law: the paper's linear spring-damper, or Hunt–Crossley.",
@@ -225,7 +229,7 @@ class WallConfig(Section):
 
 @dataclass(frozen=True)
 class TaskConfig(Section):
-    """Timing, target and contact threshold (SPEC §2, §3, §6)."""
+    """Timing, target and contact threshold (task §2, §3, §6)."""
 
     _name = "task"
     dt: float = param(0.01, "s", "Control period.", lo=1e-4, hi=1.0, spec="§3")
@@ -256,7 +260,7 @@ class TaskConfig(Section):
 
 @dataclass(frozen=True)
 class RewardConfig(Section):
-    """The staged reward (SPEC §5, paper Eqs. 5–7). ``w_F = 1 - w_p``."""
+    """The staged reward (task §5, paper Eqs. 5–7). ``w_F = 1 - w_p``."""
 
     _name = "reward"
     w_p: float = param(0.5, "", "Weight of the position term; w_F = 1 - w_p weights the force term.",
@@ -281,7 +285,7 @@ class RewardConfig(Section):
 
 @dataclass(frozen=True)
 class InitConfig(Section):
-    """Initial states and the training curriculum (SPEC §6)."""
+    """Initial states and the training curriculum (task §6)."""
 
     _name = "init"
     x_range: tuple[float, float] = param((0.35, 0.50), "m", "Start EE x, uniform.", lo=-10.0, hi=10.0, spec="§6")
@@ -460,7 +464,7 @@ def describe_fields() -> list[dict[str, Any]]:
                 "type": getattr(hints[f.name], "__name__", str(hints[f.name])),
                 "default": f.default,
                 "unit": f.metadata["unit"],
-                "range": range_text(f.metadata),
+                "range": range_text(f.metadata, hints[f.name]),
                 "doc": f.metadata["doc"],
                 "spec": f.metadata["spec"],
             })

@@ -1,4 +1,4 @@
-r"""Wall contact laws (SPEC §2, paper Eq. 3).
+r"""Wall contact laws (task §2, paper Eq. 3).
 
 The wall is the plane :math:`x = x_{wall}`; only the end effector touches it.
 With penetration :math:`\delta = x_{ee} - x_{wall}` and normal velocity
@@ -22,7 +22,7 @@ Optional Coulomb friction along the wall, :math:`F_y = -\mu |F_x| \operatorname{
 Forces are what the wall exerts on the end effector, in N, world axes: ``F_x ≤ 0``.
 
 >>> from fpctl.contact import ContactLaw
->>> law = ContactLaw()                    # the paper's law, SPEC defaults
+>>> law = ContactLaw()                    # the paper's law, the task's defaults
 >>> law.force(0.72 - 0.01, 0.0, 0.0, 0.0)  # 1 cm short of the wall
 (0.0, 0.0)
 >>> fx, fy = law.force(0.72 + 0.005, 0.2, 0.0, 0.0)  # 5 mm in, at rest
@@ -83,7 +83,7 @@ class ContactLaw:
     Parameters
     ----------
     wall : WallConfig, optional
-        The wall's position, law and coefficients. Default: SPEC §2.
+        The wall's position, law and coefficients. Default: task §2.
     """
 
     wall: WallConfig = WallConfig()

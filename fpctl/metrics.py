@@ -1,4 +1,4 @@
-"""Per-episode metrics and their aggregates (SPEC §7).
+"""Per-episode metrics and their aggregates (task §7).
 
 A :class:`Rollout` records, at the end of every control step, what the metrics
 need. :func:`episode_metrics` turns it into an :class:`EpisodeMetrics`;
@@ -97,7 +97,7 @@ METRIC_UNITS = {
 
 @dataclass(frozen=True)
 class EpisodeMetrics:
-    """The SPEC §7 metrics of one episode.
+    """The task §7 metrics of one episode.
 
     Attributes
     ----------
@@ -152,7 +152,7 @@ def episode_metrics(rollout: Rollout, config: Config | None = None, target_y: fl
     rollout : Rollout
         The episode.
     config : Config, optional
-        The task (wall position, targets, contact threshold, safety limit). Default SPEC's.
+        The task (wall position, targets, contact threshold, safety limit). Default: the task's defaults.
     target_y : float, optional
         The episode's target height (m); default ``config.task.target_y``.
     steady_state : float, default 2.0
@@ -247,7 +247,7 @@ def mean_interval(values: Any, confidence: float = 0.95, n_resamples: int = 9999
 
 def aggregate_seeds(per_seed: dict[Any, list[EpisodeMetrics]], confidence: float = 0.95,
                     n_resamples: int = 9999, seed: int = 0) -> dict[str, SeedAggregate]:
-    """Aggregate over seeds (SPEC §7): mean of per-seed means, bootstrap CI of that mean.
+    """Aggregate over seeds (task §7): mean of per-seed means, bootstrap CI of that mean.
 
     With a single seed the interval collapses to the mean.
     """

@@ -1,6 +1,6 @@
 r"""The simulator's inner loop: one control step of sub-stepped physics.
 
-SPEC §3: the action (a joint torque) is held for the control period, split into
+task §3: the action (a joint torque) is held for the control period, split into
 ``substeps`` semi-implicit Euler steps of ``h = dt / substeps``; in each, the
 wall force and the acceleration come from the sub-step's starting state:
 
@@ -12,7 +12,7 @@ wall force and the acceleration come from the sub-step's starting state:
 
 After the last sub-step the stepper reports the end-effector position and
 velocity and the wall force *at the state reached* (what a 100 Hz force sensor
-reads, SPEC §3).
+reads, task §3).
 
 Two interchangeable backends compute exactly this:
 

@@ -3,7 +3,7 @@
 ``fpctl robustness`` sweeps one perturbation *family* at a time
 (:data:`fpctl.scenario.FAMILIES`: the wall's position and stiffness, a payload,
 force-sensor noise, an actuator delay, the contact law) over its magnitudes,
-plus whole scenarios (default: ``randomized``). Every point is SPEC §7's
+plus whole scenarios (default: ``randomized``). Every point is task §7's
 protocol on that plant: ``episodes`` resets from ``seed``, the same starts for
 every controller, each controller told the nominal task only.
 

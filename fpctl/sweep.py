@@ -292,9 +292,9 @@ def run_job(job: Job) -> dict[str, Any]:
     """Run one point (train and/or evaluate) and write its ``result.json``.
 
     Returns the result at once when a ``result.json`` made by the same job exists.
-    The evaluation is SPEC §7's (``job.episodes`` starts from ``job.eval_seed``),
+    The evaluation is task §7's (``job.episodes`` starts from ``job.eval_seed``),
     on the task with its configured weights, so that returns are comparable
-    across the front (SPEC §7: the return uses the default weights).
+    across the front (task §7: the return uses the default weights).
     """
     old = _finished(job)
     if old is not None:

@@ -69,7 +69,7 @@ class _ResetSnapshot(gym.Wrapper):
 
 
 def evaluate_greedy(actor_fn: Any, config: Config, episodes: int, seed: int = 1000) -> dict[str, float]:
-    """Mean metrics of the deterministic policy ``actor_fn(obs) -> action`` (SPEC §7 starts)."""
+    """Mean metrics of the deterministic policy ``actor_fn(obs) -> action`` (task §7 starts)."""
     env = ForcePositionEnv(config)
     rows = []
     for i in range(episodes):

@@ -14,7 +14,7 @@ Two kinds of numbers, kept apart in the written ``baselines/<name>.toml``:
     The approach profile (top speed, impact speed, braking, speed-loop gain) by
     differential evolution (:func:`scipy.optimize.differential_evolution`, fixed
     seed) on *training* starts, reset seeds ``0 … n-1``, disjoint from the
-    evaluation seeds ``1000 …`` of SPEC §7.
+    evaluation seeds ``1000 …`` of task §7.
 
 The PID is not improved: the paper gives no gains, so its gains are searched on
 a grid for the behaviour the paper reports (position error 0.447 m, contact
@@ -87,7 +87,7 @@ def design_force_loop(config: Config, omega: float = 30.0) -> dict[str, float]:
 
 
 def objective(metrics: dict[str, float]) -> float:
-    """Scalar cost of a set of mean metrics: each normalised by its target (issue targets)."""
+    """Scalar cost of a set of mean metrics: each normalised by the project's target for it."""
     return (metrics["pos_error"] / 0.02 + metrics["force_error"] / 0.2 + (1.0 - metrics["contact_ratio"]) / 0.05
             + 5.0 * metrics["safety_steps"] + metrics["ss_y_error"] / 0.002)
 

@@ -4,7 +4,7 @@ One module per command group, each adding its sub-commands to the parser:
 
 - :mod:`fpctl.cli.inspect` — ``model`` (the arm's dynamics at a state),
   ``episode`` (one episode of the environment), ``controllers``;
-- :mod:`fpctl.cli.evaluate` — ``compare`` (the SPEC §7 protocol), ``rollout``, ``tune``;
+- :mod:`fpctl.cli.evaluate` — ``compare`` (the task §7 protocol), ``rollout``, ``tune``;
 - :mod:`fpctl.cli.learn` — ``train``, ``sweep``, ``export``, ``plot``.
 
 Every command takes ``--config FILE.toml`` and ``--set section.field=value``

@@ -30,7 +30,7 @@ def floats(text: str, n: int, name: str) -> np.ndarray:
 
 
 def config_from(args: argparse.Namespace) -> Config:
-    """The task config of ``--config`` and ``--set`` (SPEC's defaults without them)."""
+    """The task config of ``--config`` and ``--set`` (the task's defaults without them)."""
     cfg = Config.from_toml(args.config) if getattr(args, "config", None) else Config()
     if getattr(args, "set", None):
         cfg = cfg.with_overrides(args.set)
@@ -39,7 +39,7 @@ def config_from(args: argparse.Namespace) -> Config:
 
 def add_config_args(p: argparse.ArgumentParser) -> None:
     """The options ``--config FILE`` and ``--set SECTION.FIELD=VALUE`` of every command that runs the task."""
-    p.add_argument("--config", metavar="FILE", help="task configuration (TOML); default: SPEC's defaults")
+    p.add_argument("--config", metavar="FILE", help="task configuration (TOML); default: the task's defaults")
     p.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", default=[],
                    help="override one config field, e.g. --set wall.stiffness=5000 (repeatable)")
 

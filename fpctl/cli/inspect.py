@@ -13,7 +13,7 @@ from fpctl.config import Config
 
 __all__ = ["add_parsers", "model_report"]
 
-_PAPER_START = (0.42, 0.64)  # the start of the paper's figures (SPEC §6), solved elbow up
+_PAPER_START = (0.42, 0.64)  # the start of the paper's figures (task §6), solved elbow up
 
 
 def model_report(cfg: Config, q: np.ndarray | None, v: np.ndarray | None, tau: np.ndarray | None,

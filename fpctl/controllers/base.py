@@ -121,7 +121,7 @@ class Controller:
         raise NotImplementedError
 
     def state(self, obs: np.ndarray) -> State:
-        """The state behind an observation: joint state, wall force, errors (SPEC §4)."""
+        """The state behind an observation: joint state, wall force, errors (task §4)."""
         c = self.config
         f_x, f_y = float(obs[4]) * c.wall.f_max, float(obs[5]) * c.wall.f_max
         if self.tares_force:
@@ -143,7 +143,7 @@ class Controller:
 class WallEstimate:
     """Where the wall is, from what the arm observes (a controller is told only the nominal wall).
 
-    The observation carries the distance to the wall (SPEC §4, up to 1 m): before
+    The observation carries the distance to the wall (task §4, up to 1 m): before
     contact the wall is at ``x_ee + d``. Touching or pressing, the distance reads
     0, so the estimate stays where the last positive distance put it, the surface
     the end effector reached. Farther than 1 m, or before any observation, it is

@@ -1,4 +1,4 @@
-r"""The paper's PID baseline (SPEC §10), reproduced as such, not improved.
+r"""The paper's PID baseline (task §10), reproduced as such, not improved.
 
 A Cartesian PID on the end-effector position error towards
 :math:`p^* = (x_{wall}, y^*)`, mapped to joint torques through :math:`J^\top`:
@@ -35,7 +35,7 @@ class PIDSettings(Settings):
 
 
 class PID(Controller):
-    """The paper's Cartesian PID (SPEC §10)."""
+    """The paper's Cartesian PID (task §10)."""
 
     name = "pid"
     Settings = PIDSettings

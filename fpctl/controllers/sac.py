@@ -1,7 +1,7 @@
 """The learned controller: a policy exported by ``fpctl train`` (safetensors + JSON).
 
 Inference needs torch only (no stable-baselines3): the deterministic action
-``tanh(μ(obs))`` of the paper's actor (SPEC §7: greedy evaluation).
+``tanh(μ(obs))`` of the paper's actor (task §7: greedy evaluation).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The task as a Gymnasium environment, ``fpctl/ForcePosition-v0``, with its wrappers and frame.
 
-- :class:`ForcePositionEnv` (:mod:`fpctl.env.force_position`): the task of SPEC §1–6;
+- :class:`ForcePositionEnv` (:mod:`fpctl.env.force_position`): the task of task §1–6;
 - :class:`WeightConditioned` (:mod:`fpctl.env.wrappers`): the reward's position
   weight as an extra observation;
 - :func:`~fpctl.env.render.render_arm` (:mod:`fpctl.env.render`): the ``rgb_array`` frame.

@@ -1,4 +1,4 @@
-"""The force–position task as a Gymnasium environment (SPEC §1–6)."""
+"""The force–position task as a Gymnasium environment (task §1–6)."""
 
 from __future__ import annotations
 
@@ -65,7 +65,7 @@ class ForcePositionEnv(gym.Env):
     r"""A 2-DOF planar arm that must reach a wall, press it with 15 N and hold a height.
 
     Reproduces the task of the paper (SAC for contact force regulation while
-    tracking a position) exactly as ``SPEC.md`` defines it. Every number below is
+    tracking a position) exactly as the task specification (the docs' *The task* page) defines it. Every number below is
     a default of a :class:`fpctl.config.Config` field.
 
     **Description.** The arm (``urdf/planar_2dof.urdf``: ``l = (0.5, 0.4)`` m,
@@ -120,7 +120,7 @@ class ForcePositionEnv(gym.Env):
     Parameters
     ----------
     config : Config, optional
-        The task. Default: SPEC's.
+        The task. Default: the task's defaults.
     curriculum : bool, default False
         Use the near-wall curriculum at resets (training). Evaluation leaves it off.
     render_mode : {None, "rgb_array"}

@@ -16,9 +16,9 @@ __all__ = ["WeightConditioned"]
 class WeightConditioned(gym.Wrapper):
     """The task with the reward's position weight ``w_p`` as a 10th observation.
 
-    An extension of the paper's 9-number observation (SPEC §4) for one policy
+    An extension of the paper's 9-number observation (task §4) for one policy
     that covers the whole position–force trade-off: the observation is
-    ``[obs, w_p]`` and the reward is the SPEC's with that episode's ``w_p`` (and
+    ``[obs, w_p]`` and the reward is the task's with that episode's ``w_p`` (and
     ``w_F = 1 - w_p``).
 
     Parameters

@@ -1,4 +1,4 @@
-r"""The paper's SAC agent (SPEC §9) on stable-baselines3, with a fast update.
+r"""The paper's SAC agent (task §9) on stable-baselines3, with a fast update.
 
 Networks (section 3.4 of the paper):
 

@@ -13,7 +13,7 @@ __all__ = ["SACSettings", "load_sac_settings"]
 
 @dataclass(frozen=True)
 class SACSettings(Settings):
-    """SAC hyperparameters (``rl/sac.toml``); defaults are the paper's (SPEC §9)."""
+    """SAC hyperparameters (``rl/sac.toml``); defaults are the paper's (task §9)."""
 
     _name = "sac"
     steps: int = param(300_000, "steps", "Environment steps of training.", lo=1, hi=100_000_000)
