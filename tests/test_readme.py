@@ -18,10 +18,24 @@ def _blocks(language: str) -> list[str]:
     return re.findall(rf"```{language}\n(.*?)```", README.read_text(), flags=re.DOTALL)
 
 
+DOCS = Path(__file__).resolve().parents[1] / "docs"
+
+
 def _commands() -> list[list[str]]:
     """Every ``fpctl ...`` line of the README's bash blocks, as argv (comments dropped)."""
     lines = [line for block in _blocks("bash") for line in block.splitlines()]
     return [shlex.split(line, comments=True)[1:] for line in lines if line.startswith("fpctl ")]
+
+
+def _doc_commands() -> list[list[str]]:
+    """Every ``fpctl ...`` line of the docs' code blocks (``.. code-block:: bash``, indented)."""
+    found = []
+    for page in sorted(DOCS.glob("*.rst")):
+        for line in page.read_text().splitlines():
+            text = line.strip()
+            if text.startswith("fpctl ") and line.startswith("   "):
+                found.append(shlex.split(text, comments=True)[1:])
+    return found
 
 
 def test_the_python_blocks_run(capsys):
@@ -32,7 +46,7 @@ def test_the_python_blocks_run(capsys):
     assert capsys.readouterr().out.strip()
 
 
-@pytest.mark.parametrize("argv", _commands(), ids=lambda a: " ".join(a)[:60])
+@pytest.mark.parametrize("argv", _commands() + _doc_commands(), ids=lambda a: " ".join(a)[:60])
 def test_every_command_parses(argv):
     build_parser().parse_args(argv)  # an unknown option or a bad choice exits (2)
 
