@@ -28,7 +28,7 @@ extensions = [
     "sphinx_gallery.gen_gallery",
 ]
 
-exclude_patterns = ["_build", "examples/README.rst"]
+exclude_patterns = ["_build", "examples/README.rst", "changes"]
 html_theme = "furo"
 html_title = f"fpctl {release}"
 html_static_path: list[str] = []
