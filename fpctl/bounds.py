@@ -65,7 +65,7 @@ def _start(config: Config, seed: int) -> np.ndarray:
 
     env = ForcePositionEnv(config=config, backend="pinocchio")
     obs, _ = env.reset(seed=seed)
-    return np.array(obs[:2], dtype=float)
+    return np.array(obs[env.layout.q], dtype=float)
 
 
 def min_time_to_wall(seed: int | None = None, config: Config | None = None, q0: np.ndarray | None = None,

@@ -329,7 +329,7 @@ class ArmModel:
         return np.linalg.norm(np.diff(self.points(pin.neutral(self.model)), axis=0), axis=1)
 
     def ik(self, x: float, y: float, elbow: str = "up") -> np.ndarray:
-        """Closed-form inverse kinematics of a two-link arm (rad).
+        """Inverse kinematics (rad): closed form for two links, numerical for more.
 
         Parameters
         ----------
@@ -337,7 +337,9 @@ class ArmModel:
             Wanted end-effector position in the plane (m).
         elbow : {"up", "down"}
             ``"up"`` gives ``q2 < 0`` (the elbow above the line base→EE for an arm
-            reaching along +x), ``"down"`` gives ``q2 > 0``.
+            reaching along +x), ``"down"`` gives ``q2 > 0``. With more than two
+            joints, every joint after the first bends that way in the rest posture
+            that the redundant solution stays nearest to (:meth:`_ik_numerical`).
 
         Raises
         ------
@@ -345,8 +347,10 @@ class ArmModel:
             If the arm does not have two joints with its links in the plane of the
             joint origins, or the point is out of reach.
         """
+        if elbow not in ("up", "down"):
+            raise ModelError(f"elbow must be 'up' or 'down', got {elbow!r}")
         if self.nq != 2:
-            raise ModelError("closed-form IK is for two-joint arms")
+            return self._ik_numerical(float(x), float(y), elbow)
         if elbow not in ("up", "down"):
             raise ModelError(f"elbow must be 'up' or 'down', got {elbow!r}")
         l1, l2 = self.link_lengths
@@ -374,6 +378,40 @@ class ArmModel:
         up = min(sols, key=lambda q: np.arctan2(np.sin(q[1]), np.cos(q[1])))
         down = max(sols, key=lambda q: np.arctan2(np.sin(q[1]), np.cos(q[1])))
         return up if elbow == "up" else down
+
+    def _ik_numerical(self, x: float, y: float, elbow: str) -> np.ndarray:
+        """Damped least squares towards ``(x, y)``, the redundancy resolved towards a rest posture.
+
+        The rest posture points the first link ``π/4`` above (elbow up) or below
+        the line base→target and bends every later joint by ``π/2 / (n - 1)`` the
+        elbow's way; each iteration moves the end effector by the damped pseudo-inverse
+        and the posture by the Jacobian's null-space projector. Deterministic.
+        """
+        n = self.nq
+        if n < 2:
+            raise ModelError(f"inverse kinematics in the plane needs at least two joints, got {n}")
+        base = self.points(pin.neutral(self.model))[0]
+        target = np.array([x, y])
+        reach = float(np.sum(self.link_lengths))
+        if np.linalg.norm(target - base) > reach:
+            raise ModelError(f"point ({x}, {y}) is out of reach (link lengths "
+                             f"{', '.join(f'{v:.4g}' for v in self.link_lengths)} m)")
+        s = -1.0 if elbow == "up" else 1.0
+        theta = float(np.arctan2(y - base[1], x - base[0]))
+        rest = np.concatenate([[theta - s * np.pi / 4], np.full(n - 1, s * np.pi / 2 / (n - 1))]) * self._turn
+        q = rest.copy()
+        for k in range(300):  # towards the target, the posture pulled towards rest in the null space ...
+            err = target - self.fk(q)
+            J = self.J(q)
+            pinv = J.T @ np.linalg.inv(J @ J.T + 1e-6 * np.eye(2))
+            pull = (np.eye(n) - pinv @ J) @ (0.1 * (rest - q)) if k < 100 else 0.0  # ... then Newton alone
+            q = q + pinv @ err + pull
+            if k >= 100 and np.linalg.norm(err) < 1e-13:
+                break
+        if np.linalg.norm(target - self.fk(q)) > 1e-9:
+            raise ModelError(f"point ({x}, {y}): inverse kinematics did not converge (at the edge of the "
+                             "workspace?)")
+        return q
 
     # -- symbolic twin ----------------------------------------------------------
 

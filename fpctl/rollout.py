@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from fpctl.metrics import Rollout
+from fpctl.observation import Layout
 
 __all__ = ["Recorder", "record", "run_episode"]
 
@@ -36,10 +37,13 @@ class Recorder:
     velocity_scale : float, optional
         The observation's velocity scale (rad/s). With it, :meth:`add` also keeps
         the joint state from each observation (``q``, ``v`` of the rollout).
+    joints : int
+        The arm's number of joints (the observation's layout, :class:`fpctl.observation.Layout`).
     """
 
-    def __init__(self, dt: float, velocity_scale: float | None = None) -> None:
+    def __init__(self, dt: float, velocity_scale: float | None = None, joints: int = 2) -> None:
         self.dt, self.velocity_scale = dt, velocity_scale
+        self.layout = Layout(joints)  # the observation's first 2 n numbers are q and q̇ (a w_p may follow)
         self.clear()
 
     def clear(self) -> None:
@@ -63,8 +67,9 @@ class Recorder:
         self.tau.append(info["tau"])
         self.reward.append(reward)
         if obs is not None and self.velocity_scale is not None:
-            self.q.append(obs[0:2])
-            self.v.append(obs[2:4] * self.velocity_scale)
+            lay = self.layout
+            self.q.append(obs[lay.q])
+            self.v.append(obs[lay.v] * self.velocity_scale)
 
     def rollout(self, solve_time: np.ndarray | None = None) -> Rollout:
         """The steps recorded so far as a :class:`~fpctl.metrics.Rollout`."""
@@ -87,7 +92,7 @@ def record(env: Any, policy: Callable[[np.ndarray], Any], seed: int | None = Non
     :class:`~fpctl.config.Config`) and ``drawn`` (what its scenario drew).
     """
     task = env.unwrapped.config.task
-    rec = Recorder(task.dt, task.velocity_scale)
+    rec = Recorder(task.dt, task.velocity_scale, env.unwrapped.arm.nq)
     obs, info = env.reset(seed=seed, options=options)
     for _ in range(task.n_steps):
         obs, reward, terminated, truncated, info = env.step(policy(obs))

@@ -56,7 +56,7 @@ def nominal_Lambda(config: Config) -> np.ndarray:
     """Operational-space inertia (kg) at the nominal contact pose ``(x_wall, y*)``, at rest."""
     ctrl = TaskSpaceController(config)
     q = ctrl.arm.ik(config.wall.x, config.task.target_y, config.init.elbow)
-    return ctrl.kinematics(State(q, np.zeros(2), 0.0, 0.0, 0.0, 0.0, True)).Lambda
+    return ctrl.kinematics(State(q, np.zeros(q.size), 0.0, 0.0, 0.0, 0.0, True)).Lambda
 
 
 def design_force_loop(config: Config, omega: float = 30.0) -> dict[str, float]:

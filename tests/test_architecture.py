@@ -19,7 +19,8 @@ ROOT = Path(__file__).resolve().parent.parent / "fpctl"
 LAYERS: list[tuple[str, ...]] = [
     ("fpctl", "fpctl.errors", "fpctl._io", "fpctl.resources", "fpctl.executors"),  # plumbing
     ("fpctl.config",),  # typed settings: the task and every component's own
-    ("fpctl.model", "fpctl.contact", "fpctl.scenario"),  # the arm, the wall, how the plant differs from the task
+    ("fpctl.model", "fpctl.contact", "fpctl.scenario", "fpctl.observation"),  # the arm, the wall, how the plant
+    # differs from the task, the order of the observation
     ("fpctl.physics",),  # integration of the plant
     ("fpctl.env",),  # the Gymnasium task, its wrappers, its frame
     ("fpctl.learn",),  # SAC: settings, networks, buffer, algorithm, policy files

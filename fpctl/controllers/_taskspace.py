@@ -12,6 +12,14 @@ the end effector behaves like a unit mass driven by :math:`a^*` plus the force
 :math:`f^*`. The approach to the wall follows a braking profile: the wanted
 speed towards the wall is :math:`\min(v_{max}, \sqrt{v_{impact}^2 + 2 a_{brake} d})`
 at distance :math:`d`, so the end effector arrives at :math:`v_{impact}`.
+
+An arm of more than two joints has a null space: joint motions that leave the end
+effector where it is. There a posture task holds the posture the episode started
+in, projected through the dynamically consistent null-space projector so that it
+does not disturb the end effector,
+
+.. math:: \tau \mathrel{+}= N^\top M \left(K_q (q_0 - q) - D_q \dot q\right), \qquad
+          N^\top = I - J^\top \Lambda J M^{-1}.
 """
 
 from __future__ import annotations
@@ -22,7 +30,17 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from fpctl.config import Settings, param
 from fpctl.controllers.base import Controller, State
+
+
+@dataclass(frozen=True)
+class PostureSettings(Settings):
+    """The null-space posture task of a redundant arm (more than two joints; unused with two)."""
+
+    posture_stiffness: float = param(25.0, "1/s²", "Redundant arm: stiffness of the posture task in the end "
+                                     "effector's null space (it holds the episode's starting posture).", lo=0.0)
+    posture_damping: float = param(10.0, "1/s", "Redundant arm: damping of the posture task.", lo=0.0)
 
 
 @dataclass(frozen=True)
@@ -35,6 +53,8 @@ class Kinematics:
     Jdot_v: np.ndarray
     M: np.ndarray
     h: np.ndarray  # C + G + D v
+    q: np.ndarray
+    v: np.ndarray
 
     @property
     def Lambda(self) -> np.ndarray:
@@ -42,7 +62,13 @@ class Kinematics:
 
 
 class TaskSpaceController(Controller):
-    """Base of the impedance and hybrid controllers."""
+    """Base of the impedance and hybrid controllers (their settings derive from :class:`PostureSettings`)."""
+
+    _posture: np.ndarray | None = None  # a redundant arm's posture at the episode's start
+
+    def reset(self) -> None:
+        self._posture = None
+        super().reset()
 
     def kinematics(self, s: State) -> Kinematics:
         arm = self.arm
@@ -52,11 +78,22 @@ class TaskSpaceController(Controller):
         acc = pin.getFrameClassicalAcceleration(m, d, arm.ee_id, pin.LOCAL_WORLD_ALIGNED).linear
         p = np.array(arm.fk(s.q))
         h = np.array(pin.nonLinearEffects(m, d, s.q, s.v)) + arm.damping * s.v
-        return Kinematics(p=p, pdot=J @ s.v, J=J, Jdot_v=np.array(acc[list(arm.plane)]), M=arm.M(s.q), h=h)
+        return Kinematics(p=p, pdot=J @ s.v, J=J, Jdot_v=np.array(acc[list(arm.plane)]), M=arm.M(s.q), h=h,
+                          q=s.q, v=s.v)
 
     def torque(self, k: Kinematics, a: np.ndarray, f: np.ndarray) -> np.ndarray:
-        """Joint torque giving EE acceleration ``a`` (m/s²) plus EE force ``f`` (N)."""
-        return k.J.T @ (k.Lambda @ (a - k.Jdot_v) + f) + k.h
+        """Joint torque giving EE acceleration ``a`` (m/s²) plus EE force ``f`` (N) (and, on a redundant arm,
+        the posture task in the null space)."""
+        Lambda = k.Lambda
+        tau = k.J.T @ (Lambda @ (a - k.Jdot_v) + f) + k.h
+        if k.q.size > 2:  # two joints: no null space (and the projector would add only round-off)
+            if self._posture is None:
+                self._posture = k.q.copy()
+            g = self.settings
+            acc = g.posture_stiffness * (self._posture - k.q) - g.posture_damping * k.v
+            n_t = np.eye(k.q.size) - k.J.T @ Lambda @ k.J @ np.linalg.inv(k.M)
+            tau = tau + n_t @ (k.M @ acc)
+        return tau
 
     @staticmethod
     def approach_speed(d: float, v_max: float, v_impact: float, a_brake: float) -> float:

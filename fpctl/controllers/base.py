@@ -13,6 +13,7 @@ import numpy as np
 from fpctl.config import Config, Settings, load_settings
 from fpctl.errors import FpctlError
 from fpctl.model import ArmModel, arm_from_config
+from fpctl.observation import Layout
 
 __all__ = ["Controller", "ControllerError", "ForceTare", "State", "WallEstimate"]
 
@@ -35,7 +36,7 @@ class State:
 
 
 class Controller:
-    """Base class: ``reset()`` per episode, ``act(obs) -> action in [-1, 1]²``.
+    """Base class: ``reset()`` per episode, ``act(obs) -> action in [-1, 1]^n`` (``n`` joints).
 
     Subclasses set ``name`` and ``Settings`` and write :meth:`_act` (returning a
     joint torque in N m, or an action with ``returns_torque = False``) and, if they
@@ -76,6 +77,11 @@ class Controller:
     def tau_max(self) -> np.ndarray:
         return self.arm.effort_limit.copy()
 
+    @functools.cached_property
+    def layout(self) -> Layout:
+        """Where each quantity sits in the observation of this arm (``2 n + 5`` numbers, task §4)."""
+        return Layout(self.arm.nq)
+
     def reset(self) -> None:
         """Start a new episode: clear integrators and memories."""
         self.solve_times = []
@@ -103,17 +109,19 @@ class Controller:
         return []
 
     def act(self, obs: Any) -> np.ndarray:
-        """The action for observation ``obs`` (9 numbers), in ``[-1, 1]²``."""
+        """The action for observation ``obs`` (``2 n + 5`` numbers: 9 for two joints), in ``[-1, 1]^n``."""
         o = np.asarray(obs, dtype=np.float64)
-        if o.shape != (9,):
-            raise ControllerError(f"{self.name}: observation must have 9 numbers, got shape {o.shape}")
+        size = self.layout.size
+        if o.shape != (size,):
+            raise ControllerError(f"{self.name}: observation must have {size} numbers (an arm of {self.arm.nq} "
+                                  f"joints), got shape {o.shape}")
         if not np.all(np.isfinite(o)):
             raise ControllerError(f"{self.name}: observation is not finite: {o}")
         t0 = time.perf_counter()
         out = np.asarray(self._act(o), dtype=np.float64)
         self.solve_times.append(time.perf_counter() - t0)
-        if out.shape != (2,) or not np.all(np.isfinite(out)):
-            raise ControllerError(f"{self.name}: control law returned {out!r}, expected 2 finite numbers")
+        if out.shape != (self.arm.nq,) or not np.all(np.isfinite(out)):
+            raise ControllerError(f"{self.name}: control law returned {out!r}, expected {self.arm.nq} finite numbers")
         a = out / self.tau_max if self.returns_torque else out
         return np.clip(a, -1.0, 1.0)
 
@@ -122,18 +130,18 @@ class Controller:
 
     def state(self, obs: np.ndarray) -> State:
         """The state behind an observation: joint state, wall force, errors (task §4)."""
-        c = self.config
-        f_x, f_y = float(obs[4]) * c.wall.f_max, float(obs[5]) * c.wall.f_max
+        c, lay = self.config, self.layout
+        f_x, f_y = float(obs[lay.fx]) * c.wall.f_max, float(obs[lay.fy]) * c.wall.f_max
         if self.tares_force:
-            f_x, f_y = self._tare.update(f_x, f_y, float(obs[7]))
+            f_x, f_y = self._tare.update(f_x, f_y, float(obs[lay.d_wall]))
         return State(
-            q=obs[0:2].copy(),
-            v=obs[2:4] * c.task.velocity_scale,
+            q=obs[lay.q].copy(),
+            v=obs[lay.v] * c.task.velocity_scale,
             F_x=f_x,
             F_y=f_y,
-            y_err=float(obs[6]),
-            d_wall=float(obs[7]),
-            contact=bool(obs[8] > 0.5),
+            y_err=float(obs[lay.y_err]),
+            d_wall=float(obs[lay.d_wall]),
+            contact=bool(obs[lay.contact] > 0.5),
         )
 
     def __repr__(self) -> str:

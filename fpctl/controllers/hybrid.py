@@ -28,13 +28,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fpctl.config import Settings, param
-from fpctl.controllers._taskspace import TaskSpaceController
+from fpctl.config import param
+from fpctl.controllers._taskspace import PostureSettings, TaskSpaceController
 from fpctl.controllers.base import WallEstimate
 
 
 @dataclass(frozen=True)
-class HybridSettings(Settings):
+class HybridSettings(PostureSettings):
     """Gains of the hybrid controller (see ``baselines/hybrid.toml`` for how they were obtained)."""
 
     _name = "hybrid"

@@ -27,13 +27,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fpctl.config import Settings, param
-from fpctl.controllers._taskspace import TaskSpaceController
+from fpctl.config import param
+from fpctl.controllers._taskspace import PostureSettings, TaskSpaceController
 from fpctl.controllers.base import WallEstimate
 
 
 @dataclass(frozen=True)
-class ImpedanceSettings(Settings):
+class ImpedanceSettings(PostureSettings):
     """Gains of the impedance controller (see ``baselines/impedance.toml``)."""
 
     _name = "impedance"

@@ -57,11 +57,13 @@ class SACController(Controller):
         except PolicyError as exc:
             raise ControllerError(f"{self.name}: {exc}") from None
         self.conditioned = bool(self.description.get("conditioned"))
-        want = 10 if self.conditioned else 9
-        if self.net.obs_dim != want or self.net.act_dim != 2:
-            kind = "a weight-conditioned policy has 10 (9 and w_p)" if self.conditioned else "the task has 9"
+        size, n = self.layout.size, self.arm.nq
+        want = size + 1 if self.conditioned else size
+        if self.net.obs_dim != want or self.net.act_dim != n:
+            kind = (f"a weight-conditioned policy has {want} ({size} and w_p)" if self.conditioned
+                    else f"the task has {size}")
             raise ControllerError(f"{self.name}: policy {path} is for {self.net.obs_dim} observations and "
-                                  f"{self.net.act_dim} actions; {kind} and 2")
+                                  f"{self.net.act_dim} actions; on this {n}-joint arm {kind} and {n}")
         self.policy_path = str(path)
         self._obs = np.zeros(want)
         self._obs[-1] = self.settings.w_p
@@ -79,7 +81,7 @@ class SACController(Controller):
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
         if self.conditioned:
-            self._obs[:9] = obs
+            self._obs[:-1] = obs
             return self.net.act(self._obs)
         return self.net.act(obs)
 

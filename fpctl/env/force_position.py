@@ -15,6 +15,7 @@ from fpctl.config import Config, ConfigError
 from fpctl.contact import ContactLaw
 from fpctl.errors import FpctlError
 from fpctl.model import ArmModel, arm_from_config
+from fpctl.observation import Layout
 from fpctl.physics import make_stepper
 from fpctl.scenario import Scenario, generator
 
@@ -183,8 +184,10 @@ class ForcePositionEnv(gym.Env):
         self.drawn: dict[str, Any] = {}
         self._scenario_rng = generator(None)
         self.arm = arm_from_config(config)
-        if self.arm.nq != 2 or self.arm.plane != (0, 1):
-            raise ConfigError("arm.urdf: the task needs a two-joint arm moving in the x-y plane")
+        if self.arm.plane != (0, 1):
+            raise ConfigError("arm.urdf: the task needs an arm moving in the x-y plane (joints about z)")
+        n = self._n = self.arm.nq
+        self.layout = Layout(n)  # where each quantity sits in the observation (task §4)
         self.law = ContactLaw(config.wall)
         t = config.task
         # The stepper gets an arm (and pin.Data) of its own: ik, render and users of env.arm never touch it.
@@ -192,13 +195,11 @@ class ForcePositionEnv(gym.Env):
         self.tau_max = self.arm.effort_limit.copy()
         if not np.all(self.tau_max > 0):
             raise ConfigError(f"arm.urdf: every joint needs a positive effort limit, got {self.tau_max}")
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        inf = np.inf
-        low = np.array([-inf, -inf, -inf, -inf, -1.0, -1.0, -1.0, 0.0, 0.0])
-        high = np.array([inf, inf, inf, inf, 1.0, 1.0, 1.0, 1.0, 1.0])
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
+        low, high = self.layout.bounds()
         self.observation_space = spaces.Box(low, high, dtype=np.float64)
-        self._obs = np.zeros(9)
-        self._tau = np.zeros(2)
+        self._obs = np.zeros(self.layout.size)
+        self._tau = np.zeros(n)
         self._target_y = t.target_y
         self._d_prev = 0.0
         self._t = 0
@@ -218,7 +219,7 @@ class ForcePositionEnv(gym.Env):
             self._stepper.set_plant(self._arms[key], self.law)
         s, a = plant.sensor, plant.actuator
         self._sensed = any((s.force_noise, s.force_bias, s.q_noise, s.v_noise))
-        self._delay = deque([np.zeros(2)] * a.delay, maxlen=a.delay) if a.delay else None
+        self._delay = deque([np.zeros(self._n)] * a.delay, maxlen=a.delay) if a.delay else None
         self._torque_noise = a.torque_noise * self.tau_max if a.torque_noise else None
 
     def _set_weight(self, w_p: float) -> None:
@@ -258,13 +259,17 @@ class ForcePositionEnv(gym.Env):
         self._d_prev = max(self.plant.wall.x - float(self._stepper.p[0]), 0.0)
         self._tau[:] = 0.0
         if self._delay is not None:
-            self._delay.extend([np.zeros(2)] * self._delay.maxlen)
+            self._delay.extend([np.zeros(self._n)] * self._delay.maxlen)
         self._write_obs()
         return self._obs.copy(), self._info(0.0, 0.0, 0.0, 0.0, 0.0)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
-        a = np.asarray(action, dtype=np.float64).reshape(2)
-        if not (math.isfinite(a[0]) and math.isfinite(a[1])):  # before the clip, which would hide an inf
+        try:
+            a = np.asarray(action, dtype=np.float64).reshape(self._n)
+        except ValueError:
+            raise ValueError(f"action must have {self._n} numbers (one per joint), got {action!r}") from None
+        al = a.tolist()
+        if not math.isfinite(sum(al)) and not all(map(math.isfinite, al)):  # before the clip, which hides inf
             raise ValueError(f"action must be finite, got {action!r}")
         a = np.clip(a, -1.0, 1.0)
         np.multiply(a, self.tau_max, out=self._tau)
@@ -273,9 +278,9 @@ class ForcePositionEnv(gym.Env):
         st = self._stepper
         st.step(self._tau)
         self._t += 1
-        v0, v1 = float(st.v[0]), float(st.v[1])
-        if not (abs(v0) < MAX_JOINT_SPEED and abs(v1) < MAX_JOINT_SPEED):  # also catches NaN
-            self._diverged(v0, v1)
+        for x in st.v.tolist():
+            if not abs(x) < MAX_JOINT_SPEED:  # also catches NaN
+                self._diverged()
         c = self._c
         fx = float(st.force[0])
         x, y = float(st.p[0]), float(st.p[1])
@@ -293,8 +298,10 @@ class ForcePositionEnv(gym.Env):
         self._d_prev = d
         r_y = -c.k_height * ey * ey
         r_safe = -c.safety_penalty if abs(fx) > c.f_safe else 0.0
-        a0, a1 = float(a[0]), float(a[1])
-        r_smooth = -c.k_smooth * (a0 * a0 + a1 * a1)
+        a2 = 0.0
+        for x in a.tolist():
+            a2 += x * x
+        r_smooth = -c.k_smooth * a2
         reward = r_x + r_y + r_safe + r_smooth
         self._write_obs()
         truncated = self._t >= self._n_steps
@@ -317,28 +324,29 @@ class ForcePositionEnv(gym.Env):
             self._tau[:] = self._delay[0]
             self._delay.append(commanded)
         if self._torque_noise is not None:
-            self._tau += self._torque_noise * self.np_random.standard_normal(2)
+            self._tau += self._torque_noise * self.np_random.standard_normal(self._n)
             np.clip(self._tau, -self.tau_max, self.tau_max, out=self._tau)
 
-    def _diverged(self, v0: float, v1: float) -> None:
+    def _diverged(self) -> None:
         st, sub = self._stepper, self.config.task.dt / self.config.task.substeps
+        q, v = (", ".join(f"{x:.3g}" for x in a.tolist()) for a in (st.q, st.v))
         raise SimulationDiverged(
-            f"task.dt / task.substeps: the simulation diverged at step {self._t} (q = [{float(st.q[0]):.3g}, "
-            f"{float(st.q[1]):.3g}] rad, q_dot = [{v0:.3g}, {v1:.3g}] rad/s); the physics sub-step is "
-            f"{sub * 1e3:g} ms, make it shorter (the default is 1 ms: task.dt = 0.01, task.substeps = 10)")
+            f"task.dt / task.substeps: the simulation diverged at step {self._t} (q = [{q}] rad, q_dot = [{v}] "
+            f"rad/s); the physics sub-step is {sub * 1e3:g} ms, make it shorter (the default is 1 ms: "
+            f"task.dt = 0.01, task.substeps = 10)")
 
     def _write_obs(self) -> None:
-        st, o, c = self._stepper, self._obs, self._c
+        st, o, c, n = self._stepper, self._obs, self._c, self._n
         inv_vs = c.inv_velocity_scale
-        o[0], o[1] = st.q[0], st.q[1]
-        o[2], o[3] = st.v[0] * inv_vs, st.v[1] * inv_vs
+        for i, (qi, vi) in enumerate(zip(st.q.tolist(), st.v.tolist())):  # per element: faster than slices here
+            o[i], o[n + i] = qi, vi * inv_vs
         fx, fy = float(st.force[0]), float(st.force[1])
-        o[4], o[5] = fx / c.f_max, fy / c.f_max
+        o[2 * n], o[2 * n + 1] = fx / c.f_max, fy / c.f_max
         ey = self._target_y - float(st.p[1])
-        o[6] = -1.0 if ey < -1.0 else (min(ey, 1.0))
+        o[2 * n + 2] = -1.0 if ey < -1.0 else (min(ey, 1.0))
         dw = c.x_wall - float(st.p[0])
-        o[7] = 0.0 if dw < 0.0 else (min(dw, 1.0))
-        o[8] = 1.0 if abs(fx) > c.f_contact else 0.0
+        o[2 * n + 3] = 0.0 if dw < 0.0 else (min(dw, 1.0))
+        o[2 * n + 4] = 1.0 if abs(fx) > c.f_contact else 0.0
         if self._sensed:
             self._sense()
 
@@ -349,19 +357,19 @@ class ForcePositionEnv(gym.Env):
         (height error, distance to the wall) follow from the measured angles, and the
         contact flag from the measured force.
         """
-        s, o, c, rng = self.plant.sensor, self._obs, self._c, self.np_random
-        f = np.array([o[4], o[5]]) * c.f_max + s.force_bias
+        s, o, c, rng, lay = self.plant.sensor, self._obs, self._c, self.np_random, self.layout
+        f = np.array([o[lay.fx], o[lay.fy]]) * c.f_max + s.force_bias
         if s.force_noise:
             f += s.force_noise * rng.standard_normal(2)
-        o[4], o[5] = np.clip(f / c.f_max, -1.0, 1.0)
-        o[8] = 1.0 if abs(f[0]) > c.f_contact else 0.0
+        o[lay.fx], o[lay.fy] = np.clip(f / c.f_max, -1.0, 1.0)
+        o[lay.contact] = 1.0 if abs(f[0]) > c.f_contact else 0.0
         if s.q_noise:
-            o[0:2] += s.q_noise * rng.standard_normal(2)
-            x, y = self.arm.fk(o[0:2])
-            o[6] = float(np.clip(self._target_y - y, -1.0, 1.0))
-            o[7] = float(np.clip(c.x_wall - x, 0.0, 1.0))
+            o[lay.q] += s.q_noise * rng.standard_normal(self._n)
+            x, y = self.arm.fk(o[lay.q])
+            o[lay.y_err] = float(np.clip(self._target_y - y, -1.0, 1.0))
+            o[lay.d_wall] = float(np.clip(c.x_wall - x, 0.0, 1.0))
         if s.v_noise:
-            o[2:4] += s.v_noise * c.inv_velocity_scale * rng.standard_normal(2)
+            o[lay.v] += s.v_noise * c.inv_velocity_scale * rng.standard_normal(self._n)
 
     def _info(self, r_x: float, r_y: float, r_safe: float, r_smooth: float, dr_dw: float) -> dict[str, Any]:
         st = self._stepper
@@ -400,7 +408,7 @@ class ForcePositionEnv(gym.Env):
         if "target_y" in options:
             target = _finite_scalar(options["target_y"], "target_y", "m")
         if "q" in options:
-            q = _finite_vector(options["q"], "q", "rad")
+            q = _finite_vector(options["q"], "q", "rad", self._n)
         else:
             if "ee" in options:
                 x, y = _finite_vector(options["ee"], "ee", "m")
@@ -417,7 +425,7 @@ class ForcePositionEnv(gym.Env):
                           else "init.x_range, init.y_range")
                 raise ResetOptionError(f"{source}: the start position ({x:g}, {y:g}) m cannot be reached: {exc}"
                                        ) from None
-        v = _finite_vector(options["v"], "v", "rad/s") if "v" in options else np.zeros(2)
+        v = _finite_vector(options["v"], "v", "rad/s", self._n) if "v" in options else np.zeros(self._n)
         return q, v, target
 
     # -- pickling: rebuild the model and the compiled stepper ------------------
@@ -478,16 +486,16 @@ class ForcePositionEnv(gym.Env):
             self._write_obs()
 
 
-def _finite_vector(value: Any, name: str, unit: str) -> np.ndarray:
+def _finite_vector(value: Any, name: str, unit: str, n: int = 2) -> np.ndarray:
     try:
         a = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ResetOptionError(f"{name} must be 2 numbers ({unit}), got {value!r}") from None
-    if a.shape != (2,) or not np.all(np.isfinite(a)):
-        raise ResetOptionError(f"{name} must be 2 finite numbers ({unit}), got {value!r}")
+        raise ResetOptionError(f"{name} must be {n} numbers ({unit}), got {value!r}") from None
+    if a.shape != (n,) or not np.all(np.isfinite(a)):
+        raise ResetOptionError(f"{name} must be {n} finite numbers ({unit}), got {value!r}")
     bound = _OPTION_BOUNDS[name]
     if np.any(np.abs(a) > bound):
-        raise ResetOptionError(f"{name} must be 2 numbers in [-{bound:g}, {bound:g}] ({unit}), got {value!r}")
+        raise ResetOptionError(f"{name} must be {n} numbers in [-{bound:g}, {bound:g}] ({unit}), got {value!r}")
     return a
 
 

@@ -67,14 +67,14 @@ def export_policy(model: Any, path: str | Path, meta: dict[str, Any]) -> tuple[P
         "architecture": {"obs_dim": net.obs_dim, "act_dim": net.act_dim, "hidden": list(widths),
                          "layers": "Linear-LayerNorm-ReLU, Linear-LayerNorm-ReLU, Linear-ReLU, Linear (mu)",
                          "output": "tanh(mu)"},
-        "observation": "the environment's 9 numbers, as is (task §4)",
+        "observation": f"the environment's {net.obs_dim - int(s.conditioned)} numbers, as is (task §4)",
         "conditioned": None,
         "action": "tanh(mu) in [-1, 1]: joint torque / URDF effort limit",
         "weights": w_path.name,
     } | meta
     if s.conditioned:
-        desc["observation"] = ("the environment's 9 numbers, as is (task §4), then the reward's position "
-                               "weight w_p (fpctl.env.WeightConditioned)")
+        desc["observation"] = (f"the environment's {net.obs_dim - 1} numbers, as is (task §4), then the reward's "
+                               "position weight w_p (fpctl.env.WeightConditioned)")
         desc["conditioned"] = {"w_p_range": [s.w_p_low, s.w_p_high]}
     write_atomic(j_path, json.dumps(desc, indent=2, default=str))
     return w_path, j_path

@@ -1,0 +1,95 @@
+"""Arms of any number of joints: the observation's layout, the environment, the controllers (issue: n joints)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fpctl.config import Config
+from fpctl.controllers import ControllerError, make
+from fpctl.env import ForcePositionEnv
+from fpctl.observation import Layout, ObservationError
+from fpctl.rollout import run_episode
+
+THREE = Config().with_overrides(["arm.urdf=urdf/planar_3dof.urdf"])
+
+
+def test_layout():
+    two = Layout(2)
+    assert (two.size, two.q, two.v, two.fx, two.fy, two.y_err, two.d_wall, two.contact) == (
+        9, slice(0, 2), slice(2, 4), 4, 5, 6, 7, 8)  # the paper's 9 numbers, in its order
+    assert Layout(3).size == 11 and Layout.of(11) == Layout(3)
+    low, high = Layout(3).bounds()
+    assert low.shape == high.shape == (11,) and np.all(low[6:] == [-1, -1, -1, 0, 0])
+    for bad in (10, 4, 0):
+        with pytest.raises(ObservationError, match="2 n \\+ 5"):
+            Layout.of(bad)
+
+
+def test_three_link_environment_passes_the_checkers():
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    env = ForcePositionEnv(THREE)
+    assert env.observation_space.shape == (11,) and env.action_space.shape == (3,)
+    with pytest.warns(UserWarning, match="infinity"):  # the joint angles and speeds are unbounded, as with two
+        check_env(ForcePositionEnv(THREE), skip_render_check=True)
+    sb3_check(ForcePositionEnv(THREE), warn=True)
+    obs, info = env.reset(seed=1000)
+    lay = env.layout
+    np.testing.assert_array_equal(obs[lay.q], env._stepper.q)
+    assert env.arm.fk(obs[lay.q]) == pytest.approx([info["x"], info["y"]], abs=1e-12)
+    obs, *_ = env.step(np.array([0.1, -0.2, 0.3]))
+    np.testing.assert_allclose(obs[lay.v] * env.config.task.velocity_scale, env._stepper.v, rtol=0, atol=1e-15)
+    with pytest.raises(ValueError, match="3 numbers"):
+        env.step(np.zeros(2))
+    obs, _ = env.reset(options={"q": [1.2, -0.5, -0.4], "v": [0.0, 0.1, 0.0]})
+    np.testing.assert_array_equal(obs[:3], [1.2, -0.5, -0.4])
+
+
+def test_numerical_ik_of_the_redundant_arm():
+    arm = ForcePositionEnv(THREE).arm
+    rng = np.random.default_rng(3)
+    for x, y in rng.uniform([0.3, 0.1], [0.7, 0.5], (20, 2)):  # within the 0.9 m reach
+        for elbow in ("up", "down"):
+            q = arm.ik(x, y, elbow)
+            np.testing.assert_allclose(arm.fk(q), [x, y], rtol=0, atol=1e-9)
+            assert np.all(np.sign(q[1:]) == (-1 if elbow == "up" else 1))  # every later joint bends that way
+    assert np.all(arm.ik(0.5, 0.4) == arm.ik(0.5, 0.4))  # deterministic
+    from fpctl.model import ModelError
+
+    with pytest.raises(ModelError, match="out of reach"):
+        arm.ik(1.0, 0.5)
+
+
+def test_the_posture_task_does_not_move_the_end_effector():
+    """The null-space torque changes the joint accelerations but not the end effector's: J M^-1 N^T tau_0 = 0."""
+    from fpctl.controllers.base import State
+
+    ctrl = make("hybrid", THREE, settings={"posture_damping": 0.0})
+    arm = ctrl.arm
+    q, v = arm.ik(0.6, 0.4), np.array([0.3, -0.2, 0.5])
+    k = ctrl.kinematics(State(q, v, 0.0, 0.0, 0.1, 0.1, False))
+    a, f = np.array([0.5, -1.0]), np.array([2.0, 0.0])
+    ctrl._posture = q.copy()  # at the posture: no null-space torque
+    without = ctrl.torque(k, a, f)
+    ctrl._posture = q + np.array([0.2, -0.3, 0.4])  # away from it
+    extra = ctrl.torque(k, a, f) - without
+    assert np.linalg.norm(extra) > 0.05  # N m: not nothing
+    np.testing.assert_allclose(k.J @ np.linalg.solve(k.M, extra), 0.0, atol=1e-10)  # no EE acceleration
+
+
+@pytest.mark.parametrize("name", ["pid", "impedance", "hybrid", "mpc"])
+def test_every_controller_runs_the_three_link_arm(name):
+    settings = {"codegen": False} if name == "mpc" else None
+    ctrl = make(name, THREE, settings=settings)
+    ro = run_episode(ForcePositionEnv(THREE), ctrl, 1000)
+    assert ro.tau.shape == (500, 3) and np.all(np.isfinite(ro.tau))
+    if name in ("hybrid", "mpc"):  # they reach the wall and press it (measured: contact 0.96 and 0.93)
+        contact = np.abs(ro.F_x) > 0.5
+        assert contact.mean() > 0.9
+
+
+def test_sac_refuses_a_policy_of_another_arm():
+    with pytest.raises(ControllerError, match=r"9 observations and 2 actions; on this 3-joint arm the task has 11"):
+        make("sac", THREE)
