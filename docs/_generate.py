@@ -106,7 +106,10 @@ Nine numbers::
 
 with ``y_err = y* - y_ee`` (m), ``d_wall = x_wall - x_ee`` (m) and ``contact`` 0 or 1. The
 joint velocities are scaled (``task.velocity_scale``), not clipped. Every controller
-gets exactly this, plus the URDF's model and the nominal task.
+gets exactly this, plus the URDF's model and the nominal task. An arm of ``n`` joints
+(``arm.urdf``) has the ``n`` angles and ``n`` scaled speeds first, then the same five
+numbers: ``2 n + 5`` in all (:class:`fpctl.observation.Layout`); its action is its ``n``
+torques over its effort limits.
 
 §5 Reward
 ---------

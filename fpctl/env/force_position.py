@@ -95,6 +95,11 @@ class ForcePositionEnv(gym.Env):
     8    contact (``|F_x| > 0.5`` N)     {0, 1}                   [0, 1]
     ===  ==============================  =======================  ========
 
+    **Other arms.** An arm of ``n`` joints about ``z`` (``arm.urdf``, e.g.
+    ``urdf/planar_3dof.urdf``) has ``n`` actions and ``2 n + 5`` observations: its
+    ``n`` angles, its ``n`` scaled speeds, then the five numbers above, in the same
+    order (:class:`fpctl.observation.Layout`).
+
     **Rewards** (once per control step, at the state reached):
     free space ``r_x = -30 d² + 80 Δx`` with ``d = max(x_wall - x_ee, 0)`` and
     ``Δx`` the progress towards the wall this step; in contact
