@@ -194,7 +194,8 @@ class ArmConfig(Section):
     """The arm: which URDF, which frame, which gravity (task §1), and how the real one differs from it."""
 
     _name = "arm"
-    urdf: str = param("", "", "Path of the arm's URDF; empty: the shipped urdf/planar_2dof.urdf.")
+    urdf: str = param("", "", "The arm's URDF: a path, or a shipped arm's name (planar_2dof, planar_3dof); empty: "
+                      "the paper's arm, urdf/planar_2dof.urdf.")
     ee_frame: str = param("ee", "", "Name of the end-effector frame in the URDF.")
     gravity: float = param(-9.81, "m/s²", "Gravity along world y (the arm moves in a vertical plane).",
                         lo=-100.0, hi=100.0, spec="§1 (choice: vertical plane)")
@@ -479,7 +480,7 @@ class Settings(Section):
     """
 
 
-def load_settings(cls: type[Settings], source: Any, name: str) -> tuple[Settings, dict[str, Any]]:
+def load_settings(cls: type[Settings], source: Any, name: str, arm: str = "") -> tuple[Settings, dict[str, Any]]:
     """Validated settings of type ``cls`` and their provenance.
 
     Parameters
@@ -487,11 +488,14 @@ def load_settings(cls: type[Settings], source: Any, name: str) -> tuple[Settings
     cls : type
         A :class:`Settings` subclass.
     source : None, str, path, dict or Settings
-        ``None``: the shipped ``baselines/<name>.toml`` when it exists, else the
+        ``None``: the shipped ``baselines/<arm>/<name>.toml`` when ``arm`` has one,
+        else ``baselines/<name>.toml`` (the paper's arm) when it exists, else the
         defaults. A path: a TOML file with a ``[settings]`` table (and optionally
         ``[provenance]``). A dict: the settings fields.
     name : str
         The component's name, the prefix of error messages.
+    arm : str
+        The task's arm (:func:`fpctl.model.arm_name`); empty: the paper's.
 
     Raises
     ------
@@ -502,16 +506,19 @@ def load_settings(cls: type[Settings], source: Any, name: str) -> tuple[Settings
         return source, {}
     provenance: dict[str, Any] = {}
     if source is None:
-        path = shipped("baselines", f"{name}.toml")
+        own = shipped("baselines", arm, f"{name}.toml") if arm else None
+        path = own if own is not None and own.is_file() else shipped("baselines", f"{name}.toml")
         if not path.is_file():
             return cls(), {"method": "built-in defaults"}
         source = path
+        if arm and path != own:
+            provenance["arm"] = f"tuned for the paper's arm: no baselines/{arm}/{name}.toml (fpctl tune {name})"
     if isinstance(source, (str, Path)):
         data = load_toml(source)
         unknown = set(data) - {"settings", "provenance"}
         if unknown:
             raise ConfigError(f"{source}: unknown table(s) {sorted(unknown)}; expected [settings] and [provenance]")
-        provenance = dict(data.get("provenance", {}))
+        provenance = dict(data.get("provenance", {})) | provenance
         provenance.setdefault("file", str(source))
         source = data.get("settings", {})
     if not isinstance(source, dict):

@@ -505,14 +505,41 @@ class ArmModel:
         return f"ArmModel(source={self.source!r}, nq={self.nq}, ee_frame={self.ee_frame!r})"
 
 
+def resolve_urdf(urdf: str) -> Path:
+    """The URDF that ``arm.urdf`` names: a path, or the name of a shipped arm (``planar_3dof``).
+
+    Empty: the paper's arm (:func:`default_urdf`).
+    """
+    if not urdf:
+        return default_urdf()
+    path = Path(urdf)
+    if path.is_file():
+        return path
+    name = urdf if urdf.endswith(".urdf") else f"{urdf}.urdf"
+    if "/" not in urdf and shipped("urdf", name).is_file():
+        return shipped("urdf", name)
+    known = ", ".join(sorted(p.stem for p in shipped("urdf").glob("*.urdf")))
+    raise ModelError(f"arm.urdf: URDF file not found: {urdf} (a path, or a shipped arm: {known})")
+
+
+def arm_name(config: Config) -> str:
+    """The name of the task's arm, its URDF's file name without ``.urdf``; empty for the paper's arm.
+
+    Tuned controller settings are kept per arm under this name (``baselines/<arm>/``; the paper's arm's
+    in ``baselines/`` itself).
+    """
+    path = resolve_urdf(config.arm.urdf)
+    return "" if path.resolve() == default_urdf().resolve() else path.stem
+
+
 def arm_from_config(config: Config) -> ArmModel:
     """A fresh :class:`ArmModel` (its own ``pin.Data``) for ``config.arm``.
 
-    The URDF, end-effector frame and gravity, with the configured payload and
-    mass and damping scales (:meth:`ArmModel.perturbed`).
+    The URDF (:func:`resolve_urdf`), end-effector frame and gravity, with the configured
+    payload and mass and damping scales (:meth:`ArmModel.perturbed`).
     """
     a = config.arm
-    arm = ArmModel(a.urdf or None, gravity=(0.0, a.gravity, 0.0), ee_frame=a.ee_frame)
+    arm = ArmModel(resolve_urdf(a.urdf), gravity=(0.0, a.gravity, 0.0), ee_frame=a.ee_frame)
     return arm.perturbed(a.payload, a.mass_scale, a.damping_scale)
 
 

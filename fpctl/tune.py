@@ -35,6 +35,7 @@ from fpctl.config import Config
 from fpctl.controllers import ControllerError, get_spec
 from fpctl.controllers._taskspace import TaskSpaceController
 from fpctl.controllers.base import State
+from fpctl.model import arm_name
 from fpctl.resources import shipped
 
 __all__ = ["design_force_loop", "design_y_loop", "nominal_Lambda", "tune"]
@@ -99,7 +100,8 @@ def _mean_metrics(name: str, config: Config, settings: Any, n: int) -> dict[str,
 
 def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, maxiter: int = 6,
          out: Path | None = None, progress: bool = True) -> tuple[Any, dict[str, Any]]:
-    """Tune ``name`` (``pid``, ``impedance``, ``hybrid`` or ``mpc``) and write ``baselines/<name>.toml``.
+    """Tune ``name`` (``pid``, ``impedance``, ``hybrid`` or ``mpc``) and write ``baselines/<name>.toml``
+    (``baselines/<arm>/<name>.toml`` for an arm other than the paper's, :func:`fpctl.model.arm_name`).
 
     Returns
     -------
@@ -113,11 +115,14 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
     elif name == "hybrid":
         kp, kd = design_y_loop()
         f = design_force_loop(cfg)
-        designed = {"kp_y": kp, "kd_y": kd, "k_fp": f["k_fp"], "k_fi": f["k_fi"], "k_fd": f["k_fd"]}
+        # A light end effector (small Lambda_xx) needs less force feedthrough than the 1 the law has built in:
+        # the placement then asks for k_fp < 0, which the setting does not allow; it is clipped at 0.
+        designed = {"kp_y": kp, "kd_y": kd, "k_fp": max(f["k_fp"], 0.0), "k_fi": f["k_fi"], "k_fd": f["k_fd"]}
         settings, prov = _search(name, cfg, replace(base, **designed), n_train, maxiter, progress)
+        clipped = f" (k_fp {f['k_fp']:.4g} clipped at 0)" if f["k_fp"] < 0.0 else ""
         prov["designed"] = designed | {"method": "LQR on y (Q = diag(1e4, 0), R = 1); force loop pole placement, "
                                                  f"Butterworth radius {f['omega']} rad/s at Lambda_xx = "
-                                                 f"{f['Lambda_xx']:.4f} kg"}
+                                                 f"{f['Lambda_xx']:.4f} kg{clipped}"}
     elif name == "impedance":
         # A faster y loop than the hybrid's: the impedance's y spring also carries the sliding contact.
         kp, kd = design_y_loop(q_weight=1e5)
@@ -134,7 +139,8 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
                           "fpctl.controllers.mpc.MPCSettings")
     else:
         raise ControllerError(f"fpctl tune knows pid, impedance, hybrid and mpc, not {name!r}")
-    path = out or shipped("baselines", f"{name}.toml")
+    arm = arm_name(cfg)  # each arm its own settings: baselines/<arm>/<name>.toml (the paper's arm: baselines/)
+    path = out or (shipped("baselines", arm, f"{name}.toml") if arm else shipped("baselines", f"{name}.toml"))
     write_settings(path, settings, prov)
     return settings, prov
 
@@ -174,7 +180,7 @@ def _search(name: str, cfg: Config, start: Any, n_train: int, maxiter: int, prog
     prov = {
         "method": "designed gains from the linearised model (python-control), approach profile searched by "
                   "differential evolution (scipy, seed 0) on training starts",
-        "command": f"fpctl tune {name}",
+        "command": f"fpctl tune {name}" + (f" --set arm.urdf={arm_name(cfg)}" if arm_name(cfg) else ""),
         "training_seeds": f"0..{n_train - 1} (evaluation uses 1000..)",
         "searched": {k: float(v) for k, v in zip(keys, res.x)},
         "search_bounds": {k: list(v) for k, v in space.items()},

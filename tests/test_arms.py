@@ -93,3 +93,17 @@ def test_every_controller_runs_the_three_link_arm(name):
 def test_sac_refuses_a_policy_of_another_arm():
     with pytest.raises(ControllerError, match=r"9 observations and 2 actions; on this 3-joint arm the task has 11"):
         make("sac", THREE)
+
+
+def test_each_arm_has_its_own_tuned_settings():
+    from fpctl.model import arm_name
+
+    assert arm_name(Config()) == "" and arm_name(THREE) == "planar_3dof"
+    hybrid = make("hybrid", THREE)
+    assert hybrid.provenance["file"].endswith("baselines/planar_3dof/hybrid.toml")
+    assert "arm.urdf=planar_3dof" in hybrid.provenance["command"]
+    assert hybrid.settings != make("hybrid").settings
+    mpc = make("mpc", THREE)  # not tuned for this arm: the paper's arm's, and it says so
+    assert mpc.provenance["file"].endswith("baselines/mpc.toml")
+    assert "no baselines/planar_3dof/mpc.toml" in mpc.provenance["arm"]
+    assert "arm" not in make("mpc").provenance

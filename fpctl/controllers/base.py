@@ -12,7 +12,7 @@ import numpy as np
 
 from fpctl.config import Config, Settings, load_settings
 from fpctl.errors import FpctlError
-from fpctl.model import ArmModel, arm_from_config
+from fpctl.model import ArmModel, arm_from_config, arm_name
 from fpctl.observation import Layout
 
 __all__ = ["Controller", "ControllerError", "ForceTare", "State", "WallEstimate"]
@@ -63,7 +63,8 @@ class Controller:
 
     def __init__(self, config: Config | None = None, settings: Any = None) -> None:
         self.config = config if config is not None else Config()
-        self.settings, self.provenance = load_settings(type(self).Settings, settings, self.name)
+        self.settings, self.provenance = load_settings(type(self).Settings, settings, self.name,
+                                                       arm=arm_name(self.config))
         self.solve_times: list[float] = []
         self._tare = ForceTare()
         self._reset()  # usable before the first reset()
