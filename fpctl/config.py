@@ -196,7 +196,14 @@ class ArmConfig(Section):
     _name = "arm"
     urdf: str = param("", "", "The arm's URDF: a path, or a shipped arm's name (planar_2dof, planar_3dof); empty: "
                       "the paper's arm, urdf/planar_2dof.urdf.")
-    ee_frame: str = param("ee", "", "Name of the end-effector frame in the URDF.")
+    robot: str = param("", "", "Instead of a URDF, an example-robot-data robot (e.g. ur5), whose joints move as "
+                       "arm.joints names and whose other joints are held at arm.posture.")
+    joints: str = param("", "", "With arm.robot: the joints that move, comma-separated, parallel axes (e.g. "
+                        "shoulder_lift_joint,elbow_joint,wrist_1_joint); empty: all of them.")
+    posture: str = param("", "rad", "With arm.robot: the held joints' angles, comma-separated name=value (e.g. "
+                         "wrist_2_joint=1.5708); a joint not named is held at 0.")
+    ee_frame: str = param("ee", "", "Name of the end-effector frame in the URDF (with arm.robot, empty or ee: the "
+                          "robot's last frame).")
     gravity: float = param(-9.81, "m/s²", "Gravity along world y (the arm moves in a vertical plane).",
                         lo=-100.0, hi=100.0, spec="§1 (choice: vertical plane)")
     payload: float = param(0.0, "kg", "A point mass at the end-effector frame, added to the URDF's model.",

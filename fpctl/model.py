@@ -153,14 +153,22 @@ class ArmModel:
         robot: str | None = None,
         gravity: Any = None,
         ee_frame: str | None = None,
+        joints: Any = None,
+        posture: Any = None,
     ) -> None:
         if urdf is not None and robot is not None:
             raise ModelError("give either urdf= or robot=, not both")
+        self._args = {"urdf": None if urdf is None else str(urdf), "robot": robot,
+                      "joints": None if not joints else list(joints), "posture": dict(posture or {})}
         if robot is not None:
             self.source = f"example-robot-data:{robot}"
             model = _load_example_robot(robot)
             default_gravity = np.array(model.gravity.linear)
             default_frame = model.frames[len(model.frames) - 1].name
+            if joints:
+                self.full_model = model
+                model, self.held = _reduced(model, list(joints), dict(posture or {}))
+                self.source += f" ({', '.join(joints)} moving)"
         else:
             path = Path(urdf) if urdf is not None else default_urdf()
             if not path.is_file():
@@ -185,7 +193,7 @@ class ArmModel:
         for i in range(2, model.njoints):
             if model.parents[i] != i - 1:
                 raise ModelError("fpctl handles serial chains only (each joint's parent is the previous joint)")
-        self.plane = self._plane_axes()
+        self.plane = self._plane_axes(g)
         name = ee_frame if ee_frame is not None else default_frame
         if not model.existFrame(name):
             raise ModelError(f"frame {name!r} not found; frames are {[f.name for f in model.frames]}")
@@ -195,8 +203,9 @@ class ArmModel:
         self.damping = np.array(model.damping, dtype=float)
         self._rows = list(self.plane)
 
-    def _plane_axes(self) -> tuple[int, int]:
-        """World axes of the plane of motion: the two orthogonal to the common joint axis."""
+    def _plane_axes(self, gravity: np.ndarray) -> tuple[int, int]:
+        """World axes of the plane of motion: the two orthogonal to the common joint axis, the one along
+        gravity (if it lies in the plane) second, as the task's height."""
         pin.forwardKinematics(self.model, self.data, pin.neutral(self.model))
         world_axes = [self.data.oMi[i].rotation @ a for i, a in enumerate(self._axes, start=1)]
         first = world_axes[0]
@@ -206,9 +215,11 @@ class ArmModel:
         k = int(np.argmax(np.abs(first)))
         if abs(abs(first[k]) - 1.0) > 1e-9:
             raise ModelError("the joint axis must be a world axis (x, y or z)")
-        # +1 where a joint turns counter-clockwise in the plane's (right-handed) axes, -1 where clockwise.
-        self._turn = np.array([np.sign(w[k]) for w in world_axes])
-        return ((k + 1) % 3, (k + 2) % 3)
+        a, b = (k + 1) % 3, (k + 2) % 3
+        swap = abs(gravity[a]) > abs(gravity[b])  # the height is the axis gravity acts along
+        # +1 where a joint turns counter-clockwise in the plane's axes (horizontal, height), -1 where clockwise.
+        self._turn = np.array([np.sign(w[k]) for w in world_axes]) * (-1.0 if swap else 1.0)
+        return (b, a) if swap else (a, b)
 
     # -- dynamics ---------------------------------------------------------------
 
@@ -485,6 +496,7 @@ class ArmModel:
     def __getstate__(self) -> dict[str, Any]:
         return {
             "source": self.source,
+            "args": self._args,
             "gravity": np.array(self.model.gravity.linear),
             "ee_frame": self.ee_frame,
             "perturbation": self.perturbation,
@@ -492,8 +504,10 @@ class ArmModel:
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         src = state["source"]
-        if src.startswith("example-robot-data:"):
-            kw: dict[str, Any] = {"robot": src.split(":", 1)[1]}
+        if "args" in state:
+            kw: dict[str, Any] = dict(state["args"])
+        elif src.startswith("example-robot-data:"):
+            kw = {"robot": src.split(":", 1)[1]}
         else:
             kw = {"urdf": src}
         self.__init__(**kw, gravity=state["gravity"], ee_frame=state["ee_frame"])  # type: ignore[misc]
@@ -528,7 +542,11 @@ def arm_name(config: Config) -> str:
     Tuned controller settings are kept per arm under this name (``baselines/<arm>/``; the paper's arm's
     in ``baselines/`` itself).
     """
-    path = resolve_urdf(config.arm.urdf)
+    a = config.arm
+    if a.robot:  # a robot, or a sub-chain of one: ur5__shoulder_lift_elbow_wrist_1
+        joints = [j.strip().removesuffix("_joint") for j in a.joints.split(",") if j.strip()]
+        return a.robot + ("__" + "_".join(joints) if joints else "")
+    path = resolve_urdf(a.urdf)
     return "" if path.resolve() == default_urdf().resolve() else path.stem
 
 
@@ -539,11 +557,59 @@ def arm_from_config(config: Config) -> ArmModel:
     payload and mass and damping scales (:meth:`ArmModel.perturbed`).
     """
     a = config.arm
-    arm = ArmModel(resolve_urdf(a.urdf), gravity=(0.0, a.gravity, 0.0), ee_frame=a.ee_frame)
+    if a.robot:
+        from fpctl.config import ConfigError
+
+        joints = [j.strip() for j in a.joints.split(",") if j.strip()] or None
+        posture = {}
+        for item in (t.strip() for t in a.posture.split(",") if t.strip()):
+            name, sep, value = item.partition("=")
+            try:
+                posture[name.strip()] = float(value)
+            except ValueError:
+                sep = ""
+            if not sep or not np.isfinite(posture.get(name.strip(), np.nan)):
+                raise ConfigError(f"arm.posture: expected name=angle pairs (rad), got {item!r}")
+        robot = _load_example_robot(a.robot)  # its own gravity's direction, the config's magnitude
+        g = np.array(robot.gravity.linear)
+        g = g / np.linalg.norm(g) * abs(a.gravity) if np.linalg.norm(g) > 0 else g
+        frame = a.ee_frame if a.ee_frame not in ("", "ee") else None
+        arm = ArmModel(robot=a.robot, gravity=g, ee_frame=frame, joints=joints, posture=posture)
+    else:
+        arm = ArmModel(resolve_urdf(a.urdf), gravity=(0.0, a.gravity, 0.0), ee_frame=a.ee_frame)
     return arm.perturbed(a.payload, a.mass_scale, a.damping_scale)
 
 
+def _reduced(model: Any, joints: list[str], posture: dict[str, float]) -> tuple[Any, dict[str, float]]:
+    """``model`` with only ``joints`` moving, the others locked at ``posture`` (0 where not given):
+    Pinocchio's ``buildReducedModel``. Returns the reduced model and every held joint's angle."""
+    names = list(model.names)[1:]
+    unknown = [j for j in [*joints, *posture] if j not in names]
+    if unknown:
+        raise ModelError(f"arm.joints/arm.posture: no joint {unknown[0]!r}; the robot's joints are {', '.join(names)}")
+    moving_held = [j for j in posture if j in joints]
+    if moving_held:
+        raise ModelError(f"arm.posture: {moving_held[0]!r} moves (it is in arm.joints); give only held joints")
+    q_ref = pin.neutral(model)
+    held = {}
+    for name in names:
+        if name not in joints:
+            jid = model.getJointId(name)
+            if model.joints[jid].nq != 1:
+                raise ModelError(f"arm.joints: the held joint {name!r} is not a one-angle joint")
+            q_ref[model.joints[jid].idx_q] = held[name] = float(posture.get(name, 0.0))
+    lock = [model.getJointId(n) for n in held]
+    return pin.buildReducedModel(model, lock, q_ref), held
+
+
 def _load_example_robot(name: str) -> Any:
+    """A fresh copy of the ``example-robot-data`` robot's kinematic and inertial model."""
+    return pin.Model(_example_robot(name))
+
+
+@functools.lru_cache(maxsize=8)
+def _example_robot(name: str) -> Any:
+    # Loading parses the URDF and its meshes (about 0.3 s for the UR5); the model is read once per process.
     try:
         import example_robot_data as erd
     except ImportError as exc:  # pragma: no cover - dependency of fpctl

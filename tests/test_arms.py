@@ -107,3 +107,65 @@ def test_each_arm_has_its_own_tuned_settings():
     assert mpc.provenance["file"].endswith("baselines/mpc.toml")
     assert "no baselines/planar_3dof/mpc.toml" in mpc.provenance["arm"]
     assert "arm" not in make("mpc").provenance
+
+
+UR5 = Config().with_overrides(["arm.robot=ur5", "arm.joints=shoulder_lift_joint,elbow_joint,wrist_1_joint",
+                               "arm.posture=wrist_2_joint=0.3"])
+
+
+def test_ur5_sub_chain_is_the_full_robot_at_its_held_posture():
+    """The moving joints' block of the full UR5's mass matrix, and their bias forces, at the held posture."""
+    import pinocchio as pin
+
+    from fpctl.model import arm_from_config
+
+    arm = arm_from_config(UR5)
+    assert arm.nq == 3 and arm.plane == (0, 2)  # the robot's x-z plane, height along z (gravity -z)
+    full = arm.full_model
+    data = full.createData()
+    moving = [full.joints[full.getJointId(n)].idx_q for n in ("shoulder_lift_joint", "elbow_joint", "wrist_1_joint")]
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        q, v = rng.uniform(-2, 2, 3), rng.uniform(-3, 3, 3)
+        qf, vf = pin.neutral(full), np.zeros(full.nv)
+        qf[moving], vf[moving] = q, v
+        qf[full.joints[full.getJointId("wrist_2_joint")].idx_q] = 0.3
+        M = pin.crba(full, data, qf)
+        M = np.triu(M) + np.triu(M, 1).T
+        np.testing.assert_allclose(arm.M(q), M[np.ix_(moving, moving)], rtol=0, atol=1e-9)
+        nle = pin.nonLinearEffects(full, data, qf, vf)[moving]
+        np.testing.assert_allclose(arm.C(q, v) + arm.G(q), nle, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(arm.effort_limit, [150.0, 150.0, 28.0])
+
+
+def test_ur5_environment_and_mpc():
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    env = ForcePositionEnv(Config.from_toml("fpctl/tasks/ur5.toml"))
+    assert env.observation_space.shape == (11,) and env.action_space.shape == (3,)
+    with pytest.warns(UserWarning, match="infinity"):
+        check_env(ForcePositionEnv(Config.from_toml("fpctl/tasks/ur5.toml")), skip_render_check=True)
+    sb3_check(env, warn=True)
+    ro = run_episode(env, make("mpc", env.config, settings={"codegen": False}), 1000)
+    assert (np.abs(ro.F_x) > 0.5).mean() > 0.9  # measured 0.96 over 5 episodes
+
+
+def test_robot_sub_chain_errors_name_the_field():
+    from fpctl.config import ConfigError
+    from fpctl.model import ModelError, arm_from_config
+
+    for overrides, match in [(["arm.joints=no_such_joint"], "no joint 'no_such_joint'"),
+                             (["arm.joints=elbow_joint", "arm.posture=elbow_joint=1"], "moves"),
+                             (["arm.joints=shoulder_pan_joint,elbow_joint"], "not parallel")]:
+        with pytest.raises(ModelError, match=match):
+            arm_from_config(Config().with_overrides(["arm.robot=ur5", *overrides]))
+    with pytest.raises(ConfigError, match="arm.posture: expected name=angle"):
+        arm_from_config(Config().with_overrides(["arm.robot=ur5", "arm.joints=elbow_joint", "arm.posture=x"]))
+
+
+def test_a_robot_sub_chain_has_its_own_settings_name():
+    from fpctl.model import arm_name
+
+    assert arm_name(Config.from_toml("fpctl/tasks/ur5.toml")) == "ur5__shoulder_lift_elbow_wrist_1"
+    assert arm_name(Config().with_overrides(["arm.robot=ur5"])) == "ur5"

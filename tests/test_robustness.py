@@ -209,7 +209,8 @@ def test_the_shipped_sweep_is_the_report_of_every_family_and_controller():
     report = json.loads((folder / "robustness.json").read_text())
     assert list(report["families"]) == list(FAMILIES)
     assert set(report["controllers"]) == set(names())
-    assert report["config"] == Config().to_dict() and report["protocol"]["episodes"] == 30
+    # the task it ran on is the default one (fields added since, with their defaults, filled in)
+    assert Config.from_dict(report["config"]).to_dict() == Config().to_dict() and report["protocol"]["episodes"] == 30
     for name, fam in report["families"].items():  # every magnitude of every family, for every controller
         assert fam["magnitudes"] == list(FAMILIES[name].values)
     per = len(report["rows"]) // len(report["controllers"])

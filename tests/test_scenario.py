@@ -282,7 +282,8 @@ def test_shipped_results_were_made_with_the_shipped_scenarios():
     for name in scenario_names():
         run = json.loads((folder / f"{name}.json").read_text())
         assert run["scenario"]["fields"] == load_scenario(name).to_plain()["fields"], name
-        assert run["config"] == Config().to_dict()  # the controllers were told the nominal task
+        assert Config.from_dict(run["config"]).to_dict() == Config().to_dict()  # told the nominal task (fields
+        # added since, with their defaults, filled in)
         assert len(run["scenario"]["episodes"]) == run["protocol"]["episodes"] == 30
 
 

@@ -189,8 +189,6 @@ class ForcePositionEnv(gym.Env):
         self.drawn: dict[str, Any] = {}
         self._scenario_rng = generator(None)
         self.arm = arm_from_config(config)
-        if self.arm.plane != (0, 1):
-            raise ConfigError("arm.urdf: the task needs an arm moving in the x-y plane (joints about z)")
         n = self._n = self.arm.nq
         self.layout = Layout(n)  # where each quantity sits in the observation (task §4)
         self.law = ContactLaw(config.wall)
