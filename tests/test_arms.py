@@ -169,3 +169,39 @@ def test_a_robot_sub_chain_has_its_own_settings_name():
 
     assert arm_name(Config.from_toml("fpctl/tasks/ur5.toml")) == "ur5__shoulder_lift_elbow_wrist_1"
     assert arm_name(Config().with_overrides(["arm.robot=ur5"])) == "ur5"
+
+
+def test_ur5_sub_chain_against_mujoco():
+    """MuJoCo reads the UR5's URDF (its meshes left out); at the held posture its mass matrix and bias forces,
+    restricted to the moving joints, equal fpctl.model's sub-chain."""
+    import re
+
+    mujoco = pytest.importorskip("mujoco")
+    import example_robot_data as erd
+
+    from fpctl.model import arm_from_config
+
+    from pathlib import Path
+
+    xml = Path(erd.load("ur5").urdf).read_text()
+    for tag in ("visual", "collision"):
+        xml = re.sub(rf"<{tag}>.*?</{tag}>", "", xml, flags=re.DOTALL)
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    arm = arm_from_config(UR5)
+    names = [m.joint(i).name for i in range(m.njnt)]
+    moving = [names.index(n) for n in ("shoulder_lift_joint", "elbow_joint", "wrist_1_joint")]
+    full = np.zeros((m.nv, m.nv))
+    rng = np.random.default_rng(6)
+    for _ in range(10):
+        q, v = rng.uniform(-2, 2, 3), rng.uniform(-3, 3, 3)
+        d.qpos[:], d.qvel[:] = 0.0, 0.0
+        d.qpos[moving], d.qvel[moving] = q, v
+        d.qpos[names.index("wrist_2_joint")] = 0.3
+        mujoco.mj_forward(m, d)
+        if hasattr(d, "qM"):
+            mujoco.mj_fullM(m, full, d.qM)
+        else:
+            mujoco.mj_fullM(m, d, full)
+        np.testing.assert_allclose(full[np.ix_(moving, moving)], arm.M(q), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(d.qfrc_bias[moving], arm.C(q, v) + arm.G(q), rtol=0, atol=1e-9)
