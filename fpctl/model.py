@@ -362,8 +362,6 @@ class ArmModel:
             raise ModelError(f"elbow must be 'up' or 'down', got {elbow!r}")
         if self.nq != 2:
             return self._ik_numerical(float(x), float(y), elbow)
-        if elbow not in ("up", "down"):
-            raise ModelError(f"elbow must be 'up' or 'down', got {elbow!r}")
         l1, l2 = self.link_lengths
         if min(l1, l2) < 1e-9:
             raise ModelError(f"closed-form IK needs two links of non-zero length in the plane, got {l1:g} and "

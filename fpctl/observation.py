@@ -14,7 +14,7 @@ controllers, the recorder and the policies read it; this is the one place that k
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -27,15 +27,49 @@ class ObservationError(FpctlError, ValueError):
     """An observation whose size fits no arm (``2 n + 5`` numbers, ``n >= 1``)."""
 
 
+#: The task's five numbers after the joints' ``2 n``, in the observation's order, with their bounds.
+_TASK = (("fx", -1.0, 1.0), ("fy", -1.0, 1.0), ("y_err", -1.0, 1.0), ("d_wall", 0.0, 1.0), ("contact", 0.0, 1.0))
+
+
 @dataclass(frozen=True)
 class Layout:
-    """The observation of an ``n``-joint arm: index of every quantity."""
+    """The observation of an ``n``-joint arm: index of every quantity.
+
+    Attributes
+    ----------
+    size : int
+        ``2 n + 5``.
+    q, v : slice
+        Joint angles (rad); joint velocities over ``task.velocity_scale``.
+    fx, fy : int
+        ``F_x / F_max``, ``F_y / F_max``.
+    y_err : int
+        ``clip(y* - y_ee, -1, 1)`` (m).
+    d_wall : int
+        ``clip(x_wall - x_ee, 0, 1)`` (m).
+    contact : int
+        1 in contact, else 0.
+    """
 
     n: int
+    # Derived from n once (plain attributes: the environment reads them every step).
+    size: int = field(init=False, repr=False)
+    q: slice = field(init=False, repr=False)
+    v: slice = field(init=False, repr=False)
+    fx: int = field(init=False, repr=False)
+    fy: int = field(init=False, repr=False)
+    y_err: int = field(init=False, repr=False)
+    d_wall: int = field(init=False, repr=False)
+    contact: int = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.n, int) or self.n < 1:
-            raise ObservationError(f"an arm has at least one joint, got n = {self.n!r}")
+        n = self.n
+        if not isinstance(n, int) or n < 1:
+            raise ObservationError(f"an arm has at least one joint, got n = {n!r}")
+        derived = {"size": 2 * n + len(_TASK), "q": slice(0, n), "v": slice(n, 2 * n)}
+        derived |= {name: 2 * n + k for k, (name, _, _) in enumerate(_TASK)}
+        for name, value in derived.items():
+            object.__setattr__(self, name, value)
 
     @classmethod
     def of(cls, size: int) -> Layout:
@@ -44,47 +78,8 @@ class Layout:
             raise ObservationError(f"an observation has 2 n + 5 numbers (9 for two joints), got {size}")
         return cls((size - 5) // 2)
 
-    @property
-    def size(self) -> int:
-        return 2 * self.n + 5
-
-    @property
-    def q(self) -> slice:
-        """Joint angles (rad)."""
-        return slice(0, self.n)
-
-    @property
-    def v(self) -> slice:
-        """Joint velocities over ``task.velocity_scale``."""
-        return slice(self.n, 2 * self.n)
-
-    @property
-    def fx(self) -> int:
-        """``F_x / F_max``."""
-        return 2 * self.n
-
-    @property
-    def fy(self) -> int:
-        """``F_y / F_max``."""
-        return 2 * self.n + 1
-
-    @property
-    def y_err(self) -> int:
-        """``clip(y* - y_ee, -1, 1)`` (m)."""
-        return 2 * self.n + 2
-
-    @property
-    def d_wall(self) -> int:
-        """``clip(x_wall - x_ee, 0, 1)`` (m)."""
-        return 2 * self.n + 3
-
-    @property
-    def contact(self) -> int:
-        """1 in contact, else 0."""
-        return 2 * self.n + 4
-
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """The observation space's lower and upper bounds."""
-        inf = np.inf
-        tail_low, tail_high = [-1.0, -1.0, -1.0, 0.0, 0.0], [1.0, 1.0, 1.0, 1.0, 1.0]
-        return (np.array([-inf] * (2 * self.n) + tail_low), np.array([inf] * (2 * self.n) + tail_high))
+        joints = [np.inf] * (2 * self.n)
+        return (np.array([-x for x in joints] + [lo for _, lo, _ in _TASK]),
+                np.array(joints + [hi for _, _, hi in _TASK]))

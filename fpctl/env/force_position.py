@@ -339,17 +339,17 @@ class ForcePositionEnv(gym.Env):
             f"task.dt = 0.01, task.substeps = 10)")
 
     def _write_obs(self) -> None:
-        st, o, c, n = self._stepper, self._obs, self._c, self._n
+        st, o, c, n, lay = self._stepper, self._obs, self._c, self._n, self.layout
         inv_vs = c.inv_velocity_scale
         for i, (qi, vi) in enumerate(zip(st.q.tolist(), st.v.tolist())):  # per element: faster than slices here
             o[i], o[n + i] = qi, vi * inv_vs
         fx, fy = float(st.force[0]), float(st.force[1])
-        o[2 * n], o[2 * n + 1] = fx / c.f_max, fy / c.f_max
+        o[lay.fx], o[lay.fy] = fx / c.f_max, fy / c.f_max
         ey = self._target_y - float(st.p[1])
-        o[2 * n + 2] = -1.0 if ey < -1.0 else (min(ey, 1.0))
+        o[lay.y_err] = -1.0 if ey < -1.0 else (min(ey, 1.0))
         dw = c.x_wall - float(st.p[0])
-        o[2 * n + 3] = 0.0 if dw < 0.0 else (min(dw, 1.0))
-        o[2 * n + 4] = 1.0 if abs(fx) > c.f_contact else 0.0
+        o[lay.d_wall] = 0.0 if dw < 0.0 else (min(dw, 1.0))
+        o[lay.contact] = 1.0 if abs(fx) > c.f_contact else 0.0
         if self._sensed:
             self._sense()
 
