@@ -236,6 +236,26 @@ def load_compiled(fn: Any, name: str, load: Callable[[Path], Any]) -> Any:
         return load(compile_function(fn, name, rebuild=True))
 
 
+#: The compiled steps this process has loaded, by :func:`_step_key`.
+_LOADED: dict[bytes, Any] = {}
+
+
+def _step_key(arm: ArmModel, law: ContactLaw, h: float, substeps: int) -> bytes:
+    """Everything :meth:`CompiledStepper._symbolic_step` builds into its code, as bytes.
+
+    The inertias, damping and wall numbers are inputs of the step, not part of the code: the joint
+    placements and axes, the end-effector frame, the plane, the gravity, the contact law's model, the
+    sub-step and the sub-step count are.
+    """
+    model = arm.model
+    frame = model.frames[arm.ee_id]
+    parts = [np.array([model.jointPlacements[i].homogeneous for i in range(1, model.njoints)]),
+             np.array(arm._axes, dtype=float), np.array(model.gravity.linear, dtype=float),
+             np.array(frame.placement.homogeneous), np.array([frame.parentJoint, *arm.plane, substeps], float),
+             np.array(arm._turn, dtype=float), np.array([h])]
+    return law.wall.model.encode() + b"|" + b"".join(np.ascontiguousarray(a, dtype=float).tobytes() for a in parts)
+
+
 class CompiledStepper(PinocchioStepper):
     """The same control step, compiled to C from the CasADi twin (fast backend).
 
@@ -274,8 +294,11 @@ class CompiledStepper(PinocchioStepper):
 
     def _load(self, law: ContactLaw) -> tuple[Any, list, Any, Any]:
         """The compiled step of ``law``'s contact model, with its work arrays and argument pointers."""
-        fn = self._symbolic_step(self.arm, law, self.h, self.substeps)
-        lib = load_compiled(fn, "fpctl_step", lambda path: ctypes.CDLL(str(path)))
+        key = _step_key(self.arm, law, self.h, self.substeps)
+        lib = _LOADED.get(key)
+        if lib is None:  # building the symbolic step (about 0.4 s) is done once a process per kinematics
+            fn = self._symbolic_step(self.arm, law, self.h, self.substeps)
+            lib = _LOADED[key] = load_compiled(fn, "fpctl_step", lambda path: ctypes.CDLL(str(path)))
         call = lib.fpctl_step
         call.restype = ctypes.c_int
         sz = [ctypes.c_longlong() for _ in range(4)]

@@ -23,7 +23,8 @@ ratio 0.0031) on the same training starts.
 
 from __future__ import annotations
 
-from dataclasses import asdict, replace
+import math
+from dataclasses import asdict, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +32,7 @@ import numpy as np
 
 from fpctl._io import write_atomic
 from fpctl.compare import PAPER, evaluate
-from fpctl.config import Config
+from fpctl.config import Config, range_text
 from fpctl.controllers import ControllerError, get_spec
 from fpctl.controllers._taskspace import TaskSpaceController
 from fpctl.controllers.base import State
@@ -99,9 +100,16 @@ def _mean_metrics(name: str, config: Config, settings: Any, n: int) -> dict[str,
 
 
 def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, maxiter: int = 6,
-         out: Path | None = None, progress: bool = True) -> tuple[Any, dict[str, Any]]:
+         out: Path | None = None, progress: bool = True,
+         search: dict[str, tuple[float, float]] | None = None) -> tuple[Any, dict[str, Any]]:
     """Tune ``name`` (``pid``, ``impedance``, ``hybrid`` or ``mpc``) and write ``baselines/<name>.toml``
     (``baselines/<arm>/<name>.toml`` for an arm other than the paper's, :func:`fpctl.model.arm_name`).
+
+    Parameters
+    ----------
+    search : dict, optional
+        ``{field: (low, high)}``: bounds that replace or extend the searched ones (:func:`search_space`);
+        not for ``pid``, whose gains are a fixed grid.
 
     Returns
     -------
@@ -110,6 +118,7 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
     cfg = config or Config()
     cls = get_spec(name).load()
     base = cls.Settings()
+    space = search_space(name, search)
     if name == "pid":
         settings, prov = _tune_pid(cfg, n_train)
     elif name == "hybrid":
@@ -118,7 +127,7 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
         # A light end effector (small Lambda_xx) needs less force feedthrough than the 1 the law has built in:
         # the placement then asks for k_fp < 0, which the setting does not allow; it is clipped at 0.
         designed = {"kp_y": kp, "kd_y": kd, "k_fp": max(f["k_fp"], 0.0), "k_fi": f["k_fi"], "k_fd": f["k_fd"]}
-        settings, prov = _search(name, cfg, replace(base, **designed), n_train, maxiter, progress)
+        settings, prov = _search(name, cfg, replace(base, **designed), space, n_train, maxiter, progress)
         clipped = f" (k_fp {f['k_fp']:.4g} clipped at 0)" if f["k_fp"] < 0.0 else ""
         prov["designed"] = designed | {"method": "LQR on y (Q = diag(1e4, 0), R = 1); force loop pole placement, "
                                                  f"Butterworth radius {f['omega']} rad/s at Lambda_xx = "
@@ -129,16 +138,18 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
         # y: impedance stiffness/damping for the LQR natural frequency at the nominal Lambda_yy.
         lam = nominal_Lambda(cfg)
         designed = {"k_y": kp * lam[1, 1], "d_y": kd * lam[1, 1]}
-        settings, prov = _search(name, cfg, replace(base, **designed), n_train, maxiter, progress)
+        settings, prov = _search(name, cfg, replace(base, **designed), space, n_train, maxiter, progress)
         prov["designed"] = designed | {"method": "LQR on y (Q = diag(1e5, 0), R = 1) scaled by Lambda_yy = "
                                                  f"{lam[1, 1]:.4f} kg"}
     elif name == "mpc":
-        settings, prov = _search(name, cfg, base, n_train, maxiter, progress)
+        settings, prov = _search(name, cfg, base, space, n_train, maxiter, progress)
         prov["method"] = ("cost weights and the approach envelope searched by differential evolution (scipy, "
                           "seed 0) on training starts; horizon, sub-steps, smoothing and solver as set in "
                           "fpctl.controllers.mpc.MPCSettings")
     else:
         raise ControllerError(f"fpctl tune knows pid, impedance, hybrid and mpc, not {name!r}")
+    if search:
+        prov["command"] += " --search " + ",".join(f"{k}={lo:g}:{hi:g}" for k, (lo, hi) in search.items())
     arm = arm_name(cfg)  # each arm its own settings: baselines/<arm>/<name>.toml (the paper's arm: baselines/)
     path = out or (shipped("baselines", arm, f"{name}.toml") if arm else shipped("baselines", f"{name}.toml"))
     write_settings(path, settings, prov)
@@ -153,11 +164,41 @@ _SEARCH_SPACE = {
 }
 
 
-def _search(name: str, cfg: Config, start: Any, n_train: int, maxiter: int, progress: bool) -> tuple[Any, dict]:
+def search_space(name: str, extra: dict[str, tuple[float, float]] | None = None) -> dict[str, tuple[float, float]]:
+    """The fields ``fpctl tune name`` searches, with their bounds; ``extra`` replaces or adds bounds.
+
+    Each added field must be a number of the controller's settings, with ``low < high`` inside its
+    allowed range.
+    """
+    if not extra:
+        return dict(_SEARCH_SPACE.get(name, {}))
+    if name not in _SEARCH_SPACE:
+        raise ControllerError(f"--search: {name} is tuned on a fixed grid; only "
+                              f"{', '.join(_SEARCH_SPACE)} have a searched space")
+    cls = get_spec(name).load()
+    known = {f.name: f for f in fields(cls.Settings) if f.type in (float, "float")}
+    space = dict(_SEARCH_SPACE[name])
+    for key, (lo, hi) in extra.items():
+        if key not in known:
+            raise ControllerError(f"--search: {key} is not a number of the {name} settings; "
+                                  f"they are: {', '.join(known)}")
+        meta = known[key].metadata
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise ControllerError(f"--search: {key}={lo:g}:{hi:g} must be two finite numbers with low < high")
+        for v in (lo, hi):
+            if (meta["lo"] is not None and (v < meta["lo"] or (meta["lo_open"] and v == meta["lo"]))) or (
+                    meta["hi"] is not None and (v > meta["hi"] or (meta["hi_open"] and v == meta["hi"]))):
+                raise ControllerError(f"--search: {key}={lo:g}:{hi:g} leaves the allowed range of {key} "
+                                      f"({range_text(meta)} {meta['unit']})")
+        space[key] = (float(lo), float(hi))
+    return space
+
+
+def _search(name: str, cfg: Config, start: Any, space: dict[str, tuple[float, float]], n_train: int, maxiter: int,
+            progress: bool) -> tuple[Any, dict]:
     from rich.progress import Progress
     from scipy.optimize import differential_evolution
 
-    space = _SEARCH_SPACE[name]
     keys = list(space)
     final = start
     if hasattr(start, "codegen"):  # every candidate would compile its own C code: search without it

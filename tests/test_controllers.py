@@ -104,6 +104,24 @@ def test_shipped_settings_load_with_provenance():
         assert c.provenance.get("command") == f"fpctl tune {n}", n
 
 
+def test_tune_searches_the_fields_it_is_given(tmp_path):
+    """``--search`` adds a field to the differential evolution, and the provenance says how to redo it."""
+    import tomllib
+
+    from fpctl.tune import search_space, tune
+
+    assert "kp_y" not in search_space("hybrid")
+    assert search_space("hybrid", {"kp_y": (100.0, 200.0)})["kp_y"] == (100.0, 200.0)
+    out = tmp_path / "hybrid.toml"
+    short = Config().with_overrides(["task.duration=1.0"])  # long enough to press the wall
+    settings, prov = tune("hybrid", short, n_train=1, maxiter=1, out=out, progress=False,
+                          search={"kp_y": (100.0, 200.0)})
+    assert 100.0 <= settings.kp_y <= 200.0 and prov["searched"]["kp_y"] == settings.kp_y
+    assert prov["command"] == "fpctl tune hybrid --search kp_y=100:200"
+    written = tomllib.loads(out.read_text())
+    assert written["settings"]["kp_y"] == settings.kp_y and written["provenance"]["search_bounds"]["kp_y"] == [100, 200]
+
+
 # Loosened versions of the issue's targets on a few evaluation episodes.
 @pytest.mark.parametrize("name_", ["impedance", "hybrid"])
 def test_model_based_controllers_reach_their_targets(name_):

@@ -297,3 +297,12 @@ def test_fuzzed_paths_and_counts_exit_0_or_2(config, out, episodes, seed, tmp_pa
     err = capsys.readouterr().err
     assert code in (0, 2), (argv, err)
     assert "Traceback" not in err
+
+
+def test_tune_search_bounds_are_checked(capsys):
+    _one_line_error(capsys, ["tune", "impedance", "--search", "k_z=1:2"], "--search: k_z is not a number")
+    _one_line_error(capsys, ["tune", "impedance", "--search", "k_x=1"], "must be FIELD=LOW:HIGH")
+    _one_line_error(capsys, ["tune", "impedance", "--search", "k_x=-1:2"], "leaves the allowed range of k_x")
+    _one_line_error(capsys, ["tune", "impedance", "--search", "k_x=5:2"], "low < high")
+    _one_line_error(capsys, ["tune", "impedance", "--search", "k_x=1:nan"], "low < high")
+    _one_line_error(capsys, ["tune", "pid", "--search", "kp_x=1:2"], "fixed grid")

@@ -452,3 +452,27 @@ def test_one_compiled_step_serves_every_plant_of_the_same_kinematics() -> None:
     assert run((fast, ref), 3) > 20
     fast.set_plant(arm_from_config(nominal), ContactLaw(nominal.wall))
     assert run((fast, nominal_ref), 4) > 20
+
+
+def test_a_process_builds_each_compiled_step_once_and_only_for_its_kinematics() -> None:
+    """Two steppers of the same kinematics share one loaded library; a longer forearm or a shorter
+    sub-step gets its own, and each still agrees with Pinocchio on its own arm."""
+    from fpctl import physics
+
+    nominal = Config()
+    a, b = _stepper("compiled", nominal), _stepper("compiled", nominal)
+    assert a._fn is b._fn
+    for other in (nominal.with_overrides(["arm.urdf=planar_3dof"]), nominal.with_overrides(["task.substeps=5"])):
+        arm, law = arm_from_config(other), ContactLaw(other.wall)
+        fast = make_stepper("compiled", arm, law, other.task.dt, other.task.substeps)
+        ref = make_stepper("pinocchio", arm, law, other.task.dt, other.task.substeps)
+        assert fast._fn is not a._fn
+        q0 = arm.ik(0.6, 0.3)
+        for st in (fast, ref):
+            st.set_state(q0, np.zeros(arm.nq))
+            for _ in range(50):
+                st.step(0.2 * arm.effort_limit)
+        np.testing.assert_allclose(fast.q, ref.q, rtol=0, atol=1e-9)
+    keys = {physics._step_key(arm_from_config(c), ContactLaw(c.wall), 0.001, 10)
+            for c in (nominal, nominal.with_overrides(["arm.payload=0.5", "wall.stiffness=9000"]))}
+    assert len(keys) == 1  # inertias and wall numbers are inputs of the step, not part of its code

@@ -146,6 +146,23 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     return 0
 
 
+def _search_bounds(text: str) -> dict[str, tuple[float, float]]:
+    """``k_x=300:5000,k_a=0:0.012`` as ``{"k_x": (300.0, 5000.0), ...}``."""
+    out: dict[str, tuple[float, float]] = {}
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        key, eq, rng = part.partition("=")
+        lo, colon, hi = rng.partition(":")
+        try:
+            if not (eq and colon):
+                raise ValueError
+            out[key.strip()] = (float(lo), float(hi))
+        except ValueError:
+            raise CLIError(f"--search: {part!r} must be FIELD=LOW:HIGH, e.g. k_x=300:5000") from None
+    if not out:
+        raise CLIError("--search: give at least one FIELD=LOW:HIGH")
+    return out
+
+
 def _cmd_tune(args: argparse.Namespace) -> int:
     from fpctl.tune import tune
 
@@ -155,9 +172,10 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         raise CLIError(f"--maxiter: must be >= 1, got {args.maxiter}")
     if args.out:
         check_output(args.out, folder=False)
+    search = _search_bounds(args.search) if args.search else None
     cfg = config_from(args)
     settings, prov = tune(args.name, cfg, n_train=args.train_episodes, maxiter=args.maxiter,
-                          out=Path(args.out) if args.out else None)
+                          out=Path(args.out) if args.out else None, search=search)
     print(settings)
     print(json.dumps(prov.get("training_metrics", {}), indent=2))
     return 0
@@ -228,5 +246,8 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--train-episodes", type=int, default=8, help="training starts (seeds 0..n-1) per evaluation")
     p.add_argument("--maxiter", type=int, default=6, help="generations of the differential evolution")
     p.add_argument("--out", help="where to write the TOML (default baselines/NAME.toml)")
+    p.add_argument("--search", metavar="FIELD=LOW:HIGH,...",
+                   help="search these settings between these bounds too (or instead of the default bounds), "
+                        "e.g. k_x=300:5000,k_a=0:0.012; recorded in the provenance's command")
     add_config_args(p)
     p.set_defaults(func=_cmd_tune)
