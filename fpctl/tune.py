@@ -42,6 +42,8 @@ from fpctl.resources import shipped
 __all__ = ["design_force_loop", "design_y_loop", "nominal_Lambda", "tune"]
 
 TRAIN_SEEDS = 8  # training starts used by the search
+#: Generations of the differential evolution.
+MAXITER = 6
 
 
 def design_y_loop(q_weight: float = 1e4, r_weight: float = 1.0, v_weight: float = 0.0) -> tuple[float, float]:
@@ -99,9 +101,10 @@ def _mean_metrics(name: str, config: Config, settings: Any, n: int) -> dict[str,
     return {m: a.mean for m, a in res.aggregates.items()}
 
 
-def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, maxiter: int = 6,
+def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, maxiter: int = MAXITER,
          out: Path | None = None, progress: bool = True,
-         search: dict[str, tuple[float, float]] | None = None) -> tuple[Any, dict[str, Any]]:
+         search: dict[str, tuple[float, float]] | None = None,
+         command: str | None = None) -> tuple[Any, dict[str, Any]]:
     """Tune ``name`` (``pid``, ``impedance``, ``hybrid`` or ``mpc``) and write ``baselines/<name>.toml``
     (``baselines/<arm>/<name>.toml`` for an arm other than the paper's, :func:`fpctl.model.arm_name`).
 
@@ -110,6 +113,9 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
     search : dict, optional
         ``{field: (low, high)}``: bounds that replace or extend the searched ones (:func:`search_space`);
         not for ``pid``, whose gains are a fixed grid.
+    command : str, optional
+        The command that redoes this, for the provenance (``fpctl tune`` gives its own command line);
+        default: ``fpctl tune NAME`` with the arm and the search bounds.
 
     Returns
     -------
@@ -148,7 +154,9 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
                           "fpctl.controllers.mpc.MPCSettings")
     else:
         raise ControllerError(f"fpctl tune knows pid, impedance, hybrid and mpc, not {name!r}")
-    if search:
+    if command:
+        prov["command"] = command
+    elif search:
         prov["command"] += " --search " + ",".join(f"{k}={lo:g}:{hi:g}" for k, (lo, hi) in search.items())
     arm = arm_name(cfg)  # each arm its own settings: baselines/<arm>/<name>.toml (the paper's arm: baselines/)
     path = out or (shipped("baselines", arm, f"{name}.toml") if arm else shipped("baselines", f"{name}.toml"))

@@ -105,21 +105,24 @@ def test_shipped_settings_load_with_provenance():
 
 
 def test_tune_searches_the_fields_it_is_given(tmp_path):
-    """``--search`` adds a field to the differential evolution, and the provenance says how to redo it."""
+    """``--search`` adds a field to the differential evolution, and the provenance gives the command
+    line that redoes it."""
     import tomllib
 
-    from fpctl.tune import search_space, tune
+    from fpctl.cli import main
+    from fpctl.tune import search_space
 
     assert "kp_y" not in search_space("hybrid")
     assert search_space("hybrid", {"kp_y": (100.0, 200.0)})["kp_y"] == (100.0, 200.0)
     out = tmp_path / "hybrid.toml"
-    short = Config().with_overrides(["task.duration=1.0"])  # long enough to press the wall
-    settings, prov = tune("hybrid", short, n_train=1, maxiter=1, out=out, progress=False,
-                          search={"kp_y": (100.0, 200.0)})
-    assert 100.0 <= settings.kp_y <= 200.0 and prov["searched"]["kp_y"] == settings.kp_y
-    assert prov["command"] == "fpctl tune hybrid --search kp_y=100:200"
+    argv = ["tune", "hybrid", "--set", "task.duration=1.0", "--train-episodes", "1", "--maxiter", "1",
+            "--search", "kp_y=100:200"]  # a second of the task is long enough to press the wall
+    assert main([*argv, "--out", str(out)]) == 0
     written = tomllib.loads(out.read_text())
-    assert written["settings"]["kp_y"] == settings.kp_y and written["provenance"]["search_bounds"]["kp_y"] == [100, 200]
+    kp_y = written["settings"]["kp_y"]
+    assert 100.0 <= kp_y <= 200.0 and written["provenance"]["searched"]["kp_y"] == kp_y
+    assert written["provenance"]["search_bounds"]["kp_y"] == [100, 200]
+    assert written["provenance"]["command"] == "fpctl " + " ".join(argv)
 
 
 # Loosened versions of the issue's targets on a few evaluation episodes.

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 from pathlib import Path
 from typing import Any
 
@@ -163,6 +164,24 @@ def _search_bounds(text: str) -> dict[str, tuple[float, float]]:
     return out
 
 
+def _tune_command(args: argparse.Namespace) -> str:
+    """The command line that redoes this tuning (for the provenance): its task, budget and search."""
+    words = ["fpctl", "tune", args.name]
+    if args.config:
+        words += ["--config", args.config]
+    for s in args.set:
+        words += ["--set", s]
+    from fpctl.tune import MAXITER, TRAIN_SEEDS
+
+    if args.train_episodes != TRAIN_SEEDS:
+        words += ["--train-episodes", str(args.train_episodes)]
+    if args.maxiter != MAXITER:
+        words += ["--maxiter", str(args.maxiter)]
+    if args.search:
+        words += ["--search", args.search]
+    return shlex.join(words)
+
+
 def _cmd_tune(args: argparse.Namespace) -> int:
     from fpctl.tune import tune
 
@@ -175,7 +194,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     search = _search_bounds(args.search) if args.search else None
     cfg = config_from(args)
     settings, prov = tune(args.name, cfg, n_train=args.train_episodes, maxiter=args.maxiter,
-                          out=Path(args.out) if args.out else None, search=search)
+                          out=Path(args.out) if args.out else None, search=search, command=_tune_command(args))
     print(settings)
     print(json.dumps(prov.get("training_metrics", {}), indent=2))
     return 0
