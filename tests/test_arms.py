@@ -205,3 +205,30 @@ def test_ur5_sub_chain_against_mujoco():
             mujoco.mj_fullM(m, d, full)
         np.testing.assert_allclose(full[np.ix_(moving, moving)], arm.M(q), rtol=0, atol=1e-9)
         np.testing.assert_allclose(d.qfrc_bias[moving], arm.C(q, v) + arm.G(q), rtol=0, atol=1e-9)
+
+
+def test_ur5_drives_hold_random_torques_within_bounds():
+    """Full torques of random sign, each held for half a second (what a saturated policy commands). On the
+    UR5, whose model has no joint damping, they spin the joints up until the simulation diverges; the task's
+    drives (actuator.speed_limit) keep it bounded. They act at the control rate, so a joint still overshoots
+    its 3.15 rad/s (measured: up to 16 rad/s)."""
+    from fpctl.env import SimulationDiverged
+
+    task = Config.from_toml("fpctl/tasks/ur5.toml")
+    assert task.actuator.speed_limit
+
+    def fastest(cfg, episodes):
+        env, top = ForcePositionEnv(cfg), 0.0
+        for ep in range(episodes):
+            env.reset(seed=ep)
+            rng = np.random.default_rng(ep)
+            for i in range(500):
+                if i % 50 == 0:
+                    a = rng.choice([-1.0, 1.0], 3)
+                env.step(a)
+                top = max(top, float(np.abs(env._stepper.v).max()))
+        return top
+
+    assert fastest(task, 10) < 20.0
+    with pytest.raises(SimulationDiverged):
+        fastest(task.with_overrides(["actuator.speed_limit=false"]), 10)
