@@ -43,3 +43,23 @@ for ax, (label, cfg) in zip(axes, arms.items()):
     ax.set_title(label)
     ax.axis("off")
 plt.show()
+
+# %%
+# SAC on each arm: ``fpctl train`` unchanged, one seed each (``rl/logs/<arm>/seed42``),
+# its curves drawn by :func:`fpctl.plots.training_figures`. The shipped policies
+# (``rl/policies/<arm>/sac_seed42``) are what ``sac`` runs on that arm.
+import tempfile
+
+from fpctl.model import arm_name
+from fpctl.plots import training_figures
+
+logs = root.parent / "rl" / "logs"
+with tempfile.TemporaryDirectory() as tmp:
+    for label, cfg in arms.items():
+        paths = training_figures([logs / arm_name(cfg) / "seed42"], Path(tmp) / arm_name(cfg))
+        fig, axes = plt.subplots(1, 2, figsize=(12, 3.5))
+        for ax, path in zip(axes, [p for p in paths if p.name.startswith(("fig1", "fig3"))]):
+            ax.imshow(plt.imread(path))
+            ax.axis("off")
+        fig.suptitle(f"SAC on the {label}")
+        plt.show()

@@ -18,12 +18,13 @@ from fpctl.resources import shipped
 __all__ = ["SACController", "SACControllerSettings", "SACDRController", "SACDRControllerSettings", "shipped_policy"]
 
 
-def shipped_policy(seed: int = 42, conditioned: bool = False, family: str = "sac") -> Path:
+def shipped_policy(seed: int = 42, conditioned: bool = False, family: str = "sac", arm: str = "") -> Path:
     """Path of a shipped policy: ``rl/policies/{family}_seed{seed}`` (``sac``: trained on the
     nominal plant; ``sac_dr``: on drawn plants), or with ``conditioned`` the
-    weight-conditioned ``rl/policies/sac_conditioned_seed{seed}``."""
+    weight-conditioned ``rl/policies/sac_conditioned_seed{seed}``; for an arm other than the paper's
+    (:func:`fpctl.model.arm_name`), ``rl/policies/{arm}/...``."""
     name = f"{family}_conditioned_seed{seed}" if conditioned else f"{family}_seed{seed}"
-    return shipped("rl", "policies") / name
+    return shipped("rl", "policies", arm) / name if arm else shipped("rl", "policies") / name
 
 
 @dataclass(frozen=True)
@@ -51,7 +52,9 @@ class SACController(Controller):
         super().__init__(config, settings)
         from fpctl.learn.policy import PolicyError, load_policy
 
-        path = self.policy_of(self.settings)
+        from fpctl.model import arm_name
+
+        path = self.policy_of(self.settings, arm_name(self.config))
         try:
             self.net, self.description = load_policy(path)
         except PolicyError as exc:
@@ -69,9 +72,15 @@ class SACController(Controller):
         self._obs[-1] = self.settings.w_p
 
     @classmethod
-    def policy_of(cls, settings: SACControllerSettings) -> Path:
-        """The policy that ``settings`` name: their path, else the shipped one of their seed."""
-        return Path(settings.policy) if settings.policy else shipped_policy(settings.seed, family=cls.family)
+    def policy_of(cls, settings: SACControllerSettings, arm: str = "") -> Path:
+        """The policy that ``settings`` name: their path, else the shipped one of their seed, for ``arm``
+        (:func:`fpctl.model.arm_name`) if one is shipped for it, else for the paper's arm."""
+        if settings.policy:
+            return Path(settings.policy)
+        own = shipped_policy(settings.seed, family=cls.family, arm=arm)
+        if arm and own.with_suffix(".json").is_file():
+            return own
+        return shipped_policy(settings.seed, family=cls.family)
 
     @classmethod
     def data_files(cls, settings: SACControllerSettings) -> list[Path]:
