@@ -358,7 +358,8 @@ def test_cli_errors_name_the_argument(capsys, tmp_path):
 
 
 def test_shipped_sweep_report_is_made_from_its_results():
-    """rl/pareto's tables and figure data are the collected results, and the conditioned ones are the shipped policy's."""
+    """rl/pareto's tables and figure data are the collected results, over three training seeds a weight, and
+    the conditioned ones are the shipped policies' (one per seed)."""
     import hashlib
     from pathlib import Path
 
@@ -368,10 +369,19 @@ def test_shipped_sweep_report_is_made_from_its_results():
     assert data["fronts"] == fronts
     assert data["comparison"] == json.loads(json.dumps(sweep.comparison_rows(fronts)))
     assert set(fronts) == {"sac", "conditioned", "mpc"} and all(len(rows) == 9 for rows in fronts.values())
-    digest = hashlib.sha256((root / "policies" / "sac_conditioned_seed42.safetensors").read_bytes()).hexdigest()
-    shipped = json.loads((root / "policies" / "sac_conditioned_seed42.json").read_text())
-    for p in (root / "pareto" / "conditioned").glob("*/result.json"):
-        r = json.loads(p.read_text())
-        assert r["job"]["policy_sha256"] == digest and r["train_steps"] == shipped["steps"]
+    for family in ("sac", "conditioned"):
+        assert all(r["seeds"] == [42, 43, 44] and r["ci"]["pos_error"][0] <= r["pos_error"] <= r["ci"]["pos_error"][1]
+                   for r in fronts[family]), family
+    shipped = {}
+    for seed in (42, 43, 44):
+        policy = root / "policies" / f"sac_conditioned_seed{seed}"
+        digest = hashlib.sha256(policy.with_suffix(".safetensors").read_bytes()).hexdigest()
+        shipped[seed] = (digest, json.loads(policy.with_suffix(".json").read_text()))
+    results = [json.loads(p.read_text()) for p in (root / "pareto" / "conditioned").glob("*/result.json")]
+    assert len(results) == 27
+    for r in results:
+        digest, desc = shipped[r["policy_seed"]]
+        assert r["job"]["policy_sha256"] == digest and r["train_steps"] == desc["steps"]
     at_half = next(r for r in fronts["conditioned"] if r["w_p"] == 0.5)
-    assert at_half["pos_error"] == pytest.approx(shipped["metrics"]["pos_error"], rel=1e-6)  # SB3 vs exported net
+    for seed, pos in zip(at_half["seeds"], at_half["by_seed"]["pos_error"]):
+        assert pos == pytest.approx(shipped[seed][1]["metrics"]["pos_error"], rel=1e-6)  # the export's own evaluation
