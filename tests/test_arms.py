@@ -192,11 +192,11 @@ def test_ur5_sub_chain_against_mujoco():
     import re
 
     mujoco = pytest.importorskip("mujoco")
+    from pathlib import Path
+
     import example_robot_data as erd
 
     from fpctl.model import arm_from_config
-
-    from pathlib import Path
 
     xml = Path(erd.load("ur5").urdf).read_text()
     for tag in ("visual", "collision"):

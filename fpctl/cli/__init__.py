@@ -32,8 +32,9 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser (also used to generate the CLI reference)."""
     from fpctl import __version__
 
-    parser = argparse.ArgumentParser(prog="fpctl", description="Force–position control of a 2-DOF arm: "
-                                     "the model, the environment and controllers compared on it.")
+    parser = argparse.ArgumentParser(prog="fpctl", description="Force–position control of a planar arm (the "
+                                     "paper's two links, or any from URDF): the model, the environment and "
+                                     "controllers compared on it.")
     parser.add_argument("--version", action="version", version=f"fpctl {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for group in _GROUPS:

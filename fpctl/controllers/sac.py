@@ -51,7 +51,6 @@ class SACController(Controller):
     def __init__(self, config=None, settings=None) -> None:  # type: ignore[no-untyped-def]
         super().__init__(config, settings)
         from fpctl.learn.policy import PolicyError, load_policy
-
         from fpctl.model import arm_name
 
         path = self.policy_of(self.settings, arm_name(self.config))
