@@ -180,12 +180,15 @@ def _number(where: str, meta: Any, value: Any, unit: str) -> float:
     return value
 
 
-def _in_range(where: str, meta: Any, value: float, unit: str) -> None:
+def in_range(meta: Any, value: float) -> bool:
+    """Whether ``value`` lies in the allowed range of the :func:`param` field with metadata ``meta``."""
     lo, hi = meta["lo"], meta["hi"]
-    bad = (lo is not None and (value < lo or (meta["lo_open"] and value == lo))) or (
-        hi is not None and (value > hi or (meta["hi_open"] and value == hi))
-    )
-    if bad:
+    return not ((lo is not None and (value < lo or (meta["lo_open"] and value == lo))) or (
+        hi is not None and (value > hi or (meta["hi_open"] and value == hi))))
+
+
+def _in_range(where: str, meta: Any, value: float, unit: str) -> None:
+    if not in_range(meta, value):
         raise ConfigError(f"{where}: must be {range_text(meta)}{unit}, got {value:g}")
 
 

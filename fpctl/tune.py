@@ -32,7 +32,7 @@ import numpy as np
 
 from fpctl._io import write_atomic
 from fpctl.compare import PAPER, evaluate
-from fpctl.config import Config, range_text
+from fpctl.config import Config, in_range, range_text
 from fpctl.controllers import ControllerError, get_spec
 from fpctl.controllers._taskspace import TaskSpaceController
 from fpctl.controllers.base import State
@@ -193,11 +193,9 @@ def search_space(name: str, extra: dict[str, tuple[float, float]] | None = None)
         meta = known[key].metadata
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
             raise ControllerError(f"--search: {key}={lo:g}:{hi:g} must be two finite numbers with low < high")
-        for v in (lo, hi):
-            if (meta["lo"] is not None and (v < meta["lo"] or (meta["lo_open"] and v == meta["lo"]))) or (
-                    meta["hi"] is not None and (v > meta["hi"] or (meta["hi_open"] and v == meta["hi"]))):
-                raise ControllerError(f"--search: {key}={lo:g}:{hi:g} leaves the allowed range of {key} "
-                                      f"({range_text(meta)} {meta['unit']})")
+        if not (in_range(meta, lo) and in_range(meta, hi)):
+            raise ControllerError(f"--search: {key}={lo:g}:{hi:g} leaves the allowed range of {key} "
+                                  f"({range_text(meta)} {meta['unit']})")
         space[key] = (float(lo), float(hi))
     return space
 
