@@ -252,7 +252,7 @@ def _step_key(arm: ArmModel, law: ContactLaw, h: float, substeps: int) -> bytes:
     parts = [np.array([model.jointPlacements[i].homogeneous for i in range(1, model.njoints)]),
              np.array(arm._axes, dtype=float), np.array(model.gravity.linear, dtype=float),
              np.array(frame.placement.homogeneous), np.array([frame.parentJoint, *arm.plane, substeps], float),
-             np.array(arm._turn, dtype=float), np.array([h])]
+             np.array([h])]
     return law.wall.model.encode() + b"|" + b"".join(np.ascontiguousarray(a, dtype=float).tobytes() for a in parts)
 
 
