@@ -542,7 +542,7 @@ def arm_name(config: Config) -> str:
     """
     a = config.arm
     if a.robot:  # a robot, or a sub-chain of one: ur5__shoulder_lift_elbow_wrist_1
-        joints = [j.strip().removesuffix("_joint") for j in a.joints.split(",") if j.strip()]
+        joints = [j.removesuffix("_joint") for j in _moving_joints(a.joints)]
         return a.robot + ("__" + "_".join(joints) if joints else "")
     path = resolve_urdf(a.urdf)
     return "" if path.resolve() == default_urdf().resolve() else path.stem
@@ -558,7 +558,7 @@ def arm_from_config(config: Config) -> ArmModel:
     if a.robot:
         from fpctl.config import ConfigError
 
-        joints = [j.strip() for j in a.joints.split(",") if j.strip()] or None
+        joints = _moving_joints(a.joints) or None
         posture = {}
         for item in (t.strip() for t in a.posture.split(",") if t.strip()):
             name, sep, value = item.partition("=")
@@ -568,14 +568,18 @@ def arm_from_config(config: Config) -> ArmModel:
                 sep = ""
             if not sep or not np.isfinite(posture.get(name.strip(), np.nan)):
                 raise ConfigError(f"arm.posture: expected name=angle pairs (rad), got {item!r}")
-        robot = _load_example_robot(a.robot)  # its own gravity's direction, the config's magnitude
-        g = np.array(robot.gravity.linear)
+        g = np.array(_example_robot(a.robot).gravity.linear)  # its own gravity's direction, the config's magnitude
         g = g / np.linalg.norm(g) * abs(a.gravity) if np.linalg.norm(g) > 0 else g
         frame = a.ee_frame if a.ee_frame not in ("", "ee") else None
         arm = ArmModel(robot=a.robot, gravity=g, ee_frame=frame, joints=joints, posture=posture)
     else:
         arm = ArmModel(resolve_urdf(a.urdf), gravity=(0.0, a.gravity, 0.0), ee_frame=a.ee_frame)
     return arm.perturbed(a.payload, a.mass_scale, a.damping_scale)
+
+
+def _moving_joints(text: str) -> list[str]:
+    """``arm.joints`` as a list of names (empty: all of the robot's joints move)."""
+    return [j.strip() for j in text.split(",") if j.strip()]
 
 
 def _reduced(model: Any, joints: list[str], posture: dict[str, float]) -> tuple[Any, dict[str, float]]:
