@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -11,7 +13,7 @@ from fpctl.env import ForcePositionEnv
 from fpctl.observation import Layout, ObservationError
 from fpctl.rollout import run_episode
 
-THREE = Config().with_overrides(["arm.urdf=urdf/planar_3dof.urdf"])
+THREE = Config().with_overrides(["arm.urdf=planar_3dof"])
 
 
 def test_layout():
@@ -119,6 +121,8 @@ def test_each_arm_has_its_own_tuned_settings():
     assert "arm" not in make("pid").provenance
 
 
+#: The shipped UR5 task (its sub-chain, wall and drives), wherever the tests run from.
+UR5_TASK = Config.from_toml(Path(__file__).resolve().parents[1] / "fpctl" / "tasks" / "ur5.toml")
 UR5 = Config().with_overrides(["arm.robot=ur5", "arm.joints=shoulder_lift_joint,elbow_joint,wrist_1_joint",
                                "arm.posture=wrist_2_joint=0.3"])
 
@@ -152,10 +156,10 @@ def test_ur5_environment_and_controllers():
     from gymnasium.utils.env_checker import check_env
     from stable_baselines3.common.env_checker import check_env as sb3_check
 
-    env = ForcePositionEnv(Config.from_toml("fpctl/tasks/ur5.toml"))
+    env = ForcePositionEnv(UR5_TASK)
     assert env.observation_space.shape == (11,) and env.action_space.shape == (3,)
     with pytest.warns(UserWarning, match="infinity"):
-        check_env(ForcePositionEnv(Config.from_toml("fpctl/tasks/ur5.toml")), skip_render_check=True)
+        check_env(ForcePositionEnv(UR5_TASK), skip_render_check=True)
     sb3_check(env, warn=True)
     ro = run_episode(env, make("hybrid", env.config), 1000)
     assert (np.abs(ro.F_x) > 0.5).mean() > 0.9  # measured 0.956
@@ -182,7 +186,7 @@ def test_robot_sub_chain_errors_name_the_field():
 def test_a_robot_sub_chain_has_its_own_settings_name():
     from fpctl.model import arm_name
 
-    assert arm_name(Config.from_toml("fpctl/tasks/ur5.toml")) == "ur5__shoulder_lift_elbow_wrist_1"
+    assert arm_name(UR5_TASK) == "ur5__shoulder_lift_elbow_wrist_1"
     assert arm_name(Config().with_overrides(["arm.robot=ur5"])) == "ur5"
 
 
@@ -229,7 +233,7 @@ def test_ur5_drives_hold_random_torques_within_bounds():
     its 3.15 rad/s (measured: up to 16 rad/s)."""
     from fpctl.env import SimulationDiverged
 
-    task = Config.from_toml("fpctl/tasks/ur5.toml")
+    task = UR5_TASK
     assert task.actuator.speed_limit
 
     def fastest(cfg, episodes):
