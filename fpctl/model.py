@@ -675,13 +675,16 @@ class CasadiArm:
         return cls._build(arm, inertias, ca.DM(arm.damping))
 
     @classmethod
-    def parametric_fd(cls, arm: ArmModel) -> Any:
+    def parametric_fd(cls, arm: ArmModel, implicit: bool = False) -> Any:
         """Forward dynamics with the inertial parameters and the damping as inputs.
 
         Returns ``fd(q, v, tau, f, theta) -> a`` (a ``casadi.Function``): the
         kinematics are ``arm``'s, the dynamics those of any arm with the same joint
         placements whose :func:`inertial_parameters` are ``theta``. The physics
         compiles this once and runs any payload or mass and damping scale.
+        With ``implicit``, ``fd(q, v, tau, f, theta, hd)`` solves
+        ``(M + diag(hd)) a = ...`` instead: a damping ``hd / h`` integrated
+        implicitly over a step ``h`` (the drives' speed limit, in the physics).
         """
         import casadi as ca
 
@@ -692,10 +695,11 @@ class CasadiArm:
             m, c, (xx, xy, yy, xz, yz, zz) = theta[10 * i], theta[10 * i + 1:10 * i + 4], ca.vertsplit(
                 theta[10 * i + 4:10 * i + 10])
             inertias.append((m, c, ca.blockcat([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])))
-        return cls._build(arm, inertias, theta[10 * n:], extra_inputs=theta)
+        return cls._build(arm, inertias, theta[10 * n:], extra_inputs=theta, implicit=implicit)
 
     @classmethod
-    def _build(cls, arm: ArmModel, inertias: list, damping: Any, extra_inputs: Any = None) -> Any:
+    def _build(cls, arm: ArmModel, inertias: list, damping: Any, extra_inputs: Any = None,
+               implicit: bool = False) -> Any:
         """The twin for ``inertias`` (``(m, c, I_c)`` per link, numbers or symbols) and ``damping``.
 
         With ``extra_inputs`` (the symbols the inertias and damping are made of), only
@@ -783,12 +787,16 @@ class CasadiArm:
         nle_expr, _ = rnea(q, v, zero)
         M_expr = ca.jacobian(tau_rnea, a)
         J_expr = ca.jacobian(p_plane, q)
-        fd_expr = ca.solve(M_expr, tau - damping * v + J_expr.T @ f - nle_expr)
+        hd = ca.SX.sym("hd", n)
+        fd_expr = ca.solve(M_expr + ca.diag(hd) if implicit else M_expr, tau - damping * v + J_expr.T @ f - nle_expr)
         # M was taken with v and gravity present; it does not depend on them, but
         # substitute zeros so the function's inputs are q only.
         M_q = ca.substitute(M_expr, ca.vertcat(v, a), ca.DM.zeros(2 * n))
         fd_expr = ca.substitute(fd_expr, a, ca.DM.zeros(n))
         if extra_inputs is not None:  # parametric: only fd, with the parameters as a further input
+            if implicit:
+                return ca.Function("fd_p", [q, v, tau, f, extra_inputs, hd], [fd_expr],
+                                   ["q", "v", "tau", "f", "theta", "hd"], ["a"])
             return ca.Function("fd_p", [q, v, tau, f, extra_inputs], [fd_expr], ["q", "v", "tau", "f", "theta"],
                                ["a"])
         return cls(

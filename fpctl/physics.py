@@ -10,6 +10,28 @@ wall force and the acceleration come from the sub-step's starting state:
     a_k &= M(q_k)^{-1}\left(\tau - D v_k + J(q_k)^\top F_k - C(q_k, v_k) - G(q_k)\right) \\
     v_{k+1} &= v_k + h\,a_k, \qquad q_{k+1} = q_k + h\,v_{k+1}.
 
+With drives (:meth:`PinocchioStepper.set_drives`, the environment's
+``actuator.speed_limit``), each sub-step's torque first passes through them:
+the torque along a joint's motion is capped, from the effort limit at 90 % of
+the joint's speed limit :math:`\bar v_i` down to none at the limit, and beyond
+it becomes a brake that reaches the effort limit at 110 %,
+
+.. math::
+
+    \tau_i \leftarrow s_i \min\left(s_i \tau_i,\; c_i(v_i)\right), \qquad
+    c_i(v) = \tau_{max,i}\,\mathrm{clip}\!\left(\frac{\bar v_i - |v|}{0.1\,\bar v_i}, -1, 1\right),
+    \qquad s_i = \operatorname{sign}(v_i) \ (+1 \text{ at } 0),
+
+which leaves a torque within the effort limits unchanged while
+:math:`|v_i| \le 0.9\,\bar v_i`. On the cap's slope (between 90 % and 110 %)
+the capped torque is :math:`K_i (s_i \bar v_i - v_i)` with
+:math:`K_i = \tau_{max,i} / (0.1\,\bar v_i)`, a stiff damping (for a light
+wrist, :math:`h K_i / m_{ii} > 2`, which explicit sub-steps turn into a chatter
+that grows); it is integrated implicitly, at the sub-step's end speed:
+:math:`(M + h\,\mathrm{diag}(K_i [\text{on the slope}]))\,a = \ldots +
+K_i (s_i \bar v_i - v_i)`. Which joints are capped is decided at the
+sub-step's start.
+
 After the last sub-step the stepper reports the end-effector position and
 velocity and the wall force *at the state reached* (what a 100 Hz force sensor
 reads, task §3).
@@ -93,6 +115,32 @@ class PinocchioStepper:
         self._tt, self._tmp = np.zeros(n), np.zeros(n)
         self._x_view = arm.data.oMf[arm.ee_id].translation  # a view into data, refreshed by FK
         self._r0, self._r1 = arm.plane
+        self.drives: tuple[np.ndarray, np.ndarray] | None = None
+        self._driven = np.zeros(n)
+
+    def set_drives(self, speed_limit: np.ndarray | None, tau_max: np.ndarray | None = None) -> None:
+        """Drives that hold each joint within ``speed_limit`` (rad/s) at every sub-step, with the torques
+        ``tau_max`` (N m, the effort limits) at most (module docstring); ``None``: no drives."""
+        if speed_limit is None:
+            self.drives = None
+            return
+        limit = np.array(speed_limit, dtype=float)
+        tau_max = np.array(self.arm.effort_limit if tau_max is None else tau_max, dtype=float)
+        if limit.shape != (self.arm.nq,) or not np.all(limit > 0) or not np.all(np.isfinite(limit)):
+            raise ValueError(f"speed_limit must be {self.arm.nq} positive finite numbers, got {speed_limit!r}")
+        self.drives = (limit, tau_max)
+
+    def _drive(self, tau: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The drives at joint speeds ``v`` (module docstring): the torque they let through, evaluated at ``v``,
+        and ``K_i`` of the joints on the cap's slope (0 elsewhere), whose part ``-K_i h a_i`` is implicit."""
+        limit, tau_max = self.drives
+        s = np.where(v >= 0.0, 1.0, -1.0)
+        speed = np.abs(v)
+        cap = tau_max * np.clip((limit - speed) / (0.1 * limit), -1.0, 1.0)
+        capped = s * tau > cap
+        slope = capped & (speed < 1.1 * limit)
+        np.copyto(self._driven, np.where(capped, s * cap, tau))
+        return self._driven, np.where(slope, tau_max / (0.1 * limit), 0.0)
 
     def set_state(self, q: np.ndarray, v: np.ndarray) -> None:
         """Set ``q`` and ``v`` and refresh the end-effector quantities."""
@@ -114,16 +162,24 @@ class PinocchioStepper:
         q, v, tt, tmp, h = self.q, self.v, self._tt, self._tmp, self.h
         damping, x_wall, view, r0, r1 = self.arm.damping, self.law.wall.x, self._x_view, self._r0, self._r1
         lwa = pin.LOCAL_WORLD_ALIGNED
+        drives = self.drives is not None
         for _ in range(self.substeps):
             np.multiply(damping, v, out=tmp)
-            np.subtract(tau, tmp, out=tt)
+            if drives:
+                driven, stiff = self._drive(tau, v)
+                np.subtract(driven, tmp, out=tt)
+            else:
+                np.subtract(tau, tmp, out=tt)
             pin.framesForwardKinematics(m, d, q)
             if view[r0] >= x_wall:  # touching: the force needs the velocity, J^T F the Jacobian
                 j = pin.computeFrameJacobian(m, d, q, fid, lwa)
                 fx, fy = self.law.force(view[r0], view[r1], float(j[r0] @ v), float(j[r1] @ v))
                 tt += j[r0] * fx
                 tt += j[r1] * fy
-            a = pin.aba(m, d, q, v, tt)
+            if drives and stiff.any():  # (M + h diag(K)) a = tt - nle: the capped torques at the end speed
+                a = np.linalg.solve(pin.crba(m, d, q) + np.diag(h * stiff), tt - pin.nonLinearEffects(m, d, q, v))
+            else:
+                a = pin.aba(m, d, q, v, tt)
             a *= h
             v += a
             np.multiply(v, h, out=tmp)
@@ -240,19 +296,20 @@ def load_compiled(fn: Any, name: str, load: Callable[[Path], Any]) -> Any:
 _LOADED: dict[bytes, Any] = {}
 
 
-def _step_key(arm: ArmModel, law: ContactLaw, h: float, substeps: int) -> bytes:
+def _step_key(arm: ArmModel, law: ContactLaw, h: float, substeps: int,
+              drives: tuple[np.ndarray, np.ndarray] | None = None) -> bytes:
     """Everything :meth:`CompiledStepper._symbolic_step` builds into its code, as bytes.
 
     The inertias, damping and wall numbers are inputs of the step, not part of the code: the joint
     placements and axes, the end-effector frame, the plane, the gravity, the contact law's model, the
-    sub-step and the sub-step count are.
+    sub-step and the sub-step count are, and the drives' limits.
     """
     model = arm.model
     frame = model.frames[arm.ee_id]
     parts = [np.array([model.jointPlacements[i].homogeneous for i in range(1, model.njoints)]),
              np.array(arm._axes, dtype=float), np.array(model.gravity.linear, dtype=float),
              np.array(frame.placement.homogeneous), np.array([frame.parentJoint, *arm.plane, substeps], float),
-             np.array([h])]
+             np.array([h]), *(drives or ())]
     return law.wall.model.encode() + b"|" + b"".join(np.ascontiguousarray(a, dtype=float).tobytes() for a in parts)
 
 
@@ -288,16 +345,25 @@ class CompiledStepper(PinocchioStepper):
         super().set_plant(arm, law)
         self._theta[:] = inertial_parameters(arm)
         self._wall[:] = law.parameters()
-        if law.wall.model not in self._libs:
-            self._libs[law.wall.model] = self._load(law)
-        self._fn, self._calls, self._iw_p, self._w_p = self._libs[law.wall.model]
+        self._select()
+
+    def set_drives(self, speed_limit: np.ndarray | None, tau_max: np.ndarray | None = None) -> None:
+        super().set_drives(speed_limit, tau_max)
+        self._select()
+
+    def _select(self) -> None:
+        """Use the compiled step of the current contact law and drives (each built once, on first use)."""
+        which = (self.law.wall.model, None if self.drives is None else b"".join(a.tobytes() for a in self.drives))
+        if which not in self._libs:
+            self._libs[which] = self._load(self.law)
+        self._fn, self._calls, self._iw_p, self._w_p = self._libs[which]
 
     def _load(self, law: ContactLaw) -> tuple[Any, list, Any, Any]:
         """The compiled step of ``law``'s contact model, with its work arrays and argument pointers."""
-        key = _step_key(self.arm, law, self.h, self.substeps)
+        key = _step_key(self.arm, law, self.h, self.substeps, self.drives)
         lib = _LOADED.get(key)
         if lib is None:  # building the symbolic step (about 0.4 s) is done once a process per kinematics
-            fn = self._symbolic_step(self.arm, law, self.h, self.substeps)
+            fn = self._symbolic_step(self.arm, law, self.h, self.substeps, self.drives)
             lib = _LOADED[key] = load_compiled(fn, "fpctl_step", lambda path: ctypes.CDLL(str(path)))
         call = lib.fpctl_step
         call.restype = ctypes.c_int
@@ -319,11 +385,12 @@ class CompiledStepper(PinocchioStepper):
         return call, calls, iw.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)), ptr(w)
 
     @staticmethod
-    def _symbolic_step(arm: ArmModel, law: ContactLaw, h: float, substeps: int) -> Any:
+    def _symbolic_step(arm: ArmModel, law: ContactLaw, h: float, substeps: int,
+                       drives: tuple[np.ndarray, np.ndarray] | None = None) -> Any:
         import casadi as ca
 
         sym = arm.casadi()
-        fd = CasadiArm.parametric_fd(arm)
+        fd = CasadiArm.parametric_fd(arm, implicit=drives is not None)
         n = arm.nq
         s = ca.SX.sym("s", 2 * n)
         tau = ca.SX.sym("tau", n)
@@ -336,10 +403,23 @@ class CompiledStepper(PinocchioStepper):
             fx, fy = law.symbolic(p[0], pdot[0], pdot[1], wall)
             return p, pdot, ca.vertcat(fx, fy)
 
+        def drive(v: Any) -> tuple[Any, Any]:  # as PinocchioStepper._drive (module docstring)
+            limit, tau_max = (ca.DM(a) for a in drives)
+            sgn = ca.if_else(v >= 0, 1.0, -1.0)
+            speed = ca.fabs(v)
+            cap = tau_max * ca.fmin(ca.fmax((limit - speed) / (0.1 * limit), -1.0), 1.0)
+            capped = sgn * tau > cap
+            slope = ca.logic_and(capped, speed < 1.1 * limit)
+            return ca.if_else(capped, sgn * cap, tau), ca.if_else(slope, h * tau_max / (0.1 * limit), 0.0)
+
         q, v = s[:n], s[n:]
         for _ in range(substeps):
             _, _, f = ee(q, v)
-            a = fd(q, v, tau, f, theta)
+            if drives is None:
+                a = fd(q, v, tau, f, theta)
+            else:
+                driven, hd = drive(v)
+                a = fd(q, v, driven, f, theta, hd)
             v = v + h * a
             q = q + h * v
         p, pdot, f = ee(q, v)

@@ -229,8 +229,9 @@ def test_ur5_sub_chain_against_mujoco():
 def test_ur5_drives_hold_random_torques_within_bounds():
     """Full torques of random sign, each held for half a second (what a saturated policy commands). On the
     UR5, whose model has no joint damping, they spin the joints up until the simulation diverges; the task's
-    drives (actuator.speed_limit) keep it bounded. They act at the control rate, so a joint still overshoots
-    its 3.15 rad/s (measured: up to 16 rad/s)."""
+    drives (actuator.speed_limit) keep it bounded. They act at every physics sub-step but brake with the
+    effort limit at most, and the other joints' reactions still drag a joint past its 3.15 rad/s (measured: up
+    to 8.8 rad/s)."""
     from fpctl.env import SimulationDiverged
 
     task = UR5_TASK
@@ -248,6 +249,6 @@ def test_ur5_drives_hold_random_torques_within_bounds():
                 top = max(top, float(np.abs(env._stepper.v).max()))
         return top
 
-    assert fastest(task, 10) < 20.0
+    assert fastest(task, 10) < 12.0
     with pytest.raises(SimulationDiverged):
         fastest(task.with_overrides(["actuator.speed_limit=false"]), 10)

@@ -417,6 +417,58 @@ def test_compiled_matches_pinocchio_over_an_episode(law_name: str) -> None:
     assert contact > 20
 
 
+def test_drives_hold_the_speed_limit_at_every_sub_step_in_both_backends() -> None:
+    """Full torques, held: without drives the elbow spins past 20 rad/s within a second; with a 3 rad/s
+    limit on both joints it stays within 10 % of it (the brake reaches the effort limit at 110 %), and the
+    two backends agree to 1e-9 through the drives' kinks."""
+    cfg = Config().with_overrides(["wall.x=10"])
+    arm = arm_from_config(cfg)
+    q0, limit = np.array([0.3, 1.0]), np.array([3.0, 3.0])
+    free = _stepper("pinocchio", cfg)
+    ref, fast = _stepper("pinocchio", cfg), _stepper("compiled", cfg)
+    for st in (ref, fast):
+        st.set_drives(limit, arm.effort_limit)
+    top_free, top = 0.0, 0.0
+    for st in (free, ref, fast):
+        st.set_state(q0, np.zeros(2))
+    for i in range(100):
+        tau = np.array([1.0, -1.0] if i < 50 else [-1.0, 1.0]) * arm.effort_limit
+        for st in (free, ref, fast):
+            st.step(tau)
+        for name in ("q", "v", "p", "pdot"):
+            np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), rtol=0, atol=1e-9, err_msg=name)
+        top_free, top = max(top_free, np.abs(free.v).max()), max(top, np.abs(ref.v).max())
+    assert top_free > 20.0
+    assert 2.9 < top <= 1.1 * 3.0
+    ref.set_drives(None)
+    fast.set_drives(None)  # back to the step without drives: the library of the plain step again
+    for st in (free, ref, fast):
+        st.set_state(q0, np.zeros(2))
+        st.step(arm.effort_limit)
+    np.testing.assert_allclose(fast.v, free.v, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(ref.v, free.v)
+
+
+def test_drives_pass_a_torque_below_ninety_percent_of_the_limit_unchanged() -> None:
+    st = _stepper("pinocchio", Config())
+    st.set_drives(np.array([10.0, 10.0]))
+    tau = np.array([-40.0, 20.0])  # the effort limits, against and along the motion
+    for v in ([8.9, -8.9], [0.0, 0.0]):
+        driven, stiff = st._drive(tau, np.array(v))
+        np.testing.assert_array_equal(driven, tau)
+        np.testing.assert_array_equal(stiff, [0.0, 0.0])
+    # at 95 % of the limit, half the effort limit along the motion, on the slope K = tau_max / (0.1 limit);
+    # beyond 110 %, a full brake (explicit)
+    driven, stiff = st._drive(tau, np.array([-9.5, 9.5]))
+    np.testing.assert_allclose(driven, [-20.0, 10.0])
+    np.testing.assert_allclose(stiff, [40.0, 20.0])
+    driven, stiff = st._drive(tau, np.array([-12.0, 12.0]))
+    np.testing.assert_allclose(driven, [40.0, -20.0])
+    np.testing.assert_array_equal(stiff, [0.0, 0.0])
+    with pytest.raises(ValueError, match="speed_limit must be 2 positive"):
+        st.set_drives(np.array([1.0, 0.0]))
+
+
 def test_one_compiled_step_serves_every_plant_of_the_same_kinematics() -> None:
     """The compiled step takes the plant's inertias, damping and wall as inputs: switching a nominal
     stepper to a heavier, more damped arm against a shifted, stiffer Hunt-Crossley wall with friction

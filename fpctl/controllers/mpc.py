@@ -59,7 +59,7 @@ from typing import Any
 
 import numpy as np
 
-from fpctl.config import Settings, param
+from fpctl.config import ConfigError, Settings, param
 from fpctl.controllers.base import Controller, WallEstimate
 
 __all__ = ["MPC", "MPCSettings", "smooth_wall_force"]
@@ -85,6 +85,10 @@ class MPCSettings(Settings):
     w_d: float = param(1000.0, "1/m²", "Weight of the distance to the wall (approach).", lo=0.0)
     w_v: float = param(5.0, "s²/m²", "Weight of the normal velocity in contact.", lo=0.0)
     w_tau: float = param(0.05, "", "Weight of the change of the normalised torque per step.", lo=0.0)
+    joint_speed: float = param(0.0, "", "The plan keeps every joint's speed within this fraction of its URDF "
+                               "velocity limit (a constraint with slack, weight w_slack; 0: no limit). For arms "
+                               "whose drives hold their speed limits (actuator.speed_limit), which the "
+                               "prediction model does not know.", lo=0.0, hi=1.0)
     backup_qp: str = param("none", "", "QP solver tried when the first one fails ('none': fall back at once).",
                         choices=("qpoases", "qrqp", "none"))
     qp_max_iter: int = param(100, "", "Iteration limit of the QP solver (a QP that hits it counts as a failure).",
@@ -265,8 +269,11 @@ class MPC(Controller):
         U = ca.SX.sym("U", n, N)
         # Slacks of the inequality constraints (force at each sub-step, speed envelope at each node): the
         # QP of every iteration stays feasible, whatever the linearisation point; violations cost w_slack.
-        S = ca.SX.sym("S", N * g.substeps + N)
-        slack_f, slack_e = S[: N * g.substeps], S[N * g.substeps:]
+        v_lim = self._joint_speed_limit()
+        n_v = n * N if v_lim is not None else 0  # slacks of the joint speed limits, at nodes 1..N
+        S = ca.SX.sym("S", N * g.substeps + N + n_v)
+        slack_f, slack_e = S[: N * g.substeps], S[N * g.substeps:N * g.substeps + N]
+        slack_v = S[N * g.substeps + N:]
         D = g.max_delay
         # x0, y*, the torque commanded last (normalised), the wall's estimates, the commands before the last
         # (newest first).
@@ -307,6 +314,11 @@ class MPC(Controller):
             cons.append(pd[0] - g.envelope_rate * d - slack_e[k - 1])
             lbg.append(-ca.inf)
             ubg.append(g.v_impact)
+            if v_lim is not None:  # -v_lim <= v <= v_lim, each side loosened by the same slack
+                s_v = slack_v[(k - 1) * n:k * n]
+                cons += [X[n:, k] - s_v, X[n:, k] + s_v]
+                lbg += [-ca.inf] * n + list(-v_lim)
+                ubg += list(v_lim) + [ca.inf] * n
         res.append(np.sqrt(g.w_slack) * S)
         w = ca.vertcat(ca.vec(X), ca.vec(U), S)
         self._nx, self._nu, self._nw = X.numel(), U.numel(), w.numel()
@@ -315,6 +327,16 @@ class MPC(Controller):
         self._ubw = np.concatenate([np.full(self._nx, np.inf), np.full(U.numel(), 1.0), np.full(S.numel(), np.inf)])
         self._N, self._n = N, n
         return w, P, ca.vertcat(*res), ca.vertcat(*cons)
+
+    def _joint_speed_limit(self) -> np.ndarray | None:
+        """The joint speeds the plan keeps within (rad/s): ``joint_speed`` times the URDF's velocity limits."""
+        frac = self.settings.joint_speed
+        if frac <= 0.0:
+            return None
+        limit = np.asarray(self.arm.model.velocityLimit, dtype=float)
+        if not np.all(np.isfinite(limit) & (limit > 0)):
+            raise ConfigError(f"mpc.joint_speed: every joint needs a positive URDF velocity limit, got {limit}")
+        return frac * limit
 
     def _gauss_newton_step(self, w: Any, P: Any, r: Any, gg: Any, qp_plugin: str) -> Any:
         """One Gauss–Newton SQP iteration as one CasADi function: linearise, solve the QP, take the step.

@@ -224,10 +224,13 @@ class ForcePositionEnv(gym.Env):
         self._sensed = any((s.force_noise, s.force_bias, s.q_noise, s.v_noise))
         self._delay = deque([np.zeros(self._n)] * a.delay, maxlen=a.delay) if a.delay else None
         self._torque_noise = a.torque_noise * self.tau_max if a.torque_noise else None
-        self._v_limit = self.arm.model.velocityLimit.copy() if a.speed_limit else None
-        if self._v_limit is not None and not np.all(self._v_limit > 0):
+        v_limit = self.arm.model.velocityLimit.copy() if a.speed_limit else None
+        if v_limit is not None and not np.all((v_limit > 0) & np.isfinite(v_limit)):
             raise ConfigError(f"actuator.speed_limit: every joint needs a positive URDF velocity limit, got "
-                              f"{self._v_limit}")
+                              f"{v_limit}")
+        if (v_limit is None) != (self._stepper.drives is None) or (
+                v_limit is not None and not np.array_equal(v_limit, self._stepper.drives[0])):
+            self._stepper.set_drives(v_limit, self.tau_max)
 
     def _set_weight(self, w_p: float) -> None:
         """Unpack the step's constants once, with the position weight ``w_p``."""
@@ -280,7 +283,7 @@ class ForcePositionEnv(gym.Env):
             raise ValueError(f"action must be finite, got {action!r}")
         a = np.clip(a, -1.0, 1.0)
         np.multiply(a, self.tau_max, out=self._tau)
-        if self._delay is not None or self._torque_noise is not None or self._v_limit is not None:
+        if self._delay is not None or self._torque_noise is not None:
             self._actuate()
         st = self._stepper
         st.step(self._tau)
@@ -325,8 +328,8 @@ class ForcePositionEnv(gym.Env):
     # -- internals -------------------------------------------------------------
 
     def _actuate(self) -> None:
-        """The applied torque from the commanded one: delayed, noisy, saturated at the effort limits and, with
-        ``actuator.speed_limit``, at the joints' speed limits."""
+        """The applied torque from the commanded one: delayed, noisy and saturated at the effort limits (the
+        drives of ``actuator.speed_limit`` act in the stepper, at every physics sub-step)."""
         if self._delay is not None:
             commanded = self._tau.copy()
             self._tau[:] = self._delay[0]
@@ -334,13 +337,6 @@ class ForcePositionEnv(gym.Env):
         if self._torque_noise is not None:
             self._tau += self._torque_noise * self.np_random.standard_normal(self._n)
             np.clip(self._tau, -self.tau_max, self.tau_max, out=self._tau)
-        if self._v_limit is not None:  # the drives hold each joint within its speed limit
-            v = np.asarray(self._stepper.v)
-            s = np.sign(v)
-            # The torque along the motion is capped: the effort limit up to 90 % of the speed limit, down to
-            # none at the limit, and beyond it a brake that reaches the effort limit at 110 %.
-            cap = self.tau_max * np.clip((self._v_limit - np.abs(v)) / (0.1 * self._v_limit), -1.0, 1.0)
-            self._tau[:] = np.where(s != 0.0, s * np.minimum(self._tau * s, cap), self._tau)
 
     def _diverged(self) -> None:
         st, sub = self._stepper, self.config.task.dt / self.config.task.substeps
