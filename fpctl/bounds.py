@@ -1,4 +1,4 @@
-"""Physical limits of the task: how early can any controller touch the wall?
+r"""Physical limits of the task: how early can any controller touch the wall?
 
 The contact ratio of an episode cannot exceed the fraction of the episode left
 after the earliest possible arrival at the wall. That arrival time is the answer
@@ -16,7 +16,13 @@ contact time of *every* controller, and
     contact_ratio ≤ 1 − (ceil(T* / dt) − 1) / n_steps
 
 (the step during which the wall is reached can at best already count as in
-contact). :func:`contact_ratio_bound` evaluates this bound over the evaluation
+contact). On an arm with drives (``actuator.speed_limit``) the joint speeds are
+bounded too, :math:`|v_i| \le \rho\,\bar v_i` with the URDF's velocity limits
+:math:`\bar v_i`: by default :math:`\rho = 1.1`, where the drives brake with
+the full effort limit, so the bound stays above what a controller reaches with
+the speeds the drives let through (a joint dragged past 110 % by the others'
+reactions is not covered: the bound is then one on controllers that keep
+within it). :func:`contact_ratio_bound` evaluates this bound over the evaluation
 protocol's starts (task §7).
 
 >>> from fpctl.bounds import min_time_to_wall
@@ -33,7 +39,7 @@ import numpy as np
 
 from fpctl.config import Config
 
-__all__ = ["ContactBound", "contact_ratio_bound", "min_time_to_wall"]
+__all__ = ["DRIVES_SPEED_FRACTION", "ContactBound", "contact_ratio_bound", "min_time_to_wall"]
 
 
 @dataclass(frozen=True)
@@ -68,8 +74,14 @@ def _start(config: Config, seed: int) -> np.ndarray:
     return np.array(obs[env.layout.q], dtype=float)
 
 
+#: Joint speeds of the bound on an arm with drives, as a fraction of the URDF's velocity limits: where the
+#: drives' brake reaches the effort limit (:mod:`fpctl.physics`).
+DRIVES_SPEED_FRACTION = 1.1
+
+
 def min_time_to_wall(seed: int | None = None, config: Config | None = None, q0: np.ndarray | None = None,
-                     intervals: int = 60, max_impact_speed: float | None = None) -> float:
+                     intervals: int = 60, max_impact_speed: float | None = None,
+                     joint_speed: float | None = None) -> float:
     """Minimum time (s) for the end effector to reach the wall from rest.
 
     Parameters
@@ -87,6 +99,10 @@ def min_time_to_wall(seed: int | None = None, config: Config | None = None, q0: 
         If given (m/s), the end effector must arrive no faster than this (e.g.
         ``0.92 F_max / d_c`` for an arrival whose damping force alone stays
         under the safety limit).
+    joint_speed : float, optional
+        Bound the joint speeds by this fraction of the URDF's velocity limits
+        (0: no bound). Default: :data:`DRIVES_SPEED_FRACTION` on an arm with
+        ``actuator.speed_limit``, else no bound.
 
     Notes
     -----
@@ -135,6 +151,11 @@ def min_time_to_wall(seed: int | None = None, config: Config | None = None, q0: 
             x = x + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         opti.subject_to(X[:, k + 1] == x)
         opti.subject_to(opti.bounded(-tau_max, U[:, k], tau_max))
+    rho = (DRIVES_SPEED_FRACTION if cfg.actuator.speed_limit else 0.0) if joint_speed is None else joint_speed
+    if rho > 0.0:
+        v_max = rho * np.asarray(arm.model.velocityLimit, dtype=float)
+        for k in range(1, intervals + 1):
+            opti.subject_to(opti.bounded(-v_max, X[n:, k], v_max))
     opti.subject_to(X[:, 0] == ca.vertcat(q_start, np.zeros(n)))
     opti.subject_to(tw.fk(X[:n, -1])[0] == x_wall)
     opti.subject_to(opti.bounded(0.01, T, 5.0))
@@ -167,7 +188,8 @@ def min_time_to_wall(seed: int | None = None, config: Config | None = None, q0: 
 
 
 def contact_ratio_bound(seeds: range | list[int] | None = None, config: Config | None = None,
-                        max_impact_speed: float | None = None, intervals: int = 60) -> ContactBound:
+                        max_impact_speed: float | None = None, intervals: int = 60,
+                        joint_speed: float | None = None) -> ContactBound:
     """Upper bound on the contact ratio of any controller, per evaluation start.
 
     Parameters
@@ -176,7 +198,7 @@ def contact_ratio_bound(seeds: range | list[int] | None = None, config: Config |
         Reset seeds (default: task §7's, ``1000 … 1029``).
     config : Config, optional
         Task configuration (default: the task's defaults).
-    max_impact_speed, intervals
+    max_impact_speed, intervals, joint_speed
         Passed to :func:`min_time_to_wall`.
 
     Returns
@@ -187,7 +209,7 @@ def contact_ratio_bound(seeds: range | list[int] | None = None, config: Config |
     seeds = tuple(range(1000, 1030) if seeds is None else seeds)
     dt = cfg.task.dt
     n_steps = cfg.task.n_steps
-    times = np.array([min_time_to_wall(seed=s, config=cfg, max_impact_speed=max_impact_speed, intervals=intervals)
-                      for s in seeds])
+    times = np.array([min_time_to_wall(seed=s, config=cfg, max_impact_speed=max_impact_speed, intervals=intervals,
+                                       joint_speed=joint_speed) for s in seeds])
     ratio = np.array([1.0 - (max(math.ceil(t / dt - 1e-9), 1) - 1) / n_steps for t in times])
     return ContactBound(seeds, times, ratio)

@@ -96,6 +96,47 @@ def objective(metrics: dict[str, float]) -> float:
             + 5.0 * metrics["safety_steps"] + metrics["ss_y_error"] / 0.002)
 
 
+#: The metrics ``--require`` may bound, and the scale of each in :func:`objective`.
+REQUIRABLE = {"pos_error": 0.02, "force_error": 0.2, "contact_ratio": 0.05, "safety_steps": 0.2, "ss_y_error": 0.002}
+
+#: Weight of a requirement's violation (in units of its scale) against the objective.
+REQUIRE_WEIGHT = 100.0
+
+
+def penalty(metrics: dict[str, float], require: dict[str, tuple[str, float]] | None) -> float:
+    """How far ``metrics`` miss ``require`` (``{metric: (">=" or "<=", bound)}``): each miss in units of the
+    metric's :data:`REQUIRABLE` scale, times :data:`REQUIRE_WEIGHT`; 0 when all are met."""
+    total = 0.0
+    for key, (op, bound) in (require or {}).items():
+        miss = bound - metrics[key] if op == ">=" else metrics[key] - bound
+        total += REQUIRE_WEIGHT * max(miss, 0.0) / REQUIRABLE[key]
+    return total
+
+
+def parse_require(text: str) -> dict[str, tuple[str, float]]:
+    """``contact_ratio>=0.955,force_error<=0.09`` as ``{"contact_ratio": (">=", 0.955), ...}``."""
+    out: dict[str, tuple[str, float]] = {}
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        for op in (">=", "<="):
+            key, found, value = part.partition(op)
+            if found:
+                break
+        key = key.strip()
+        if not found or key not in REQUIRABLE:
+            raise ControllerError(f"--require: {part!r} must be METRIC>=VALUE or METRIC<=VALUE with METRIC one of "
+                                  f"{', '.join(REQUIRABLE)}")
+        try:
+            bound = float(value)
+        except ValueError:
+            raise ControllerError(f"--require: {part!r}: {value.strip()!r} is not a number") from None
+        if not math.isfinite(bound):
+            raise ControllerError(f"--require: {part!r}: the bound must be finite")
+        out[key] = (op, bound)
+    if not out:
+        raise ControllerError("--require: give at least one METRIC>=VALUE or METRIC<=VALUE")
+    return out
+
+
 def _mean_metrics(name: str, config: Config, settings: Any, n: int) -> dict[str, float]:
     res = evaluate(name, config, episodes=n, seed=0, settings=settings)
     return {m: a.mean for m, a in res.aggregates.items()}
@@ -104,7 +145,8 @@ def _mean_metrics(name: str, config: Config, settings: Any, n: int) -> dict[str,
 def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, maxiter: int = MAXITER,
          out: Path | None = None, progress: bool = True,
          search: dict[str, tuple[float, float]] | None = None,
-         command: str | None = None) -> tuple[Any, dict[str, Any]]:
+         command: str | None = None,
+         require: dict[str, tuple[str, float]] | None = None) -> tuple[Any, dict[str, Any]]:
     """Tune ``name`` (``pid``, ``impedance``, ``hybrid`` or ``mpc``) and write ``baselines/<name>.toml``
     (``baselines/<arm>/<name>.toml`` for an arm other than the paper's, :func:`fpctl.model.arm_name`).
 
@@ -116,6 +158,10 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
     command : str, optional
         The command that redoes this, for the provenance (``fpctl tune`` gives its own command line);
         default: ``fpctl tune NAME`` with the arm and the search bounds.
+    require : dict, optional
+        ``{metric: (">=" or "<=", bound)}`` (:func:`parse_require`): targets on the training metrics, added to
+        the objective as a steep penalty (:func:`penalty`), so the search prefers settings that meet them;
+        not for ``pid``.
 
     Returns
     -------
@@ -125,6 +171,8 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
     cls = get_spec(name).load()
     base = cls.Settings()
     space = search_space(name, search)
+    if require and name == "pid":
+        raise ControllerError("--require: pid is tuned to the paper's reported behaviour on a fixed grid")
     if name == "pid":
         settings, prov = _tune_pid(cfg, n_train)
     elif name == "hybrid":
@@ -133,7 +181,8 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
         # A light end effector (small Lambda_xx) needs less force feedthrough than the 1 the law has built in:
         # the placement then asks for k_fp < 0, which the setting does not allow; it is clipped at 0.
         designed = {"kp_y": kp, "kd_y": kd, "k_fp": max(f["k_fp"], 0.0), "k_fi": f["k_fi"], "k_fd": f["k_fd"]}
-        settings, prov = _search(name, cfg, replace(base, **designed), space, n_train, maxiter, progress)
+        settings, prov = _search(name, cfg, replace(base, **designed), space, n_train, maxiter, progress,
+                                 require)
         clipped = f" (k_fp {f['k_fp']:.4g} clipped at 0)" if f["k_fp"] < 0.0 else ""
         prov["designed"] = designed | {"method": "LQR on y (Q = diag(1e4, 0), R = 1); force loop pole placement, "
                                                  f"Butterworth radius {f['omega']} rad/s at Lambda_xx = "
@@ -144,11 +193,12 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
         # y: impedance stiffness/damping for the LQR natural frequency at the nominal Lambda_yy.
         lam = nominal_Lambda(cfg)
         designed = {"k_y": kp * lam[1, 1], "d_y": kd * lam[1, 1]}
-        settings, prov = _search(name, cfg, replace(base, **designed), space, n_train, maxiter, progress)
+        settings, prov = _search(name, cfg, replace(base, **designed), space, n_train, maxiter, progress,
+                                 require)
         prov["designed"] = designed | {"method": "LQR on y (Q = diag(1e5, 0), R = 1) scaled by Lambda_yy = "
                                                  f"{lam[1, 1]:.4f} kg"}
     elif name == "mpc":
-        settings, prov = _search(name, cfg, base, space, n_train, maxiter, progress)
+        settings, prov = _search(name, cfg, base, space, n_train, maxiter, progress, require)
         prov["method"] = ("cost weights and the approach envelope searched by differential evolution (scipy, "
                           "seed 0) on training starts; horizon, sub-steps, smoothing and solver as set in "
                           "fpctl.controllers.mpc.MPCSettings")
@@ -156,8 +206,11 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
         raise ControllerError(f"fpctl tune knows pid, impedance, hybrid and mpc, not {name!r}")
     if command:
         prov["command"] = command
-    elif search:
-        prov["command"] += " --search " + ",".join(f"{k}={lo:g}:{hi:g}" for k, (lo, hi) in search.items())
+    else:
+        if search:
+            prov["command"] += " --search " + ",".join(f"{k}={lo:g}:{hi:g}" for k, (lo, hi) in search.items())
+        if require:
+            prov["command"] += " --require " + ",".join(f"{k}{op}{v:g}" for k, (op, v) in require.items())
     arm = arm_name(cfg)  # each arm its own settings: baselines/<arm>/<name>.toml (the paper's arm: baselines/)
     path = out or (shipped("baselines", arm, f"{name}.toml") if arm else shipped("baselines", f"{name}.toml"))
     write_settings(path, settings, prov)
@@ -201,7 +254,7 @@ def search_space(name: str, extra: dict[str, tuple[float, float]] | None = None)
 
 
 def _search(name: str, cfg: Config, start: Any, space: dict[str, tuple[float, float]], n_train: int, maxiter: int,
-            progress: bool) -> tuple[Any, dict]:
+            progress: bool, require: dict[str, tuple[str, float]] | None = None) -> tuple[Any, dict]:
     from rich.progress import Progress
     from scipy.optimize import differential_evolution
 
@@ -218,7 +271,8 @@ def _search(name: str, cfg: Config, start: Any, space: dict[str, tuple[float, fl
         def cost(x: np.ndarray) -> float:
             s = replace(start, **dict(zip(keys, map(float, x))))
             bar.advance(task)
-            return objective(_mean_metrics(name, cfg, s, n_train))
+            m = _mean_metrics(name, cfg, s, n_train)
+            return objective(m) + penalty(m, require)
 
         res = differential_evolution(cost, bounds, maxiter=maxiter, popsize=popsize, seed=0, polish=False,
                                      tol=0.0, init="sobol")
@@ -234,6 +288,9 @@ def _search(name: str, cfg: Config, start: Any, space: dict[str, tuple[float, fl
         "objective": float(res.fun),
         "training_metrics": {k: m[k] for k in ("pos_error", "force_error", "contact_ratio", "ret", "safety_steps")},
     }
+    if require:
+        prov["required"] = {k: f"{op} {v:g}" for k, (op, v) in require.items()}
+        prov["requirements_met"] = penalty(m, require) == 0.0
     return best, prov
 
 

@@ -163,11 +163,20 @@ def test_ur5_environment_and_controllers():
     sb3_check(env, warn=True)
     ro = run_episode(env, make("hybrid", env.config), 1000)
     assert (np.abs(ro.F_x) > 0.5).mean() > 0.9  # measured 0.956
-    # The MPC plans the sub-chain's dynamics; it does not know the drives' speed limits, so it is checked on
-    # the arm without them (with them it reaches contact 0.77 from this start).
-    free = ForcePositionEnv(env.config.with_overrides(["actuator.speed_limit=false"]))
-    ro = run_episode(free, make("mpc", free.config, settings={"codegen": False}), 1000)
-    assert (np.abs(ro.F_x) > 0.5).mean() > 0.9  # measured 0.962
+    # The MPC's model does not know the drives; its shipped settings keep the plan's joint speeds within 95 %
+    # of the URDF's limits (mpc.joint_speed), short of where the drives act.
+    from dataclasses import replace
+
+    from fpctl.config import load_settings
+    from fpctl.controllers.mpc import MPCSettings
+    from fpctl.model import arm_name
+
+    shipped, _ = load_settings(MPCSettings, None, "mpc", arm=arm_name(UR5_TASK))
+    assert shipped.joint_speed == 0.95
+    ro = run_episode(env, make("mpc", env.config, settings=replace(shipped, codegen=False)), 1000)
+    assert (np.abs(ro.F_x) > 0.5).mean() > 0.94  # measured 0.956
+    # within the URDF's limits (measured: 95-99 % of them, the impact's reactions past the plan's 95 %)
+    assert np.all(np.abs(np.asarray(ro.v)).max(axis=0) < env.arm.model.velocityLimit)
 
 
 def test_robot_sub_chain_errors_name_the_field():

@@ -33,5 +33,11 @@ def test_a_slower_arrival_or_a_farther_wall_takes_longer():
     assert safe > free
     farther = min_time_to_wall(seed=1000, config=Config().with_overrides(["wall.x=0.8"]), intervals=20)
     assert farther > free
+    # joint speeds within 10 % of the URDF's 30 rad/s; drives on the arm bound them at 110 % by default
+    slow = min_time_to_wall(seed=1000, intervals=20, joint_speed=0.1)
+    assert slow > free
+    driven = Config().with_overrides(["actuator.speed_limit=true"])
+    assert min_time_to_wall(seed=1000, config=driven, intervals=20, joint_speed=0) == pytest.approx(free)
+    assert min_time_to_wall(seed=1000, config=driven, intervals=20) >= free - 1e-9
     with pytest.raises(ValueError, match="exactly one of seed and q0"):
         min_time_to_wall()

@@ -125,6 +125,30 @@ def test_tune_searches_the_fields_it_is_given(tmp_path):
     assert written["provenance"]["command"] == "fpctl " + " ".join(argv)
 
 
+def test_tune_penalises_missed_requirements_and_records_them(tmp_path):
+    """``--require`` adds a steep penalty for each missed target to the search's objective (0 when met), and
+    the provenance records the targets, whether the result meets them and the command line."""
+    import shlex
+    import tomllib
+
+    from fpctl.cli import main
+    from fpctl.tune import REQUIRE_WEIGHT, parse_require, penalty
+
+    req = parse_require("contact_ratio>=0.95, force_error<=0.1")
+    assert req == {"contact_ratio": (">=", 0.95), "force_error": ("<=", 0.1)}
+    assert penalty({"contact_ratio": 0.96, "force_error": 0.05}, req) == 0.0
+    # 0.01 short of the contact target (its scale 0.05) and 0.02 N over the force target (scale 0.2)
+    assert penalty({"contact_ratio": 0.94, "force_error": 0.12}, req) == pytest.approx(REQUIRE_WEIGHT * 0.3)
+    out = tmp_path / "hybrid.toml"
+    argv = ["tune", "hybrid", "--set", "task.duration=1.0", "--train-episodes", "1", "--maxiter", "1",
+            "--require", "safety_steps<=0"]
+    assert main([*argv, "--out", str(out)]) == 0
+    prov = tomllib.loads(out.read_text())["provenance"]
+    assert prov["required"] == {"safety_steps": "<= 0"}
+    assert prov["requirements_met"] is (prov["training_metrics"]["safety_steps"] <= 0)
+    assert prov["command"] == shlex.join(["fpctl", *argv])  # quoted for a shell: '>' and '<' redirect
+
+
 # Loosened versions of the issue's targets on a few evaluation episodes.
 @pytest.mark.parametrize("name_", ["impedance", "hybrid"])
 def test_model_based_controllers_reach_their_targets(name_):

@@ -306,3 +306,11 @@ def test_tune_search_bounds_are_checked(capsys):
     _one_line_error(capsys, ["tune", "impedance", "--search", "k_x=5:2"], "low < high")
     _one_line_error(capsys, ["tune", "impedance", "--search", "k_x=1:nan"], "low < high")
     _one_line_error(capsys, ["tune", "pid", "--search", "kp_x=1:2"], "fixed grid")
+
+
+def test_tune_requirements_are_checked(capsys):
+    _one_line_error(capsys, ["tune", "hybrid", "--require", "contact_ratio=0.9"], "must be METRIC>=VALUE")
+    _one_line_error(capsys, ["tune", "hybrid", "--require", "ret>=3000"], "METRIC one of pos_error")
+    _one_line_error(capsys, ["tune", "hybrid", "--require", "contact_ratio>=x"], "'x' is not a number")
+    _one_line_error(capsys, ["tune", "hybrid", "--require", "force_error<=inf"], "must be finite")
+    _one_line_error(capsys, ["tune", "pid", "--require", "contact_ratio>=0.9"], "fixed grid")

@@ -179,6 +179,8 @@ def _tune_command(args: argparse.Namespace) -> str:
         words += ["--maxiter", str(args.maxiter)]
     if args.search:
         words += ["--search", args.search]
+    if args.require:
+        words += ["--require", args.require]
     return shlex.join(words)
 
 
@@ -191,10 +193,14 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         raise CLIError(f"--maxiter: must be >= 1, got {args.maxiter}")
     if args.out:
         check_output(args.out, folder=False)
+    from fpctl.tune import parse_require
+
     search = _search_bounds(args.search) if args.search else None
+    require = parse_require(args.require) if args.require else None
     cfg = config_from(args)
     settings, prov = tune(args.name, cfg, n_train=args.train_episodes, maxiter=args.maxiter,
-                          out=Path(args.out) if args.out else None, search=search, command=_tune_command(args))
+                          out=Path(args.out) if args.out else None, search=search, command=_tune_command(args),
+                          require=require)
     print(settings)
     print(json.dumps(prov.get("training_metrics", {}), indent=2))
     return 0
@@ -268,5 +274,9 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--search", metavar="FIELD=LOW:HIGH,...",
                    help="search these settings between these bounds too (or instead of the default bounds), "
                         "e.g. k_x=300:5000,k_a=0:0.012; recorded in the provenance's command")
+    p.add_argument("--require", metavar="METRIC>=VALUE,...",
+                   help="targets on the training metrics that the search penalises steeply when missed, e.g. "
+                        "contact_ratio>=0.955,force_error<=0.09 (metrics: pos_error, force_error, contact_ratio, "
+                        "safety_steps, ss_y_error); recorded in the provenance")
     add_config_args(p)
     p.set_defaults(func=_cmd_tune)
