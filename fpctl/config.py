@@ -338,9 +338,10 @@ class ActuatorConfig(Section):
                        "the first command arrives).", lo=0, hi=3, spec="extension (robustness)")
     torque_noise: float = param(0.0, "", "Standard deviation of Gaussian torque noise, as a fraction of each "
                                 "joint's effort limit.", lo=0.0, hi=1.0, spec="extension (robustness)")
-    speed_limit: bool = param(False, "", "Drives that hold each joint within its URDF velocity limit: the torque "
-                              "along a joint's motion is capped from 90 % of the limit, to none at it, and beyond it "
-                              "the drive brakes (the effort limit at 110 %).", spec="extension (n-joint arms)")
+    speed_limit: bool = param(False, "", "Drives that hold each joint within its URDF velocity limit, at every "
+                              "physics sub-step: the torque along a joint's motion is capped from 90 % of the limit, "
+                              "to none at it, and beyond it the drive brakes (the effort limit at 110 %).",
+                              spec="extension (n-joint arms)")
 
 
 _SECTIONS: dict[str, type[Section]] = {

@@ -52,8 +52,8 @@ class Rollout:
         Wall force on the end effector along x (N), ``<= 0``.
     reward : numpy.ndarray, shape (T,)
         Reward of each step.
-    tau : numpy.ndarray, shape (T, 2)
-        Applied joint torque (N m).
+    tau : numpy.ndarray, shape (T, n)
+        Applied joint torque (N m; with ``actuator.speed_limit``, what the drives are given).
     dt : float
         Control period (s).
     solve_time : numpy.ndarray, optional

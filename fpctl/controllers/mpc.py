@@ -31,9 +31,13 @@ bounds. :math:`F_x \ge -0.92 F_{max}` holds at every predicted sub-step, and the
 speed towards the wall is bounded by an envelope
 :math:`\dot x_{ee} \le v_{impact} + r\,d_{wall}`: the prediction's sub-steps are
 too coarse to see an impact's damping spike (:math:`d_c v` alone exceeds the
-safety limit above 1.1 m/s), so the impact speed is planned instead. Both are
-constraints with slacks :math:`s \ge 0` of weight :math:`w_s`, so that every QP
-is feasible.
+safety limit above 1.1 m/s), so the impact speed is planned instead. With
+``joint_speed`` :math:`\rho > 0` the joint speeds are bounded too,
+:math:`|\dot q_i| \le \rho\,\bar v_i` at every node with the URDF's velocity
+limits :math:`\bar v_i`: the model does not know an arm's drives
+(``actuator.speed_limit``), and below 90 % of the limits they let every torque
+through. All are constraints with slacks :math:`s \ge 0` of weight :math:`w_s`,
+so that every QP is feasible.
 
 Solvers (``solver``):
 

@@ -156,7 +156,8 @@ class ForcePositionEnv(gym.Env):
     position weight, ``dR_dw_p`` (the reward is affine in ``w_p``, so the step's
     reward under any other weight ``w`` is ``R + (w - w_p) dR_dw_p``), the
     contact force ``F_x``, ``F_y`` (N), the end
-    effector's ``x``, ``y`` (m), the applied torque ``tau`` (N m), ``target_y``
+    effector's ``x``, ``y`` (m), the applied torque ``tau`` (N m; with
+    ``actuator.speed_limit``, what the drives are given), ``target_y``
     and ``phase`` (``"free"`` or ``"contact"``, from the true force). With a
     scenario, ``info["plant"]`` holds the values drawn for this episode.
     """
