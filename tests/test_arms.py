@@ -162,7 +162,7 @@ def test_ur5_environment_and_controllers():
         check_env(ForcePositionEnv(UR5_TASK), skip_render_check=True)
     sb3_check(env, warn=True)
     ro = run_episode(env, make("hybrid", env.config), 1000)
-    assert (np.abs(ro.F_x) > 0.5).mean() > 0.9  # measured 0.956
+    assert (np.abs(ro.F_x) > 0.5).mean() > 0.94  # measured 0.954
     # The MPC's model does not know the drives; its shipped settings keep the plan's joint speeds within 95 %
     # of the URDF's limits (mpc.joint_speed), short of where the drives act.
     from dataclasses import replace
