@@ -25,9 +25,10 @@ it becomes a brake that reaches the effort limit at 110 %,
 which leaves a torque within the effort limits unchanged while
 :math:`|v_i| \le 0.9\,\bar v_i`. On the cap's slope (between 90 % and 110 %)
 the capped torque is :math:`K_i (s_i \bar v_i - v_i)` with
-:math:`K_i = \tau_{max,i} / (0.1\,\bar v_i)`, a stiff damping (for a light
-wrist, :math:`h K_i / m_{ii} > 2`, which explicit sub-steps turn into a chatter
-that grows); it is integrated implicitly, at the sub-step's end speed:
+:math:`K_i = \tau_{max,i} / (0.1\,\bar v_i)`, a stiff damping (for the UR5's
+elbow at its first evaluation start :math:`h K_i (M^{-1})_{ii} = 2.15`, and
+explicit sub-steps chatter above 2); it is integrated implicitly, at the
+sub-step's end speed:
 :math:`(M + h\,\mathrm{diag}(K_i [\text{on the slope}]))\,a = \ldots +
 K_i (s_i \bar v_i - v_i)`. Which joints are capped is decided at the
 sub-step's start.
