@@ -153,7 +153,7 @@ def min_time_to_wall(seed: int | None = None, config: Config | None = None, q0: 
         opti.subject_to(opti.bounded(-tau_max, U[:, k], tau_max))
     rho = (DRIVES_SPEED_FRACTION if cfg.actuator.speed_limit else 0.0) if joint_speed is None else joint_speed
     if rho > 0.0:
-        v_max = rho * np.asarray(arm.model.velocityLimit, dtype=float)
+        v_max = rho * arm.speed_limits("joint_speed")
         for k in range(1, intervals + 1):
             opti.subject_to(opti.bounded(-v_max, X[n:, k], v_max))
     opti.subject_to(X[:, 0] == ca.vertcat(q_start, np.zeros(n)))

@@ -136,6 +136,8 @@ class ArmModel:
         x–y). :meth:`fk` and :meth:`J` report these two coordinates.
     effort_limit : numpy.ndarray
         Effort limits from the URDF (N m).
+    velocity_limit : numpy.ndarray
+        Velocity limits from the URDF (rad/s); :meth:`speed_limits` checks them.
     damping : numpy.ndarray
         Viscous joint damping from the URDF (N m s/rad); ``tau_d = -damping * v``.
 
@@ -200,8 +202,18 @@ class ArmModel:
         self.ee_frame = name
         self.ee_id = model.getFrameId(name)
         self.effort_limit = np.array(model.effortLimit, dtype=float)
+        self.velocity_limit = np.array(model.velocityLimit, dtype=float)
         self.damping = np.array(model.damping, dtype=float)
         self._rows = list(self.plane)
+
+    def speed_limits(self, field: str) -> np.ndarray:
+        """The URDF's velocity limits (rad/s) for ``field``, a setting that needs them: a copy, each checked
+        positive and finite (else a ``ConfigError`` naming ``field``)."""
+        if not np.all(np.isfinite(self.velocity_limit) & (self.velocity_limit > 0)):
+            from fpctl.config import ConfigError
+
+            raise ConfigError(f"{field}: every joint needs a positive URDF velocity limit, got {self.velocity_limit}")
+        return self.velocity_limit.copy()
 
     def _plane_axes(self, gravity: np.ndarray) -> tuple[int, int]:
         """World axes of the plane of motion: the two orthogonal to the common joint axis, the one along

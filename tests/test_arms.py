@@ -261,3 +261,28 @@ def test_ur5_drives_hold_random_torques_within_bounds():
     assert fastest(task, 10) < 12.0
     with pytest.raises(SimulationDiverged):
         fastest(task.with_overrides(["actuator.speed_limit=false"]), 10)
+
+
+def test_speed_limits_need_the_urdf_velocity_limits(tmp_path):
+    """The drives, the MPC's joint speed limit and the bound read the URDF's velocity limits; an arm without
+    them is refused in one line naming the setting that needs them."""
+    import xml.etree.ElementTree as ET
+
+    from fpctl.bounds import min_time_to_wall
+    from fpctl.config import ConfigError
+    from fpctl.model import arm_from_config, default_urdf
+
+    tree = ET.parse(default_urdf())
+    for limit in tree.iter("limit"):
+        limit.set("velocity", "0")
+    path = tmp_path / "no_velocity_limits.urdf"
+    tree.write(path)
+    cfg = Config().with_overrides([f'arm.urdf="{path}"'])
+    ForcePositionEnv(cfg)  # without drives the limits are not needed
+    with pytest.raises(ConfigError, match="actuator.speed_limit: every joint needs a positive URDF velocity limit"):
+        ForcePositionEnv(cfg.with_overrides(["actuator.speed_limit=true"]))
+    with pytest.raises(ConfigError, match="mpc.joint_speed: every joint needs a positive URDF velocity limit"):
+        make("mpc", cfg, settings={"joint_speed": 0.9, "codegen": False})
+    with pytest.raises(ConfigError, match="joint_speed: every joint needs"):
+        min_time_to_wall(seed=1000, config=cfg, intervals=5, joint_speed=1.0)
+    np.testing.assert_array_equal(arm_from_config(Config()).speed_limits("x"), [30.0, 30.0])

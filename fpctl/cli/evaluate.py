@@ -185,7 +185,7 @@ def _tune_command(args: argparse.Namespace) -> str:
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
-    from fpctl.tune import tune
+    from fpctl.tune import parse_require, tune
 
     if args.train_episodes < 1:
         raise CLIError(f"--train-episodes: must be >= 1, got {args.train_episodes}")
@@ -193,8 +193,6 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         raise CLIError(f"--maxiter: must be >= 1, got {args.maxiter}")
     if args.out:
         check_output(args.out, folder=False)
-    from fpctl.tune import parse_require
-
     search = _search_bounds(args.search) if args.search else None
     require = parse_require(args.require) if args.require else None
     cfg = config_from(args)

@@ -63,7 +63,7 @@ from typing import Any
 
 import numpy as np
 
-from fpctl.config import ConfigError, Settings, param
+from fpctl.config import Settings, param
 from fpctl.controllers.base import Controller, WallEstimate
 
 __all__ = ["MPC", "MPCSettings", "smooth_wall_force"]
@@ -335,12 +335,7 @@ class MPC(Controller):
     def _joint_speed_limit(self) -> np.ndarray | None:
         """The joint speeds the plan keeps within (rad/s): ``joint_speed`` times the URDF's velocity limits."""
         frac = self.settings.joint_speed
-        if frac <= 0.0:
-            return None
-        limit = np.asarray(self.arm.model.velocityLimit, dtype=float)
-        if not np.all(np.isfinite(limit) & (limit > 0)):
-            raise ConfigError(f"mpc.joint_speed: every joint needs a positive URDF velocity limit, got {limit}")
-        return frac * limit
+        return frac * self.arm.speed_limits("mpc.joint_speed") if frac > 0.0 else None
 
     def _gauss_newton_step(self, w: Any, P: Any, r: Any, gg: Any, qp_plugin: str) -> Any:
         """One Gauss–Newton SQP iteration as one CasADi function: linearise, solve the QP, take the step.

@@ -225,13 +225,9 @@ class ForcePositionEnv(gym.Env):
         self._sensed = any((s.force_noise, s.force_bias, s.q_noise, s.v_noise))
         self._delay = deque([np.zeros(self._n)] * a.delay, maxlen=a.delay) if a.delay else None
         self._torque_noise = a.torque_noise * self.tau_max if a.torque_noise else None
-        v_limit = self.arm.model.velocityLimit.copy() if a.speed_limit else None
-        if v_limit is not None and not np.all((v_limit > 0) & np.isfinite(v_limit)):
-            raise ConfigError(f"actuator.speed_limit: every joint needs a positive URDF velocity limit, got "
-                              f"{v_limit}")
-        if (v_limit is None) != (self._stepper.drives is None) or (
-                v_limit is not None and not np.array_equal(v_limit, self._stepper.drives[0])):
-            self._stepper.set_drives(v_limit, self.tau_max)
+        # The stepper keeps each drive's compiled step: switching costs a look-up.
+        self._stepper.set_drives(self.arm.speed_limits("actuator.speed_limit") if a.speed_limit else None,
+                                 self.tau_max)
 
     def _set_weight(self, w_p: float) -> None:
         """Unpack the step's constants once, with the position weight ``w_p``."""
