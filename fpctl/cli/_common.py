@@ -18,14 +18,19 @@ class CLIError(FpctlError):
     """A user error in the command line itself: printed as one line, exit status 2."""
 
 
-def floats(text: str, n: int, name: str) -> np.ndarray:
-    """``n`` finite numbers from ``"a,b"`` (or space-separated); the option's ``name`` in the error."""
+def floats(text: str, n: int, name: str, what: str = "") -> np.ndarray:
+    """``n`` finite numbers from ``"a,b"`` (or space-separated).
+
+    The option's ``name``, and ``what`` the numbers are (e.g. "one per joint of the 3-joint arm")
+    where given, are in the error.
+    """
+    what = f" ({what})" if what else ""
     try:
         vals = [float(t) for t in text.replace(",", " ").split()]
     except ValueError:
-        raise CLIError(f"{name}: expected {n} numbers separated by commas, got {text!r}") from None
+        raise CLIError(f"{name}: expected {n} numbers separated by commas{what}, got {text!r}") from None
     if len(vals) != n or not np.all(np.isfinite(vals)):
-        raise CLIError(f"{name}: expected {n} finite numbers, got {text!r}")
+        raise CLIError(f"{name}: expected {n} finite numbers{what}, got {text!r}")
     return np.array(vals)
 
 

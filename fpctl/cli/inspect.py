@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import argparse
 import json
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from fpctl.cli._common import CLIError, add_config_args, add_plant_args, config_from, floats, scenario_from
 from fpctl.config import Config
+
+if TYPE_CHECKING:
+    from fpctl.model import ArmModel
 
 __all__ = ["add_parsers", "model_report"]
 
@@ -17,12 +20,16 @@ _PAPER_START = (0.42, 0.64)  # the start of the paper's figures (task §6), solv
 
 
 def model_report(cfg: Config, q: np.ndarray | None, v: np.ndarray | None, tau: np.ndarray | None,
-                 f_ext: np.ndarray | None) -> dict[str, Any]:
-    """The dynamics at a state, as plain numbers (what ``fpctl model --json`` prints)."""
+                 f_ext: np.ndarray | None, arm: ArmModel | None = None) -> dict[str, Any]:
+    """The dynamics at a state, as plain numbers (what ``fpctl model --json`` prints).
+
+    ``q``, ``v`` and ``tau`` hold one number per joint of the arm (``arm``, or the config's
+    arm built afresh); ``f_ext`` is the force on the end effector (N), by default the wall's.
+    """
     from fpctl.contact import ContactLaw
     from fpctl.model import arm_from_config
 
-    arm = arm_from_config(cfg)
+    arm = arm_from_config(cfg) if arm is None else arm
     q = arm.ik(*_PAPER_START, cfg.init.elbow) if q is None else q
     v = np.zeros(arm.nq) if v is None else v
     tau = np.zeros(arm.nq) if tau is None else tau
@@ -49,13 +56,17 @@ def model_report(cfg: Config, q: np.ndarray | None, v: np.ndarray | None, tau: n
 
 
 def _cmd_model(args: argparse.Namespace) -> int:
+    from fpctl.model import arm_from_config
+
     cfg = config_from(args)
-    q = floats(args.q, 2, "--q") if args.q else None
-    v = floats(args.v, 2, "--v") if args.v else None
-    tau = floats(args.tau, 2, "--tau") if args.tau else None
-    f = floats(args.f_ext, 2, "--f-ext") if args.f_ext else None
+    arm = arm_from_config(cfg)
+    per_joint = f"one per joint of the {arm.nq}-joint arm"
+    q = floats(args.q, arm.nq, "--q", per_joint) if args.q else None
+    v = floats(args.v, arm.nq, "--v", per_joint) if args.v else None
+    tau = floats(args.tau, arm.nq, "--tau", per_joint) if args.tau else None
+    f = floats(args.f_ext, 2, "--f-ext", "Fx,Fy") if args.f_ext else None
     with np.errstate(over="ignore", invalid="ignore"):
-        rep = model_report(cfg, q, v, tau, f)
+        rep = model_report(cfg, q, v, tau, f, arm=arm)
     bad = [k for k, val in rep.items() if not isinstance(val, str) and not np.all(np.isfinite(np.asarray(val)))]
     if bad:
         raise CLIError(f"--q/--v/--tau/--f-ext: the dynamics at this state are not finite numbers "
@@ -109,7 +120,7 @@ def _cmd_episode(args: argparse.Namespace) -> int:
     cfg = config_from(args)
     env = gym.make(fpctl.ENV_ID, config=cfg, scenario=scenario_from(args))
     env.action_space.seed(args.seed)
-    zero = np.zeros(2, dtype=np.float32)
+    zero = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)  # one per joint of the arm
     policy = (lambda obs: env.action_space.sample()) if args.policy == "random" else (lambda obs: zero)
     ro = record(env, policy, seed=args.seed)
     m = episode_metrics(ro, ro.extra["plant"], target_y=ro.extra["target_y"])
@@ -146,9 +157,9 @@ def add_parsers(sub: Any) -> None:
     p = sub.add_parser("model", help="print M, C, G, J, the EE pose and the forward dynamics at a state",
                        description="Print the arm's dynamics at a state (default: the paper's start pose "
                                    "EE (0.42, 0.64) m, elbow up, at rest).")
-    p.add_argument("--q", help="joint angles q1,q2 (rad)")
-    p.add_argument("--v", help="joint velocities (rad/s); default 0")
-    p.add_argument("--tau", help="applied torque (N m); default 0")
+    p.add_argument("--q", help="joint angles q1,q2,... (rad), one per joint of the arm")
+    p.add_argument("--v", help="joint velocities (rad/s), one per joint; default 0")
+    p.add_argument("--tau", help="applied joint torques (N m), one per joint; default 0")
     p.add_argument("--f-ext", help="force on the EE Fx,Fy (N); default: the wall's force at the state")
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
     add_config_args(p)
