@@ -7,9 +7,19 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
-from fpctl.cli import main
-from fpctl.model import ArmModel
+from fpctl.cli import build_parser, main
+from fpctl.config import Config
+from fpctl.model import ArmModel, arm_from_config
+
+THREE = ["--set", "arm.urdf=planar_3dof"]
+
+
+def _choices(command: str, option: str) -> tuple[str, ...]:
+    """The choices ``fpctl COMMAND OPTION`` offers, as the parser lists them."""
+    sub = next(a for a in build_parser()._actions if a.choices and command in a.choices)
+    return tuple(next(a for a in sub.choices[command]._actions if option in a.option_strings).choices)
 
 
 def test_model_json_matches_the_model(capsys):
@@ -27,6 +37,30 @@ def test_model_default_pose_is_the_paper_start(capsys):
     assert main(["model", "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
     np.testing.assert_allclose(rep["ee_position"], [0.42, 0.64], atol=1e-12)
+
+
+def test_model_json_on_the_three_link_arm(capsys):
+    argv = ["model", "--json", *THREE, "--q", "0.3,-0.5,0.4", "--v", "1,2,-1", "--tau", "1,1,0.5"]
+    assert main(argv) == 0
+    rep = json.loads(capsys.readouterr().out)
+    arm = arm_from_config(Config().with_overrides(["arm.urdf=planar_3dof"]))
+    q, v, tau = np.array([0.3, -0.5, 0.4]), np.array([1.0, 2.0, -1.0]), np.array([1.0, 1.0, 0.5])
+    assert rep["urdf"].endswith("planar_3dof.urdf") and len(rep["link_lengths"]) == 3
+    np.testing.assert_allclose(rep["q"], q)
+    np.testing.assert_allclose(rep["M"], arm.M(q))
+    np.testing.assert_allclose(rep["C"], arm.C(q, v))
+    np.testing.assert_allclose(rep["G"], arm.G(q))
+    np.testing.assert_allclose(rep["J"], arm.J(q))  # 2 x 3
+    np.testing.assert_allclose(rep["qdd"], arm.forward_dynamics(q, v, tau, rep["f_ext"]))
+
+
+def test_model_on_the_three_link_arm_defaults_to_the_paper_start(capsys):
+    assert main(["model", "--json", *THREE]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert len(rep["q"]) == 3 and rep["v"] == [0.0, 0.0, 0.0] and rep["tau"] == [0.0, 0.0, 0.0]
+    np.testing.assert_allclose(rep["ee_position"], [0.42, 0.64], atol=1e-12)
+    assert main(["model", *THREE, "--q", "0.1,0.2,0.3"]) == 0
+    assert "M(q)" in capsys.readouterr().out
 
 
 def test_model_tables(capsys):
@@ -54,6 +88,15 @@ def test_episode(capsys):
     assert main(["episode", "--seed", "1001", "--policy", "zero"]) == 0
     out = capsys.readouterr().out
     assert "contact_ratio" in out and "500 steps" in out
+
+
+@pytest.mark.parametrize("policy", _choices("episode", "--policy"))
+def test_episode_on_the_three_link_arm(policy, capsys):
+    assert main(["episode", *THREE, "--seed", "1001", "--policy", policy]) == 0
+    out = capsys.readouterr().out
+    assert f"{policy} actions, 500 steps" in out and "contact_ratio" in out
+    torque = float(next(line for line in out.splitlines() if "mean_torque" in line).split()[1])
+    assert (torque == 0.0) == (policy == "zero")
 
 
 def test_console_script_runs():

@@ -130,6 +130,18 @@ def test_options_that_were_tracebacks(tmp_path, capsys):
                         "--episodes: must be >= 1")
 
 
+def test_joint_vectors_have_one_number_per_joint_of_the_arm(capsys):
+    three = ["--set", "arm.urdf=planar_3dof"]
+    for option in ("--q", "--v", "--tau"):
+        _one_line_error(capsys, ["model", *three, option, "0.1,0.2"], f"{option}: expected 3 finite numbers",
+                        "one per joint of the 3-joint arm", "'0.1,0.2'")
+        _one_line_error(capsys, ["model", *three, option, "0.1,0.2,0.3,0.4"], f"{option}: expected 3 finite")
+        _one_line_error(capsys, ["model", option, "0.1,0.2,0.3"], f"{option}: expected 2 finite numbers",
+                        "one per joint of the 2-joint arm")
+    _one_line_error(capsys, ["model", *three, "--q", "0.1,x,0.3"], "--q: expected 3 numbers separated by commas")
+    _one_line_error(capsys, ["model", *three, "--f-ext", "1,2,3"], "--f-ext: expected 2 finite numbers (Fx,Fy)")
+
+
 def test_outputs_are_checked_before_any_work(tmp_path, capsys):
     afile = tmp_path / "afile"
     afile.write_text("")
