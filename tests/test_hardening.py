@@ -241,19 +241,22 @@ def test_a_corrupt_compiled_library_is_rebuilt(tmp_path, monkeypatch):
     assert physics.compile_function(fn, "fpctl_probe") != lib
 
 
-def test_the_mpc_has_a_time_budget_per_step():
+def test_the_mpc_has_a_time_budget_per_step_in_real_time_mode():
     from fpctl.controllers import make
 
     env = ForcePositionEnv()
     obs, _ = env.reset(seed=1000)
-    ctrl = make("mpc", settings={"time_budget": 1e-5, "cold_time_budget": 10.0, "max_delay": 0})
+    ctrl = make("mpc", settings={"realtime": True, "max_iter": 3, "time_budget": 1e-5, "cold_time_budget": 10.0,
+                                 "max_delay": 0})
     ctrl.reset()
     for _ in range(5):
         obs, *_ = env.step(ctrl.act(obs) / env.tau_max)
     report = ctrl.report()
-    # The first (cold) solve had its budget; every later one ran out of 10 µs and fell back. (No delay
+    # The first (cold) solve had its budget and ran its 30 iterations; every later one ran out of 10 µs after
+    # its first iteration, which it keeps (a step's least work), and stopped there: no fallback. (No delay
     # detection: a detected delay starts its problem cold, under the cold budget.)
-    assert report["count_budget_hits"] == 4 and report["count_solver_failures"] == 4
+    assert report["count_budget_hits"] == 4 and report["count_solver_failures"] == 0
+    assert report["count_iterations"] == 30 + 4 and report["count_max_step_iterations"] == 30
 
 
 # -- the command line, fuzzed --------------------------------------------------------

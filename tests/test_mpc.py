@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import math
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from fpctl.config import Config
 from fpctl.contact import ContactLaw
 from fpctl.controllers import make
-from fpctl.controllers.mpc import smooth_wall_force
+from fpctl.controllers.mpc import _Iterate, smooth_wall_force
 from fpctl.env import ForcePositionEnv
 from fpctl.physics import PinocchioStepper
 
@@ -108,3 +111,171 @@ def test_mpc_reaches_loosened_targets():
     assert agg["contact_ratio"].mean >= 0.95 and agg["safety_steps"].mean == 0
     assert agg["solve_time_median"].n == 3  # solve times are recorded
     assert res.info["count_solver_failures"] >= 0
+
+
+# -- results that do not depend on the machine -----------------------------------------
+
+def _fast_clocks(monkeypatch, factor: float = 10.0) -> None:
+    """Every clock of Python's ``time`` module runs ``factor`` times fast: a machine that slow, seen from inside."""
+    import time
+
+    for name in ("thread_time", "process_time", "perf_counter", "monotonic", "time"):
+        real = getattr(time, name)
+        t0 = real()
+        monkeypatch.setattr(time, name, lambda real=real, t0=t0: t0 + factor * (real() - t0))
+
+
+def _episode_actions(ctrl, seed: int = 1000, steps: int = 150) -> np.ndarray:
+    env = ForcePositionEnv(ctrl.config)
+    obs, _ = env.reset(seed=seed)
+    ctrl.reset()
+    actions = []
+    for _ in range(steps):
+        a = ctrl.act(obs)
+        actions.append(a)
+        obs, *_ = env.step(a)
+    return np.array(actions)
+
+
+def test_the_default_rollout_does_not_depend_on_the_clock(monkeypatch):
+    """By default a step's work is a count: the same actions to the bit on a machine ten times slower."""
+    real = _episode_actions(make("mpc"))
+    _fast_clocks(monkeypatch)
+    slow = make("mpc")
+    np.testing.assert_array_equal(_episode_actions(slow), real)
+    assert slow.report()["count_budget_hits"] == 0
+
+
+def test_real_time_mode_on_a_slow_machine_holds_the_wall(monkeypatch):
+    """Real-time mode with every clock ten times fast (the shipped 5 ms budget then holds about one iteration):
+    no failure cascade, every step within its iteration counts, the wall pressed at 15 N."""
+    _fast_clocks(monkeypatch)
+    ctrl = make("mpc", settings={"realtime": True, "max_iter": 3})
+    env = ForcePositionEnv(ctrl.config)
+    obs, _ = env.reset(seed=1000)
+    ctrl.reset()
+    forces = []
+    done = False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(ctrl.act(obs))
+        forces.append(info["F_x"])
+        done = terminated or truncated
+    r = ctrl.report()
+    assert r["count_solver_failures"] == 0 and r["count_qp_failures"] == 0
+    assert r["count_budget_hits"] > 0  # the budget did act
+    assert r["count_max_step_iterations"] <= max(ctrl.settings.first_iter, 3)
+    assert r["count_iterations"] <= r["count_steps"] * 3 + ctrl.settings.first_iter
+    assert abs(np.mean(forces[-100:]) - env.config.task.target_force) < 0.5
+
+
+@pytest.mark.parametrize("solver", ["rti_proxqp", "rti_daqp", "rti_qpoases"])
+def test_every_qp_solver_solves_the_first_steps(solver):
+    """Each of the solvers that solve this problem's QPs, alone (no backup), on the first steps of an episode:
+    its counters say it solved every QP, with one iteration a step after the cold solve."""
+    ctrl = make("mpc", settings={"solver": solver, "backup_qp": "none"})
+    steps = 25
+    actions = _episode_actions(ctrl, steps=steps)
+    r = ctrl.report()
+    assert np.all(np.isfinite(actions))
+    assert r["count_solver_failures"] == 0 and r["count_qp_failures"] == 0 and r["count_qp_backups"] == 0
+    assert r["count_iterations"] == ctrl.settings.first_iter + (steps - 1) * ctrl.settings.max_iter
+
+
+@pytest.mark.parametrize("solver", ["rti_qrqp", "rti_osqp"])
+def test_the_weaker_qp_solvers_fail_some_qps_and_the_backup_solves_them(solver):
+    """qrqp and OSQP alone fail some of this problem's QPs (the counters say so, and those steps fall back);
+    with the DAQP backup no QP is left unsolved."""
+    alone = make("mpc", settings={"solver": solver, "backup_qp": "none"})
+    _episode_actions(alone, steps=25)
+    r = alone.report()
+    assert r["count_qp_failures"] > 0 and r["count_solver_failures"] > 0
+    backed = make("mpc", settings={"solver": solver, "backup_qp": "daqp"})
+    _episode_actions(backed, steps=25)
+    r = backed.report()
+    assert r["count_qp_failures"] == 0 and r["count_solver_failures"] == 0 and r["count_qp_backups"] > 0
+
+
+def test_a_failed_qp_goes_to_the_backup_within_the_step():
+    """A primary QP solver that fails every QP: DAQP answers in the same iteration, and no step falls back."""
+    ctrl = make("mpc", settings={"solver": "rti_proxqp", "backup_qp": "daqp"})
+    step = ctrl._solvers[ctrl.settings.max_iter].step
+
+    class Refusing:  # a primary QP solver that fails every QP
+        def __call__(self, **kwargs):
+            return {"x": np.full(ctrl._nw, np.nan)}
+
+        def stats(self):
+            return {"success": False}
+
+    step.make_qps = (lambda make_qps: lambda: [Refusing(), *make_qps()[1:]])(step.make_qps)
+    _episode_actions(ctrl, steps=10)  # reset() renews the QP solvers: the refusing one comes first
+    r = ctrl.report()
+    assert r["count_solver_failures"] == 0 and r["count_qp_failures"] == 0
+    assert r["count_qp_backups"] == r["count_iterations"] > 0
+
+
+def test_a_failed_step_warm_starts_the_next_from_the_last_good_plan_shifted():
+    """The step after a failure starts from the last good plan shifted twice (once per step), never from the
+    failed iterate."""
+    ctrl = make("mpc")
+    env = ForcePositionEnv()
+    obs, _ = env.reset(seed=1002)
+    ctrl.reset()
+    for _ in range(5):
+        obs, *_ = env.step(ctrl.act(obs))
+    good = ctrl._w.copy()
+    solvers = ctrl._solvers
+    seen = []
+
+    class Failing(_Iterate):
+        def __call__(self, w, p, budget=math.inf):
+            return None, False, 1
+
+    class Spy(_Iterate):
+        def __call__(self, w, p, budget=math.inf):
+            seen.append(w.copy())
+            return super().__call__(w, p, budget)
+
+    ctrl._solvers = {k: Failing(s.step, s.n) for k, s in solvers.items()}
+    obs, *_ = env.step(ctrl.act(obs))
+    assert ctrl.failures == 1
+    ctrl._solvers = {k: Spy(s.step, s.n) for k, s in solvers.items()}
+    ctrl.act(obs)
+    assert ctrl.failures == 1
+    np.testing.assert_array_equal(seen[0], ctrl._shift(ctrl._shift(good)))
+
+
+_ARMS = {
+    "planar_2dof": lambda: Config(),
+    "planar_3dof": lambda: Config().with_overrides({"arm.urdf": "planar_3dof"}),
+    "ur5": lambda: Config.from_toml(Path(__file__).resolve().parent.parent / "fpctl" / "tasks" / "ur5.toml"),
+}
+
+
+def _nominal_episodes(arm: str, episodes: int):
+    from fpctl.compare import evaluate
+
+    cfg = _ARMS[arm]()
+    res = evaluate("mpc", cfg, episodes=episodes)
+    s = res.info["settings"]
+    assert res.info["count_solver_failures"] == 0 and res.info["count_qp_failures"] == 0, res.info
+    assert res.info["count_budget_hits"] == 0
+    assert res.info["count_max_step_iterations"] <= max(s["first_iter"], s["max_iter"])
+    assert res.info["count_iterations"] <= res.info["count_steps"] * s["max_iter"] + episodes * s["first_iter"]
+    return res
+
+
+@pytest.mark.parametrize("arm", sorted(_ARMS))
+def test_nominal_episodes_on_every_shipped_arm_solve_every_qp(arm):
+    """Two nominal episodes per shipped arm with its shipped settings: no QP failed, every step within its
+    iteration counts."""
+    res = _nominal_episodes(arm, 2)
+    assert res.aggregates["contact_ratio"].mean >= 0.9
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("arm", sorted(_ARMS))
+def test_the_evaluation_protocol_on_every_shipped_arm_solves_every_qp(arm):
+    """The 30 evaluation episodes per shipped arm: no QP failed, and the arm's targets are met."""
+    a = _nominal_episodes(arm, 30).aggregates
+    assert a["contact_ratio"].mean >= 0.95 and a["force_error"].mean <= 0.1 and a["safety_steps"].mean == 0

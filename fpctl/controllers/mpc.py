@@ -48,10 +48,20 @@ Solvers (``solver``):
 ``ipopt``
     The full NLP with IPOPT (exact Hessian), as a reference.
 
-Each control step warm-starts from the previous solution shifted by one
-interval. If the solver fails or raises, the controller applies the shifted
-previous plan (or, without one, gravity compensation) and counts the failure;
-it never raises into the control loop.
+How much work a step does is a count, the same on every machine: ``max_iter``
+Gauss–Newton iterations (``first_iter`` for the cold solve of an episode), each
+with one QP bounded by its own iteration limit (``qp_max_iter``). So a rollout
+does not depend on how fast or how busy the CPU is. With ``realtime = true`` the
+iterations also stop once a CPU-time budget is spent (``time_budget``), as on a
+real arm's controller; the rollout then depends on the machine, and the
+``count_budget_hits`` counter says how often the budget acted.
+
+Each control step warm-starts from the last good plan shifted by one interval:
+an iterate that failed, or ended past the budget, is never a starting point. A
+QP that fails goes to the backup solver (``backup_qp``, DAQP by default) within
+the same iteration; if that fails too, the controller applies the shifted plan
+(or, without one, gravity compensation) and counts the failure. It never raises
+into the control loop.
 """
 
 from __future__ import annotations
@@ -93,9 +103,11 @@ class MPCSettings(Settings):
                                "velocity limit (a constraint with slack, weight w_slack; 0: no limit). For arms "
                                "whose drives hold their speed limits (actuator.speed_limit), which the "
                                "prediction model does not know.", lo=0.0, hi=1.0)
-    backup_qp: str = param("none", "", "QP solver tried when the first one fails ('none': fall back at once).",
-                        choices=("qpoases", "qrqp", "none"))
-    qp_max_iter: int = param(100, "", "Iteration limit of the QP solver (a QP that hits it counts as a failure).",
+    backup_qp: str = param("daqp", "", "QP solver tried within the same iteration when the first one fails "
+                        "('none': apply the shifted plan at once).", choices=("daqp", "proxqp", "qpoases", "qrqp", "none"))
+    qp_max_iter: int = param(1000, "", "Iteration limit of each QP, in the solver's own iterations (ProxQP's and "
+                          "OSQP's iterations, DAQP's and qrqp's active-set changes, qpOASES' working-set "
+                          "recalculations); a QP that hits it has failed and goes to the backup.",
                           lo=1, hi=100000)
     levenberg: float = param(1e-2, "", "Levenberg–Marquardt regularisation mu of the Gauss–Newton Hessian.", lo=0.0)
     w_slack: float = param(1e6, "", "Weight of the squared slack of the force and envelope constraints.", lo=0.0)
@@ -105,12 +117,18 @@ class MPCSettings(Settings):
     max_iter: int = param(1, "", "SQP iterations per control step (1: real-time iteration).", lo=1, hi=1000)
     first_iter: int = param(30, "", "Iterations of the first, cold solve of an episode.", lo=1, hi=1000)
     max_cpu_time: float = param(0.05, "s", "Solver time limit per step (ipopt).", lo=1e-4)
-    time_budget: float = param(0.005, "s", "Time the real-time iterations of one control step may take (CPU time "
-                               "of the solving thread): iterations stop once it is spent, and an iterate that "
-                               "ends after it is not used (the fallback acts if none ended within it).",
+    realtime: bool = param(False, "", "Real-time mode: the iterations of a step also stop once the CPU-time "
+                           "budgets below are spent. Off, a step does max_iter iterations (first_iter cold) on "
+                           "any machine and a rollout is the same everywhere; on, it depends on the CPU's speed "
+                           "and load.")
+    time_budget: float = param(0.005, "s", "Real-time mode: the CPU time of the solving thread the iterations of "
+                               "one control step may take. Iterations stop once it is spent, and an iterate "
+                               "that ends after it is not used, except the step's first (a real-time iteration "
+                               "is the least a step does; count_budget_hits counts the late ones).",
                                lo=1e-5, hi=10.0)
-    cold_time_budget: float = param(0.5, "s", "The same for a cold solve (the first of an episode, with the arm at "
-                                    "rest, or the first after the planned delay changes).", lo=1e-5, hi=100.0)
+    cold_time_budget: float = param(0.5, "s", "Real-time mode: the same for a cold solve (the first of an "
+                                    "episode, with the arm at rest, or the first after the planned delay "
+                                    "changes).", lo=1e-5, hi=100.0)
     stiffness_observer: float = param(0.2, "", "In contact, the rate (per step, 0-1) at which the model's wall "
                                       "stiffness follows the one measured from force and penetration (0: the "
                                       "nominal stiffness).", lo=0.0, hi=1.0)
@@ -173,6 +191,8 @@ class MPC(Controller):
         self.failures = 0
         self.steps = 0
         self.budget_hits = 0  # solves stopped by their time budget (time_budget, cold_time_budget, max_cpu_time)
+        self.iterations = 0  # Gauss-Newton iterations (QP solves) over all steps
+        self.max_step_iterations = 0  # the most iterations one step took
         self._build()
         self._reset()
 
@@ -371,18 +391,19 @@ class MPC(Controller):
         import casadi as ca
 
         g = self.settings
+        cap = g.qp_max_iter  # every QP call is bounded by a count of its own iterations
         if plugin == "qrqp":
-            opts = {"print_iter": False, "print_header": False, "error_on_fail": False, "max_iter": g.qp_max_iter}
+            opts = {"print_iter": False, "print_header": False, "error_on_fail": False, "max_iter": cap}
         elif plugin == "qpoases":
-            opts = {"printLevel": "none", "error_on_fail": False, "nWSR": 10 * g.qp_max_iter, "sparse": True}
+            opts = {"printLevel": "none", "error_on_fail": False, "nWSR": cap, "sparse": True}
         elif plugin == "proxqp":  # its default tolerance (1e-3) lets the torque bounds slip by 1e-5
             opts = {"error_on_fail": False, "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0, "verbose": False,
-                                                       "max_iter": 10 * g.qp_max_iter}}
+                                                       "max_iter": cap}}
         elif plugin == "daqp":
-            opts = {"error_on_fail": False}
+            opts = {"error_on_fail": False, "daqp": {"iter_limit": cap}}
         else:
             opts = {"error_on_fail": False, "warm_start_primal": True,
-                    "osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 4000, "polish": True}}
+                    "osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": cap, "polish": True}}
         with _quiet_stdout():  # qpOASES prints its licence banner to stdout for every solver it builds
             return ca.conic(f"mpc_qp_{plugin}", plugin, {"h": Hs, "a": As}, opts)
 
@@ -424,11 +445,16 @@ class MPC(Controller):
         self._lam_w = None
 
     def report(self) -> dict[str, Any]:
-        """Counters for ``fpctl compare``: solver failures (fallback applied), QP backups and solves stopped by
-        their time budget, over all steps."""
-        backups = sum(s.step.backups for p in self._problems.values() for s in p.values() if isinstance(s, _Iterate))
-        return {"count_solver_failures": self.failures, "count_qp_backups": backups,
-                "count_budget_hits": self.budget_hits, "count_steps": self.steps}
+        """Counters for ``fpctl compare``, over all steps: steps whose solve failed (the fallback acted), QPs
+        that no solver solved, QPs the backup solved, solves stopped by their time budget (real-time mode),
+        steps, Gauss–Newton iterations, and the most iterations of one step."""
+        # Each problem's iteration counts share one Gauss-Newton step: count each step once.
+        steps = list({id(s.step): s.step for p in self._problems.values() for s in p.values()
+                      if isinstance(s, _Iterate)}.values())
+        return {"count_solver_failures": self.failures, "count_qp_failures": sum(s.failures for s in steps),
+                "count_qp_backups": sum(s.backups for s in steps),
+                "count_budget_hits": self.budget_hits, "count_steps": self.steps,
+                "count_iterations": self.iterations, "count_max_step_iterations": self.max_step_iterations}
 
     def _wall_for_model(self, s: Any, x: float, vx: float) -> tuple[float, float]:
         """The wall the model plans against: its surface and stiffness, as the arm observes them.
@@ -481,7 +507,9 @@ class MPC(Controller):
         else:
             w0 = self._shift(self._w)
         solver = self._solvers[self.settings.first_iter if first else self.settings.max_iter]
-        budget = self.settings.cold_time_budget if first else self.settings.time_budget
+        budget = math.inf
+        if self.settings.realtime:
+            budget = self.settings.cold_time_budget if first else self.settings.time_budget
         x_wall = self.config.wall.x if x_wall is None else x_wall
         k_wall = self.config.wall.stiffness if k_wall is None else k_wall
         D = self.settings.max_delay
@@ -489,8 +517,10 @@ class MPC(Controller):
                             self._d_hat + self._tau_int])
         try:
             if isinstance(solver, _Iterate):
-                w, over = solver(w0, p, budget)
+                w, over, done = solver(w0, p, budget)
                 self.budget_hits += over
+                self.iterations += done
+                self.max_step_iterations = max(self.max_step_iterations, done)
                 ok = w is not None
                 if w is None:
                     return None, False
@@ -590,7 +620,9 @@ class MPC(Controller):
 class _GaussNewton:
     """One Gauss–Newton SQP iteration: linearise (one CasADi call), check, solve the QP, step.
 
-    The QP goes to the first solver; if it fails, to the backup (``backups`` counts those).
+    The QP goes to the first solver; if it fails, to the backup (``backups`` counts those);
+    ``failures`` counts the iterations whose QP no solver solved (or whose linearisation
+    was not finite).
     :meth:`renew` builds fresh QP solvers: active-set solvers keep their working set from
     call to call, so a new episode starts from none, and the same start gives the same rollout.
     """
@@ -600,6 +632,7 @@ class _GaussNewton:
         self.lin, self.make_qps = lin, make_qps
         self.lbg, self.ubg, self.lbw, self.ubw = lbg, ubg, lbw, ubw
         self.backups = 0
+        self.failures = 0
         self.renew()
 
     def renew(self) -> None:
@@ -610,39 +643,56 @@ class _GaussNewton:
         gv = np.array(gv).ravel()
         if not (np.all(np.isfinite(gv)) and np.all(np.isfinite(np.array(grad)))
                 and np.all(np.isfinite(H.nonzeros())) and np.all(np.isfinite(A.nonzeros()))):
+            self.failures += 1
             return None
         for i, qp in enumerate(self.qps):
-            sol = qp(h=H, g=grad, a=A, lba=self.lbg - gv, uba=self.ubg - gv, lbx=self.lbw - w, ubx=self.ubw - w)
-            if qp.stats().get("success", False):
+            try:
+                sol = qp(h=H, g=grad, a=A, lba=self.lbg - gv, uba=self.ubg - gv, lbx=self.lbw - w, ubx=self.ubw - w)
+            except RuntimeError:  # some plugins raise on a QP they cannot solve: the next solver tries it
+                continue
+            dw = np.array(sol["x"]).ravel()
+            if qp.stats().get("success", False) and np.all(np.isfinite(dw)):  # qrqp can claim success on NaN
                 self.backups += i > 0
-                return w + np.array(sol["x"]).ravel()
+                return w + dw
+        self.failures += 1
         return None
 
 
 class _Iterate:
-    """Up to ``n`` Gauss–Newton iterations within a time budget.
+    """Up to ``n`` Gauss–Newton iterations, optionally within a time budget.
 
-    Returns ``(w, over)``: the last iterate that ended within ``budget`` seconds
-    of the solving thread's CPU time (``None`` if one failed first, or none ended
-    in time) and whether the budget stopped the iterations. CPU time, not the wall
-    clock, so that other processes on the machine do not change a rollout: it is
-    the time a dedicated core would take.
+    Returns ``(w, over, done)``: the last good iterate, whether the budget stopped
+    the iterations, and how many iterations ran. Without a budget (``math.inf``,
+    the default mode) the ``n`` iterations always run, and the result depends on
+    nothing but the inputs. An iteration whose QP fails ends the loop with the
+    iterate before it (``None`` if it was the first).
+
+    With a finite ``budget`` (real-time mode) the iterations also stop once
+    ``budget`` seconds of the solving thread's CPU time are spent, and an iterate
+    that ends after that is not used, except the first: one real-time iteration
+    is the least work a step does, and a plan computed from the state now is a
+    better answer than the last step's shifted (a machine that cannot do one
+    within the control period is too slow for it, and ``over`` says so). CPU
+    time rather than the wall clock, so that other processes on the machine
+    change less; a slower or busier CPU still changes the rollout.
     """
 
     def __init__(self, step: _GaussNewton, n: int) -> None:
         self.step, self.n = step, n
 
-    def __call__(self, w: np.ndarray, p: np.ndarray, budget: float = math.inf) -> tuple[np.ndarray | None, bool]:
-        start = time.thread_time()
+    def __call__(self, w: np.ndarray, p: np.ndarray,
+                 budget: float = math.inf) -> tuple[np.ndarray | None, bool, int]:
+        timed = math.isfinite(budget)
+        start = time.thread_time() if timed else 0.0
         best = None
-        for _ in range(self.n):
+        for i in range(self.n):
             w = self.step(w, p)
             if w is None:
-                return None, False
-            if time.thread_time() - start > budget:
-                return best, True
+                return best, False, i + 1
+            if timed and time.thread_time() - start > budget:
+                return (w if best is None else best), True, i + 1
             best = w
-        return best, False
+        return best, False, self.n
 
 
 class _quiet_stdout:
