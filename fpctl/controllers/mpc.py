@@ -116,7 +116,7 @@ class MPCSettings(Settings):
                      "qpOASES, qrqp or OSQP QP solver, or IPOPT on the full NLP.", choices=SOLVERS)
     max_iter: int = param(1, "", "SQP iterations per control step (1: real-time iteration).", lo=1, hi=1000)
     first_iter: int = param(30, "", "Iterations of the first, cold solve of an episode.", lo=1, hi=1000)
-    max_cpu_time: float = param(0.05, "s", "Solver time limit per step (ipopt).", lo=1e-4)
+    max_cpu_time: float = param(0.05, "s", "Real-time mode: IPOPT's CPU-time limit per step.", lo=1e-4)
     realtime: bool = param(False, "", "Real-time mode: the iterations of a step also stop once the CPU-time "
                            "budgets below are spent. Off, a step does max_iter iterations (first_iter cold) on "
                            "any machine and a rollout is the same everywhere; on, it depends on the CPU's speed "
@@ -411,9 +411,10 @@ class MPC(Controller):
         import casadi as ca
 
         g = self.settings
-        opts = {"print_time": False, "error_on_fail": False,
-                "ipopt": {"print_level": 0, "max_iter": max_iter, "max_cpu_time": g.max_cpu_time,
-                          "warm_start_init_point": "yes", "tol": 1e-6, "sb": "yes"}}
+        ipopt = {"print_level": 0, "max_iter": max_iter, "warm_start_init_point": "yes", "tol": 1e-6, "sb": "yes"}
+        if g.realtime:  # a time limit makes the result the machine's: real-time mode only
+            ipopt["max_cpu_time"] = g.max_cpu_time
+        opts = {"print_time": False, "error_on_fail": False, "ipopt": ipopt}
         return ca.nlpsol("mpc", "ipopt", nlp, opts)
 
     # -- per episode and per step ------------------------------------------------
