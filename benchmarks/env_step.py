@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import os
 import platform
 import statistics
 import time
@@ -92,6 +91,8 @@ def main(argv: list[str] | None = None) -> None:
     from rich.console import Console
     from rich.table import Table
 
+    from fpctl.cpu import describe
+
     cases: list[tuple[str, str, dict[str, Any]]] = [
         ("fpctl, compiled", fpctl.ENV_ID, {"backend": "compiled"}),
         ("fpctl, pinocchio", fpctl.ENV_ID, {"backend": "pinocchio"}),
@@ -105,9 +106,9 @@ def main(argv: list[str] | None = None) -> None:
 
     console.print(
         f"[bold]env steps/s[/bold]: {args.repeats} x {args.steps} steps, one process, random actions, "
-        f"Python {platform.python_version()}, gymnasium {gym.__version__}, fpctl {fpctl.__version__}, "
-        f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs"
+        f"Python {platform.python_version()}, gymnasium {gym.__version__}, fpctl {fpctl.__version__}"
     )
+    console.print(describe(), markup=False)
     results, dts = {}, {}
     for label, env_id, kwargs in cases:
         with console.status(f"measuring {label} ..."):

@@ -207,7 +207,8 @@ def test_a_failed_qp_goes_to_the_backup_within_the_step():
         def stats(self):
             return {"success": False}
 
-    step.make_qps = (lambda make_qps: lambda: [Refusing(), *make_qps()[1:]])(step.make_qps)
+    real_qps = step.make_qps
+    step.make_qps = lambda: [Refusing(), *real_qps()[1:]]
     _episode_actions(ctrl, steps=10)  # reset() renews the QP solvers: the refusing one comes first
     r = ctrl.report()
     assert r["count_solver_failures"] == 0 and r["count_qp_failures"] == 0
