@@ -31,16 +31,8 @@ from rich.table import Table
 from fpctl.compare import evaluate
 from fpctl.config import Config
 from fpctl.controllers import make
-from fpctl.controllers.mpc import SOLVERS
-from fpctl.cpu import describe
-
-
-def _slow_clocks(factor: float) -> None:
-    """Every clock of ``time`` runs ``factor`` times fast: the machine looks that much slower."""
-    for name in ("thread_time", "process_time", "perf_counter", "monotonic", "time"):
-        real = getattr(time, name)
-        t0 = real()
-        setattr(time, name, lambda real=real, t0=t0: t0 + factor * (real() - t0))
+from fpctl.controllers.mpc import SOLVERS, MPCSettings
+from fpctl.cpu import describe, slow_clocks
 
 
 def main() -> None:
@@ -55,8 +47,11 @@ def main() -> None:
     print(describe())
     cfg = Config()
     base = make("mpc", cfg).settings
-    if args.slow_clock != 1.0:
-        _slow_clocks(args.slow_clock)
+    with slow_clocks(args.slow_clock):
+        _run(args, cfg, base)
+
+
+def _run(args: argparse.Namespace, cfg: Config, base: MPCSettings) -> None:
     mode = "real-time mode" if args.realtime else "iteration counts only"
     clock = f", clocks {args.slow_clock:g}x fast" if args.slow_clock != 1.0 else ""
     table = Table(title=f"NMPC, horizon {base.horizon}, seeds 1000.., {mode}{clock}")

@@ -14,12 +14,15 @@ True
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import platform
+import time
+from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["ISA_FLAGS", "cpu_flags", "cpu_model", "describe", "native_bf16"]
+__all__ = ["CLOCKS", "ISA_FLAGS", "cpu_flags", "cpu_model", "describe", "native_bf16", "slow_clocks"]
 
 #: The flags that decide how fast the arithmetic of this project runs, in the order :func:`describe` lists them.
 ISA_FLAGS = ("avx2", "fma", "avx512f", "avx512bw", "avx512vl", "avx512_vnni", "avx512_bf16", "avx512_fp16",
@@ -82,3 +85,44 @@ def describe() -> str:
     else:
         isa = "no AVX2, AVX-512, AMX or Arm SIMD flags" if flags else "flags unknown"
     return f"CPU: {cpu_model()} ({platform.machine()}, {cores} cores); ISA: {isa}"
+
+
+#: The clocks of Python's :mod:`time` module that :func:`slow_clocks` speeds up.
+CLOCKS = ("thread_time", "process_time", "perf_counter", "monotonic", "time")
+
+
+@contextlib.contextmanager
+def slow_clocks(factor: float) -> Iterator[None]:
+    """Within the block every clock of :data:`CLOCKS` runs ``factor`` times fast: this CPU as one that much slower.
+
+    A controller that reads a clock (the MPC's real-time mode) then sees each
+    step take ``factor`` times longer, as it would on a slower machine, while the
+    arithmetic stays this machine's. Only the ``time`` module's functions are
+    replaced (code that imported them by name before keeps the real ones); the
+    ``_ns`` variants are left alone.
+
+    Parameters
+    ----------
+    factor : float
+        How much faster the clocks run (> 0; 10 simulates a machine ten times slower).
+
+    Examples
+    --------
+    >>> import time
+    >>> from fpctl.cpu import slow_clocks
+    >>> with slow_clocks(10.0):
+    ...     t0 = time.perf_counter(); time.sleep(0.01); elapsed = time.perf_counter() - t0
+    >>> elapsed >= 0.1
+    True
+    """
+    if not factor > 0:
+        raise ValueError(f"factor: must be > 0, got {factor!r}")
+    real = {name: getattr(time, name) for name in CLOCKS}
+    for name, clock in real.items():
+        t0 = clock()
+        setattr(time, name, lambda clock=clock, t0=t0: t0 + factor * (clock() - t0))
+    try:
+        yield
+    finally:
+        for name, clock in real.items():
+            setattr(time, name, clock)

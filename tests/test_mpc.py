@@ -12,6 +12,7 @@ from fpctl.config import Config
 from fpctl.contact import ContactLaw
 from fpctl.controllers import make
 from fpctl.controllers.mpc import _Iterate, smooth_wall_force
+from fpctl.cpu import slow_clocks
 from fpctl.env import ForcePositionEnv
 from fpctl.physics import PinocchioStepper
 
@@ -115,16 +116,6 @@ def test_mpc_reaches_loosened_targets():
 
 # -- results that do not depend on the machine -----------------------------------------
 
-def _fast_clocks(monkeypatch, factor: float = 10.0) -> None:
-    """Every clock of Python's ``time`` module runs ``factor`` times fast: a machine that slow, seen from inside."""
-    import time
-
-    for name in ("thread_time", "process_time", "perf_counter", "monotonic", "time"):
-        real = getattr(time, name)
-        t0 = real()
-        monkeypatch.setattr(time, name, lambda real=real, t0=t0: t0 + factor * (real() - t0))
-
-
 def _episode_actions(ctrl, seed: int = 1000, steps: int = 150) -> np.ndarray:
     env = ForcePositionEnv(ctrl.config)
     obs, _ = env.reset(seed=seed)
@@ -137,19 +128,26 @@ def _episode_actions(ctrl, seed: int = 1000, steps: int = 150) -> np.ndarray:
     return np.array(actions)
 
 
-def test_the_default_rollout_does_not_depend_on_the_clock(monkeypatch):
+def test_the_default_rollout_does_not_depend_on_the_clock():
     """By default a step's work is a count: the same actions to the bit on a machine ten times slower."""
     real = _episode_actions(make("mpc"))
-    _fast_clocks(monkeypatch)
-    slow = make("mpc")
-    np.testing.assert_array_equal(_episode_actions(slow), real)
+    with slow_clocks(10.0):
+        slow = make("mpc")
+        actions = _episode_actions(slow)
+    np.testing.assert_array_equal(actions, real)
     assert slow.report()["count_budget_hits"] == 0
 
 
-def test_real_time_mode_on_a_slow_machine_holds_the_wall(monkeypatch):
+@pytest.fixture
+def slow_machine():
+    """This machine as one ten times slower (every clock of ``time`` ten times fast), for one test."""
+    with slow_clocks(10.0):
+        yield
+
+
+def test_real_time_mode_on_a_slow_machine_holds_the_wall(slow_machine):
     """Real-time mode with every clock ten times fast (the shipped 5 ms budget then holds about one iteration):
     no failure cascade, every step within its iteration counts, the wall pressed at 15 N."""
-    _fast_clocks(monkeypatch)
     ctrl = make("mpc", settings={"realtime": True, "max_iter": 3})
     env = ForcePositionEnv(ctrl.config)
     obs, _ = env.reset(seed=1000)
@@ -280,3 +278,29 @@ def test_the_evaluation_protocol_on_every_shipped_arm_solves_every_qp(arm):
     """The 30 evaluation episodes per shipped arm: no QP failed, and the arm's targets are met."""
     a = _nominal_episodes(arm, 30).aggregates
     assert a["contact_ratio"].mean >= 0.95 and a["force_error"].mean <= 0.1 and a["safety_steps"].mean == 0
+
+
+def test_fpctl_compare_on_a_simulated_slow_machine_writes_the_same_summary(tmp_path):
+    """``fpctl compare --controllers mpc`` in processes (two workers) whose clocks all run ten times fast:
+    the same summary.json metrics as on the real clock, and no QP failed."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parent.parent
+    summaries = []
+    for label, extra in (("real", {}), ("slow", {"PYTHONPATH": str(root / "benchmarks" / "slow_machine"),
+                                                 "FPCTL_SLOW_CLOCK": "10"})):
+        out = tmp_path / label
+        env = os.environ | extra
+        subprocess.run([sys.executable, "-m", "fpctl.cli", "compare", "--controllers", "mpc", "--episodes", "2",
+                        "--workers", "2", "--quiet", "--out", str(out)], check=True, env=env, capture_output=True)
+        summaries.append(json.loads((out / "summary.json").read_text())["controllers"]["mpc"])
+    real, slow = summaries
+    for metric, agg in real["aggregates"].items():
+        if not metric.startswith("solve_time"):  # the one thing a clock measures
+            assert slow["aggregates"][metric] == agg, metric
+    assert real["aggregates"]["solve_time_median"]["mean"] < slow["aggregates"]["solve_time_median"]["mean"]
+    for info in (real["info"], slow["info"]):
+        assert info["count_qp_failures"] == 0 and info["count_solver_failures"] == 0
