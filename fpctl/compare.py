@@ -193,9 +193,11 @@ def _evaluate_in_chunks(units: list, config: Config, episodes: int, seed: int, s
     for unit in units:
         chunks = [parts[i] for i in range(len(jobs)) if owners[i] == unit]
         info = dict(chunks[0].info)
-        for key in info:
+        for key in info:  # counts add up over the chunks; "most_" entries are maxima
             if key.startswith("count_"):
                 info[key] = sum(c.info[key] for c in chunks)
+            elif key.startswith("most_"):
+                info[key] = max(c.info[key] for c in chunks)
         merged[unit] = ControllerResult(unit[0], [e for c in chunks for e in c.episodes],
                                         [s for c in chunks for s in c.seeds], info=info,
                                         plants=[p for c in chunks for p in c.plants])

@@ -256,7 +256,7 @@ def test_the_mpc_has_a_time_budget_per_step_in_real_time_mode():
     # its first iteration, which it keeps (a step's least work), and stopped there: no fallback. (No delay
     # detection: a detected delay starts its problem cold, under the cold budget.)
     assert report["count_budget_hits"] == 4 and report["count_solver_failures"] == 0
-    assert report["count_iterations"] == 30 + 4 and report["count_max_step_iterations"] == 30
+    assert report["count_iterations"] == 30 + 4 and report["most_step_iterations"] == 30
 
 
 # -- the command line, fuzzed --------------------------------------------------------

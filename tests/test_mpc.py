@@ -161,7 +161,7 @@ def test_real_time_mode_on_a_slow_machine_holds_the_wall(slow_machine):
     r = ctrl.report()
     assert r["count_solver_failures"] == 0 and r["count_qp_failures"] == 0
     assert r["count_budget_hits"] > 0  # the budget did act
-    assert r["count_max_step_iterations"] <= max(ctrl.settings.first_iter, 3)
+    assert r["most_step_iterations"] <= max(ctrl.settings.first_iter, 3)
     assert r["count_iterations"] <= r["count_steps"] * 3 + ctrl.settings.first_iter
     assert abs(np.mean(forces[-100:]) - env.config.task.target_force) < 0.5
 
@@ -259,7 +259,7 @@ def _nominal_episodes(arm: str, episodes: int):
     s = res.info["settings"]
     assert res.info["count_solver_failures"] == 0 and res.info["count_qp_failures"] == 0, res.info
     assert res.info["count_budget_hits"] == 0
-    assert res.info["count_max_step_iterations"] <= max(s["first_iter"], s["max_iter"])
+    assert res.info["most_step_iterations"] <= max(s["first_iter"], s["max_iter"])
     assert res.info["count_iterations"] <= res.info["count_steps"] * s["max_iter"] + episodes * s["first_iter"]
     return res
 
@@ -304,3 +304,4 @@ def test_fpctl_compare_on_a_simulated_slow_machine_writes_the_same_summary(tmp_p
     assert real["aggregates"]["solve_time_median"]["mean"] < slow["aggregates"]["solve_time_median"]["mean"]
     for info in (real["info"], slow["info"]):
         assert info["count_qp_failures"] == 0 and info["count_solver_failures"] == 0
+        assert info["most_step_iterations"] == real["info"]["settings"]["first_iter"]  # a maximum, not a sum

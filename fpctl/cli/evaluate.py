@@ -66,8 +66,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                                   for m in ("pos_error", "force_error", "contact_ratio", "ret")))
     for n, r in results.items():
         for key, val in r.info.items():
-            if key.startswith("count_"):
-                con.print(f"{n}: {key[6:]} = {val}")
+            if key.startswith(("count_", "most_")):
+                con.print(f"{n}: {key.removeprefix('count_')} = {val}")
     con.print(f"results in {out}/ (episodes.csv, summary.json, table1.md, fig8.png)")
     return 0
 

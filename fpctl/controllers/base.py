@@ -95,8 +95,8 @@ class Controller:
     def report(self) -> dict[str, Any]:
         """What the controller counted over its episodes, for the comparison's summary.
 
-        Entries named ``count_*`` are printed by ``fpctl compare``; the base class
-        counts nothing.
+        Entries named ``count_*`` (added up over episodes run apart) and ``most_*``
+        (maxima) are printed by ``fpctl compare``; the base class counts nothing.
         """
         return {}
 

@@ -455,7 +455,7 @@ class MPC(Controller):
         return {"count_solver_failures": self.failures, "count_qp_failures": sum(s.failures for s in steps),
                 "count_qp_backups": sum(s.backups for s in steps),
                 "count_budget_hits": self.budget_hits, "count_steps": self.steps,
-                "count_iterations": self.iterations, "count_max_step_iterations": self.max_step_iterations}
+                "count_iterations": self.iterations, "most_step_iterations": self.max_step_iterations}
 
     def _wall_for_model(self, s: Any, x: float, vx: float) -> tuple[float, float]:
         """The wall the model plans against: its surface and stiffness, as the arm observes them.
