@@ -513,5 +513,40 @@ def test_the_compile_cache_is_private_to_the_user(tmp_path, monkeypatch):
     path = private_compile_cache()
     assert path == tmp_path / "cache" / "torch-inductor" and os.environ["TORCHINDUCTOR_CACHE_DIR"] == str(path)
     assert stat.S_IMODE(path.stat().st_mode) == 0o700
+    from torch._inductor.runtime.cache_dir_utils import default_cache_dir
+
+    monkeypatch.setenv("TORCHINDUCTOR_CACHE_DIR", default_cache_dir())  # as importing torch._dynamo sets it
+    assert private_compile_cache() == path and os.environ["TORCHINDUCTOR_CACHE_DIR"] == str(path)
     monkeypatch.setenv("TORCHINDUCTOR_CACHE_DIR", str(tmp_path / "mine"))
     assert private_compile_cache() == tmp_path / "mine"  # the user's own choice stands
+
+
+def test_a_compiled_step_writes_nothing_to_the_shared_temp_folder(tmp_path):
+    """With the private compile cache, one compiled training step leaves no ``torchinductor_*`` folder and
+    no file in the temp directory: the graphs, the generated C++, its libraries and the precompiled headers
+    are all in ``<fpctl cache>/torch-inductor`` (a fresh process, so that the environment is clean)."""
+    import subprocess
+    import sys
+
+    tmp, cache = tmp_path / "tmp", tmp_path / "cache"
+    tmp.mkdir()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("TORCHINDUCTOR_")}
+    env |= {"TMPDIR": str(tmp), "FPCTL_CACHE": str(cache)}
+    script = (
+        "import tempfile\n"
+        "from fpctl.env import ForcePositionEnv\n"
+        "from fpctl.learn.sac import PaperSAC\n"
+        "from fpctl.learn.settings import SACSettings\n"
+        f"assert tempfile.gettempdir() == {str(tmp)!r}\n"
+        "s = SACSettings(hidden1=16, hidden2=16, hidden3=8, learning_starts=64, batch_size=32, buffer_size=500)\n"
+        "model = PaperSAC(ForcePositionEnv(curriculum=True), s, seed=0)\n"
+        "model.learn(66)\n"
+        "assert model._fast is not None\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=600,
+                          check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    private = cache / "torch-inductor"
+    assert any(private.rglob("*.so")) and any(private.rglob("*.gch"))  # it did compile, there
+    assert not list(tmp.glob("torchinductor_*"))
+    assert [p for p in tmp.rglob("*") if not p.is_dir()] == []

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -131,23 +132,63 @@ def actor_loss(ap: list[th.Tensor], cp: list[th.Tensor], obs: th.Tensor, eps1: t
 
 
 def private_compile_cache() -> Path:
-    """Point PyTorch's compile cache at a folder only this user can write: ``<fpctl cache>/torch-inductor``.
+    """Point everything PyTorch's compiler writes at a folder only this user can write: ``<fpctl cache>/torch-inductor``.
 
     Inductor's cache holds pickled graphs and compiled shared libraries that later
-    compiles load. Its default, ``/tmp/torchinductor_<user>``, is a name in a folder
-    every user can write, so another account can create it first. An explicit
-    ``TORCHINDUCTOR_CACHE_DIR`` is left as the user set it. Returns the folder.
+    compiles load. Its default, ``<temp dir>/torchinductor_<user>``, is a name in a
+    folder every user can write, so another account can create it first. Three
+    things send files there:
+
+    * ``TORCHINDUCTOR_CACHE_DIR`` unset: the graphs, the generated C++, its
+      libraries and locks;
+    * that variable set to the shared default by torch itself:
+      ``torch._inductor.runtime.cache_dir_utils.cache_dir()`` writes it into the
+      environment the first time it is called, which importing ``torch._dynamo``
+      does (building any optimiser imports it), so a set variable alone does not
+      show the user's choice;
+    * the precompiled headers (``.h``, ``.h.gch``), whose folder
+      ``torch._inductor.codecache`` fixes at import under the shared default
+      whatever the variable says (``_HEADER_DIR``; torch 2.13).
+
+    So the variable is set here unless it names another folder than torch's
+    default (then it is the user's choice, and stays), and the headers' folder is
+    moved into the chosen one (where a later torch no longer has ``_HEADER_DIR``,
+    precompiled headers are switched off instead). Call it before anything imports
+    ``torch._dynamo`` or ``torch._inductor`` (:class:`~fpctl.learn.sac.PaperSAC`
+    does, first thing), or torch leaves an empty ``torchinductor_<user>`` folder
+    behind. Returns the folder.
     """
     chosen = os.environ.get("TORCHINDUCTOR_CACHE_DIR")
-    if chosen:
-        return Path(chosen)
-    from fpctl.physics import cache_dir
+    # Only a loaded torch._inductor can have set the variable; importing it here would set it.
+    if chosen and "torch._inductor" in sys.modules:
+        from torch._inductor.runtime.cache_dir_utils import default_cache_dir
 
-    path = cache_dir() / "torch-inductor"
-    path.mkdir(parents=True, exist_ok=True, mode=0o700)
-    os.chmod(path, 0o700)
-    os.environ["TORCHINDUCTOR_CACHE_DIR"] = str(path)
+        if os.path.abspath(chosen) == os.path.abspath(default_cache_dir()):
+            chosen = None
+    if chosen:
+        path = Path(chosen)
+    else:
+        from fpctl.physics import cache_dir
+
+        path = cache_dir() / "torch-inductor"
+        path.mkdir(parents=True, exist_ok=True, mode=0o700)
+        os.chmod(path, 0o700)
+        os.environ["TORCHINDUCTOR_CACHE_DIR"] = str(path)
+    _headers_into(path)
     return path
+
+
+def _headers_into(path: Path) -> None:
+    """Inductor's precompiled headers under ``path`` (see :func:`private_compile_cache`)."""
+    from torch._inductor import codecache
+
+    if hasattr(codecache, "_HEADER_DIR") and hasattr(codecache, "_HEADER_LOCK_DIR"):
+        codecache._HEADER_DIR = str(path / "precompiled_headers")
+        codecache._HEADER_LOCK_DIR = str(path / "precompiled_headers" / "locks")
+    else:  # pragma: no cover - a torch that keeps its headers elsewhere: none, rather than a shared folder
+        import torch._inductor.config
+
+        torch._inductor.config.cpp_cache_precompile_headers = False
 
 
 class FastUpdate:

@@ -109,6 +109,9 @@ class PaperSAC(SAC):
                  **kwargs: Any) -> None:
         if settings is None:
             raise TypeError("PaperSAC needs settings")
+        from fpctl.learn.fast import private_compile_cache
+
+        private_compile_cache()  # before the optimisers import torch._dynamo, which would pick the shared one
         self.settings = settings
         kwargs.setdefault("verbose", 0)
         if settings.relabel > 0:
