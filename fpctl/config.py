@@ -85,7 +85,14 @@ def param(
     choices: tuple[str, ...] | None = None,
     spec: str = "",
 ) -> Any:
-    """A config field with its unit, documentation and allowed range."""
+    """A config field with its unit, documentation and allowed range.
+
+    The field's type annotation says what it takes: ``bool``, ``int`` and ``float``
+    (within ``lo``/``hi``), ``str`` (one of ``choices``, if given), a pair
+    ``tuple[float, float]``, or ``bool | str``: a switch that also takes the
+    words of ``choices`` (``true``, ``false`` or ``"auto"``, resolved where the
+    field is used).
+    """
     meta = {
         "unit": unit,
         "doc": doc,
@@ -101,6 +108,8 @@ def param(
 
 def range_text(meta: dataclasses.Field.metadata, kind: Any = float) -> str:  # type: ignore[name-defined]
     """The allowed values of a :func:`param` field of type ``kind``, in words (``">= 0 and <= 1"``)."""
+    if kind == bool | str:
+        return "true, false or " + " or ".join(repr(c) for c in meta["choices"] or ())
     if meta["choices"]:
         return "one of " + ", ".join(repr(c) for c in meta["choices"])
     if kind is bool:
@@ -146,6 +155,10 @@ def _coerce(section: str, f: dataclasses.Field, hint: Any, value: Any) -> Any:
     if hint is bool:
         if not isinstance(value, bool):
             raise ConfigError(f"{where}: must be true or false, got {value!r}")
+        return value
+    if hint == bool | str:  # a switch with words of its own: true, false or one of choices
+        if not isinstance(value, bool) and value not in (meta["choices"] or ()):
+            raise ConfigError(f"{where}: must be {range_text(meta, hint)}, got {value!r}")
         return value
     if hint is str:
         if not isinstance(value, str):

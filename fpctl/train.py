@@ -13,7 +13,10 @@
   episode in progress restarts). A checkpoint taken at the end of an episode
   continues the same random streams: the run goes on as if it had never stopped;
 - ``policy.safetensors`` + ``policy.json`` — the exported actor (:mod:`fpctl.learn.policy`);
-- ``settings.json`` — the resolved SAC settings and task config (and the scenario, if any).
+- ``settings.json`` — the SAC settings and task config (and the scenario, if any), and
+  under ``machine`` what they resolved to on the machine that trains: its CPU, the number
+  format (``bf16 = "auto"``) and whether the gradient step is compiled (``compile = "auto"``);
+  the exported ``policy.json`` records the same under ``training``.
 
 One process writes a run folder at a time (:func:`fpctl._io.folder_lock`).
 """
@@ -213,11 +216,13 @@ class _Run:
                 log.close()
         self.episodes = self.evals = None
 
-    def write_settings(self, steps: int, scenario: dict[str, Any] | None, **extra: Any) -> None:
-        """``settings.json``: the resolved SAC settings, task config, seed, steps (and scenario, if any)."""
+    def write_settings(self, steps: int, scenario: dict[str, Any] | None, machine: dict[str, Any],
+                       **extra: Any) -> None:
+        """``settings.json``: the SAC settings, task config, seed, steps, what the settings resolve to on
+        this machine (:func:`_machine`) (and the scenario, if any)."""
         write_atomic(self.out / "settings.json", json.dumps(
-            {"sac": self.settings.__dict__, "config": self.config.to_dict(), "seed": self.seed, "steps": steps}
-            | extra | ({"scenario": scenario} if scenario else {}), indent=2))
+            {"sac": self.settings.__dict__, "config": self.config.to_dict(), "seed": self.seed, "steps": steps,
+             "machine": machine} | extra | ({"scenario": scenario} if scenario else {}), indent=2))
 
     def record_step(self, step: int, reward: float, info: dict[str, Any], done: bool) -> None:
         """One environment step: the episode's log at its end, the greedy evaluation, the progress bar."""
@@ -247,6 +252,15 @@ class _Run:
             if self.last_eval:
                 desc += f"  | eval pos {self.last_eval['pos_error']:.4f} m contact {self.last_eval['contact_ratio']:.3f}"
             self.bar.update(self.task, completed=step, info=desc)
+
+
+def _machine(settings: SACSettings, updates: int) -> dict[str, Any]:
+    """What ``settings`` resolve to on this machine for a run of ``updates`` gradient steps: the CPU's
+    model, the number format (:meth:`~fpctl.learn.settings.SACSettings.number_format`) and whether the
+    step is compiled (:meth:`~fpctl.learn.settings.SACSettings.compiles`)."""
+    from fpctl.cpu import cpu_model
+
+    return {"cpu": cpu_model(), "number_format": settings.number_format(), "compiled": settings.compiles(updates)}
 
 
 def _training_env(config: Config, s: SACSettings, scenario: Scenario | None = None) -> Any:
@@ -283,16 +297,19 @@ def _learn(run: _Run, model: Any, total: int, done_steps: int, resume: bool, pro
 
 
 def _export(model: Any, out: Path, config: Config, seed: int, steps: int, episodes: int,
-            extra: dict[str, Any] | None = None, scenario: dict[str, Any] | None = None) -> dict[str, Any]:
+            extra: dict[str, Any] | None = None, scenario: dict[str, Any] | None = None,
+            machine: dict[str, Any] | None = None) -> dict[str, Any]:
     """Evaluate the model greedily and export its actor to ``out`` (.safetensors + .json); the metadata.
 
-    ``scenario`` (plain data) is recorded with the training settings when the policy was trained on one.
+    ``scenario`` (plain data) is recorded with the training settings when the policy was trained on one,
+    ``machine`` (:func:`_machine`, as the run's ``settings.json`` has it) where it is known.
     """
     from fpctl.learn.policy import export_policy
 
     s = model.settings
     final = evaluate_greedy(_greedy(model, s, config), config, episodes)
-    training = {"settings": s.__dict__, "config": config.to_dict()} | ({"scenario": scenario} if scenario else {})
+    training = ({"settings": s.__dict__, "config": config.to_dict()} | ({"machine": machine} if machine else {})
+                | ({"scenario": scenario} if scenario else {}))
     meta = {"training": training, "seed": seed, "steps": steps,
             "metrics": final, "metrics_protocol": f"greedy, {episodes} episodes, seeds 1000.."} | (extra or {})
     export_policy(model, out, meta)
@@ -346,7 +363,8 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
         run.model = model
         model.after_store = run.after_store
         run.greedy = _greedy(model, s, cfg)
-        run.write_settings(total, plain)
+        machine = _machine(s, s.updates(done_steps - int(model.pending_update), total))
+        run.write_settings(total, plain, machine)
         run.open_logs(done_steps if resume else None)
         t0 = time.perf_counter()
         _learn(run, model, total, done_steps, resume, progress)
@@ -356,7 +374,8 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
         # export and policy.* below are the same network.
         run.checkpoint(model, model.num_timesteps, pending_update=False)
         speed = {"steps_per_second": (model.num_timesteps - done_steps) / max(elapsed, 1e-9)}
-        return _export(model, out / "policy", cfg, seed, int(model.num_timesteps), s.eval_episodes, speed, plain)
+        return _export(model, out / "policy", cfg, seed, int(model.num_timesteps), s.eval_episodes, speed, plain,
+                       machine)
 
 
 def _seed_generators(seed: int) -> tuple[Any, np.random.Generator]:
@@ -435,7 +454,8 @@ class SeedStack:
                 model = PaperSAC(env, s, seed=seed)
                 reset_seed = seed
             run.model, run.greedy = model, _greedy(model, s, cfg)
-            run.write_settings(self.total, self.plain, stacked_with=self.seeds)
+            self.machine = _machine(s, s.updates(model.num_timesteps - int(model.pending_update), self.total))
+            run.write_settings(self.total, self.plain, self.machine, stacked_with=self.seeds)
             run.open_logs(model.num_timesteps if self.resume else None)
             self.runs.append(run)
             self.models.append(model)
@@ -445,7 +465,7 @@ class SeedStack:
         if len(done) != 1:
             raise TrainError(f"--resume: the seeds' checkpoints are at different steps {sorted(done)}")
         self.step = self.first = done.pop()
-        self.update = FastUpdate(self.models, generators=self.gens)
+        self.update = FastUpdate(self.models, compile=self.machine["compiled"], generators=self.gens)
         self._actors = [p for m in self.models for p in actor_params(m.actor)]
         if any(m.pending_update for m in self.models):
             self._gradient_steps()
@@ -510,7 +530,7 @@ class SeedStack:
         for run, model, g in zip(self.runs, self.models, self.gens):
             run.checkpoint(model, self.step, False, g)
             metas[run.seed] = _export(model, run.out / "policy", self.config, run.seed, self.step,
-                                      self.settings.eval_episodes, speed, self.plain)
+                                      self.settings.eval_episodes, speed, self.plain, self.machine)
         return metas
 
 
@@ -571,4 +591,5 @@ def export_checkpoint(run_dir: str | Path, out: str | Path, eval_episodes: int |
         raise TrainError(str(exc)) from None
     cfg, info = run["config"], run["info"]
     n = eval_episodes or model.settings.eval_episodes
-    return _export(model, Path(out), cfg, state["seed"], state["step"], n, scenario=info.get("scenario"))
+    return _export(model, Path(out), cfg, state["seed"], state["step"], n, scenario=info.get("scenario"),
+                   machine=info.get("machine"))

@@ -521,6 +521,114 @@ def test_the_compile_cache_is_private_to_the_user(tmp_path, monkeypatch):
     assert private_compile_cache() == tmp_path / "mine"  # the user's own choice stands
 
 
+@pytest.mark.parametrize("field", ["bf16", "compile"])
+def test_number_format_and_compile_take_auto_true_or_false(field, tmp_path, capsys):
+    """``bf16`` and ``compile``: "auto" by default (and in rl/sac.toml), true and false from TOML and from
+    ``--sac-set``; anything else is one line naming the field and what it takes."""
+    from fpctl.cli import main
+    from fpctl.config import ConfigError
+
+    assert getattr(SACSettings(), field) == "auto" and getattr(load_sac_settings(), field) == "auto"
+    for text, value in (("true", True), ("false", False), ('"auto"', "auto")):
+        path = tmp_path / "sac.toml"
+        path.write_text(f"[settings]\n{field} = {text}\n")
+        assert getattr(load_sac_settings(path), field) == value
+    from fpctl.cli._common import sac_settings
+
+    for text, value in (("true", True), ("false", False), ("auto", "auto")):
+        args = type("Args", (), {"sac_settings": None, "sac_set": [f"{field}={text}"]})()
+        assert getattr(sac_settings(args), field) == value
+    for bad in ("yes", 1, "True", "", None, [True]):
+        with pytest.raises(ConfigError) as err:
+            SACSettings(**{field: bad})
+        assert str(err.value) == f"sac.{field}: must be true, false or 'auto', got {bad!r}"
+    assert main(["train", "--sac-set", f"{field}=yes", "--steps", "10", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert f"sac.{field}: must be true, false or 'auto', got 'yes'" in err and len(err.splitlines()) == 1
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_auto_trains_in_bfloat16_only_where_the_cpu_multiplies_it_natively(native, monkeypatch):
+    """``bf16 = "auto"`` follows fpctl.cpu.native_bf16, and both gradient steps use that one decision."""
+    import fpctl.cpu
+    from fpctl.learn.fast import FastUpdate
+
+    monkeypatch.setattr(fpctl.cpu, "native_bf16", lambda: native)
+    auto = SACSettings(**TINY)
+    assert auto.uses_bf16() is native and auto.number_format() == ("bfloat16" if native else "float32")
+    for forced in (True, False):
+        s = SACSettings(**TINY, bf16=forced)
+        assert s.uses_bf16() is forced and s.number_format() == ("bfloat16" if forced else "float32")
+    model = PaperSAC(ForcePositionEnv(curriculum=True), auto, seed=0)
+    assert FastUpdate(model, compile=False).bf16 is native
+    seen = []
+    real = th.autocast
+
+    def autocast(*args, **kwargs):  # the eager step's format, as it asks torch for it
+        seen.append(kwargs.get("enabled"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(th, "autocast", autocast)
+    eager = PaperSAC(ForcePositionEnv(curriculum=True), SACSettings(**TINY, fast_update=False), seed=0)
+    eager.learn(TINY["learning_starts"] + 2)
+    assert seen and set(seen) == {native}
+
+
+def test_a_run_records_its_number_format_and_cpu(tmp_path):
+    """settings.json and the exported policy.json say which format the run computed in, on which CPU, and
+    whether its step was compiled; an export of the checkpoint says the same; a policy from before loads."""
+    from fpctl.cpu import cpu_model
+
+    out = tmp_path / "run"
+    s = SACSettings(steps=300, **TINY)
+    train(out, seed=1, settings=s, progress=False)
+    want = {"cpu": cpu_model(), "number_format": s.number_format(), "compiled": False}
+    assert json.loads((out / "settings.json").read_text())["machine"] == want
+    _, desc = load_policy(out / "policy")
+    assert desc["training"]["machine"] == want and desc["training"]["settings"]["bf16"] == "auto"
+    assert export_checkpoint(out, tmp_path / "exported", eval_episodes=1)["training"]["machine"] == want
+    forced = SACSettings(steps=300, **dict(TINY, bf16=False))
+    train(tmp_path / "f32", seed=1, settings=forced, progress=False)
+    assert load_policy(tmp_path / "f32" / "policy")[1]["training"]["machine"]["number_format"] == "float32"
+    from fpctl.controllers.sac import shipped_policy
+
+    _, old = load_policy(shipped_policy(42))  # exported before the machine was recorded
+    assert "machine" not in old["training"]
+
+
+def test_a_short_run_does_not_compile_its_step(tmp_path, monkeypatch):
+    """``compile = "auto"`` compiles only past COMPILE_PAYBACK gradient steps (a count, not a time):
+    a short run, alone or stacked, runs the same step eagerly; ``compile = true`` always compiles."""
+    from fpctl.learn.settings import COMPILE_PAYBACK
+    from fpctl.train import SeedStack
+
+    s = SACSettings(**TINY)
+    payback = COMPILE_PAYBACK[s.number_format()]
+    assert min(COMPILE_PAYBACK.values()) > 1000
+    assert s.updates(0, 1000) == 800 and not s.compiles(800)
+    assert s.compiles(payback + 1) and not s.compiles(payback)
+    assert SACSettings(compile=True).compiles(1) and not SACSettings(compile=False).compiles(10**8)
+    assert not SACSettings(compile=True, fast_update=False).compiles(10**8)
+    model = PaperSAC(ForcePositionEnv(curriculum=True), s, seed=0)
+    model.learn(TINY["learning_starts"] + 5)
+    assert model._fast is None  # one seed's uncompiled step is PaperSAC's eager one
+    with SeedStack(tmp_path / "stack", [1, 2], 400, config=SHORT, settings=SACSettings(**TINY)) as stack:
+        assert stack.update.compiled is False and stack.machine["compiled"] is False  # fast's step, eagerly
+    # A later learn() long enough to pay the compile back compiles its step (stopped before it does).
+    from fpctl.learn import fast
+
+    class Built(Exception):
+        pass
+
+    def spy(models, compile=True, generators=None):
+        raise Built(compile)
+
+    monkeypatch.setattr(fast, "FastUpdate", spy)
+    with pytest.raises(Built) as built:
+        model.learn(payback + 10, reset_num_timesteps=False)
+    assert built.value.args == (True,)
+
+
 def test_a_compiled_step_writes_nothing_to_the_shared_temp_folder(tmp_path):
     """With the private compile cache, one compiled training step leaves no ``torchinductor_*`` folder and
     no file in the temp directory: the graphs, the generated C++, its libraries and the precompiled headers
@@ -538,10 +646,11 @@ def test_a_compiled_step_writes_nothing_to_the_shared_temp_folder(tmp_path):
         "from fpctl.learn.sac import PaperSAC\n"
         "from fpctl.learn.settings import SACSettings\n"
         f"assert tempfile.gettempdir() == {str(tmp)!r}\n"
-        "s = SACSettings(hidden1=16, hidden2=16, hidden3=8, learning_starts=64, batch_size=32, buffer_size=500)\n"
+        "s = SACSettings(hidden1=16, hidden2=16, hidden3=8, learning_starts=64, batch_size=32, buffer_size=500,\n"
+        "                compile=True)\n"
         "model = PaperSAC(ForcePositionEnv(curriculum=True), s, seed=0)\n"
         "model.learn(66)\n"
-        "assert model._fast is not None\n"
+        "assert model._fast.compiled\n"
     )
     done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=600,
                           check=False)

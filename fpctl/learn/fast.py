@@ -5,10 +5,12 @@ PyTorch operations, and on a CPU most of its time is the cost of launching them,
 not arithmetic. Here the same step is two functions of plain tensors, the critic
 loss and the actor loss, each compiled once with ``torch.compile`` (its
 backward pass too) so that the element-wise work between the matrix products is
-fused; the matrix products run in bfloat16 when ``bf16`` is set (AMX on recent
-x86 CPUs). The weights stay the stable-baselines3 modules' own parameters,
-updated by their own (fused) Adam optimisers, so checkpoints and the exported
-policy do not change.
+fused, when the run is long enough to pay the compile back
+(:meth:`~fpctl.learn.settings.SACSettings.compiles`); the matrix products run in
+bfloat16 where the settings say so (by default only on a CPU with AMX,
+:meth:`~fpctl.learn.settings.SACSettings.uses_bf16`). The weights stay the
+stable-baselines3 modules' own parameters, updated by their own (fused) Adam
+optimisers, so checkpoints and the exported policy do not change.
 
 The step is stable-baselines3's, in its order and with its numbers:
 
@@ -201,11 +203,14 @@ class FastUpdate:
     Parameters
     ----------
     models : PaperSAC or list of PaperSAC
-        Their networks, optimisers, temperatures, replay buffers and settings (``bf16``).
+        Their networks, optimisers, temperatures, replay buffers and settings (the number format,
+        :meth:`~fpctl.learn.settings.SACSettings.uses_bf16`).
     compile : bool
         ``torch.compile`` the two losses (the first steps then take some seconds
-        to compile; the compiled code is cached on disk by PyTorch, in
-        :func:`private_compile_cache`). False runs the same functions eagerly.
+        to compile, tens of seconds with an empty cache; the compiled code is
+        cached on disk by PyTorch, in :func:`private_compile_cache`). False runs
+        the same functions eagerly. Which one a training run takes is
+        :meth:`fpctl.learn.settings.SACSettings.compiles`'s decision.
     generators : list of (torch.Generator, numpy.random.Generator), optional
         Each seed's generators of the noise and of its minibatch's indices. Without
         them (one model, as stable-baselines3's ``train``) the noise comes from
@@ -218,7 +223,10 @@ class FastUpdate:
         self.actor = [p for m in self.models for p in actor_params(m.actor)]
         self.critic = [p for m in self.models for p in critic_params(m.critic)]
         self.target = [p for m in self.models for p in critic_params(m.critic_target)]
-        self.bf16 = bool(self.models[0].settings.bf16)
+        #: Whether the products run in bfloat16 (the settings' ``bf16`` as resolved on this CPU).
+        self.bf16 = self.models[0].settings.uses_bf16()
+        #: Whether the two losses are compiled (``compile``).
+        self.compiled = bool(compile)
         self.critic_loss, self.actor_loss = critic_loss, actor_loss
         if compile:
             private_compile_cache()

@@ -2,7 +2,12 @@
 
 A policy is two files side by side, ``NAME.safetensors`` (the actor's weights,
 nothing else) and ``NAME.json`` (architecture, observation and action
-conventions, training settings and config, seed, steps, metrics). Loading runs
+conventions, training settings and config, seed, steps, metrics). Its
+``training.machine`` says how the training computed: the CPU's model, the
+number format of the products (``"bfloat16"`` or ``"float32"``, what
+``bf16 = "auto"`` chose there) and whether the gradient step was compiled;
+policies exported before it was recorded have none, and load the same. The
+weights are float32 either way. Loading runs
 no pickle and no code from either file; a corrupt or mismatched file is a
 :class:`PolicyError` that says what is wrong. The network is
 :class:`~fpctl.learn.nets.PolicyNet`.

@@ -14,9 +14,10 @@ has one), automatic entropy with target ``-2``, buffer 300,000, batch 256,
 (:class:`~fpctl.learn.settings.SACSettings`).
 
 :class:`PaperSAC` is stable-baselines3's ``SAC`` with the same algorithm and a
-faster :meth:`~PaperSAC.train`. By default (``fast_update``) each gradient step is
-:class:`fpctl.learn.fast.FastUpdate`'s: the two losses compiled with
-``torch.compile``. With ``fast_update = false`` it is SB3's step in eager PyTorch
+faster :meth:`~PaperSAC.train`. By default (``fast_update``), in a run long enough
+to pay for the compile (setting ``compile``), each gradient step is
+:class:`fpctl.learn.fast.FastUpdate`'s: the two losses as functions of the weights,
+compiled with ``torch.compile``. Otherwise it is SB3's step in eager PyTorch
 with fused Adam, one fused Polyak update (``torch._foreach_lerp_``), no gradients
 into the critics' weights from the actor loss (SB3 computes and discards them),
 and one host synchronisation per update for logging. Either way the sequence of
@@ -129,7 +130,7 @@ class PaperSAC(SAC):
     #: Called as ``after_store(step)`` once a step's transition is in the buffer, before that step's
     #: gradient update: where a training run checkpoints (:mod:`fpctl.learn.checkpoint`).
     after_store: Any = None
-    _fast: Any = None  # the compiled step (fpctl.learn.fast.FastUpdate), built at the first update
+    _fast: Any = None  # the compiled step (fpctl.learn.fast.FastUpdate), built at the first update that compiles
     #: A checkpoint's step whose gradient update is still to do (set by :func:`fpctl.learn.checkpoint.load`).
     pending_update: bool = False
 
@@ -162,15 +163,22 @@ class PaperSAC(SAC):
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         """SB3's SAC gradient step, with fused optimisers and Polyak update, and lazy logging.
 
-        With ``fast_update`` (the default) the step is :class:`fpctl.learn.fast.FastUpdate`'s.
+        With ``fast_update`` (the default) and where :meth:`~fpctl.learn.settings.SACSettings.compiles`
+        says so for the gradient steps left in the current ``learn()``, the step is
+        :class:`fpctl.learn.fast.FastUpdate`'s, compiled; an eager step is compiled once a later, longer
+        ``learn()`` pays for it. Uncompiled, the step is the eager one below, which is faster than
+        ``FastUpdate(compile=False)`` for one seed (docs/decisions.rst, "When the step compiles"). Either
+        step computes in the format of :meth:`~fpctl.learn.settings.SACSettings.uses_bf16`.
         """
         self.policy.set_training_mode(True)
         self._update_learning_rate(None)
-        if self.settings.fast_update:
-            if self._fast is None:
-                from fpctl.learn.fast import FastUpdate
+        # This step's update and those to the end of the learn() (SB3 sets _total_timesteps).
+        left = self.settings.updates(self.num_timesteps - 1, int(getattr(self, "_total_timesteps", 0)))
+        if self.settings.compiles(left) and (self._fast is None or not self._fast.compiled):
+            from fpctl.learn.fast import FastUpdate
 
-                self._fast = FastUpdate(self)
+            self._fast = FastUpdate(self, compile=True)
+        if self._fast is not None:
             stats = th.zeros(4)
             for _ in range(gradient_steps):
                 stats += self._fast(batch_size)[0]
@@ -179,7 +187,7 @@ class PaperSAC(SAC):
         actor, critic, critic_target = self.actor, self.critic, self.critic_target
         log_alpha, target_entropy = self.log_ent_coef, float(self.target_entropy)
         stats = th.zeros(4)
-        autocast = th.autocast("cpu", dtype=th.bfloat16, enabled=self.settings.bf16)
+        autocast = th.autocast("cpu", dtype=th.bfloat16, enabled=self.settings.uses_bf16())
         for _ in range(gradient_steps):
             data = self.replay_buffer.sample(batch_size)  # type: ignore[union-attr]
             with autocast:

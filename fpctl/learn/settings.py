@@ -3,12 +3,18 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any
 
 from fpctl.config import Settings, load_settings, param
 from fpctl.resources import shipped
 
-__all__ = ["SACSettings", "load_sac_settings"]
+__all__ = ["COMPILE_PAYBACK", "SACSettings", "load_sac_settings"]
+
+#: Gradient steps after which compiling the step of fpctl.learn.fast has paid for itself, in each number
+#: format: the compile's time over the time it saves per step, measured (docs/decisions.rst, "When the step
+#: compiles"). A count of steps, not seconds, so that the decision is the same on a fast CPU and a slow one.
+COMPILE_PAYBACK = MappingProxyType({"bfloat16": 25_000, "float32": 100_000})
 
 
 @dataclass(frozen=True)
@@ -44,11 +50,82 @@ class SACSettings(Settings):
                         "uniformly from [w_p_low, w_p_high], with the reward recomputed for it (exact: the "
                         "reward is affine in w_p). 0 trains on the weights the episodes were played with.",
                         lo=0.0, hi=1.0)
-    fast_update: bool = param(True, "", "The gradient step as two compiled graphs (fpctl.learn.fast: torch.compile "
-                           "of the critic and actor losses, the same step as stable-baselines3's); false: the "
-                           "eager step of fpctl.learn.sac.PaperSAC.train.")
-    bf16: bool = param(False, "", "Mixed precision: the networks' forward passes in bfloat16 (torch.autocast; "
-                    "weights, optimiser states and losses stay float32). Uses AMX/AVX-512-BF16 where present.")
+    fast_update: bool = param(True, "", "The gradient step of fpctl.learn.fast (the critic and actor losses as "
+                              "two functions of the weights, the same step as stable-baselines3's), compiled as "
+                              "compile says; uncompiled, one seed runs the eager step (faster then) and stacked "
+                              "seeds (--seeds, which need it) this one eagerly. false: always the eager step of "
+                              "fpctl.learn.sac.PaperSAC.train.")
+    compile: bool | str = param("auto", "", "With fast_update: torch.compile the step (true), never (false), or "
+                                "'auto': compile when the run has more gradient steps left than COMPILE_PAYBACK, "
+                                f"{COMPILE_PAYBACK['bfloat16']:,} in bfloat16 and {COMPILE_PAYBACK['float32']:,} "
+                                "in float32: the compile (about 35 s with an empty "
+                                "cache) over the 1.46 ms and 0.34 ms the compiled step saved per step, measured "
+                                "on a Sapphire Rapids (docs/decisions.rst, 'When the step compiles').",
+                                choices=("auto",))
+    bf16: bool | str = param("auto", "", "Mixed precision: the networks' forward passes in bfloat16 (torch.autocast; "
+                             "weights, optimiser states and losses stay float32). 'auto': only where the CPU "
+                             "multiplies bfloat16 natively (AMX, fpctl.cpu.native_bf16); elsewhere bfloat16 is "
+                             "several times slower than float32.", choices=("auto",))
+
+    def uses_bf16(self) -> bool:
+        """Whether this process trains in bfloat16: ``bf16``, with ``"auto"`` decided by the CPU.
+
+        The one place ``bf16`` is resolved (the gradient steps of
+        :mod:`fpctl.learn.fast` and :class:`fpctl.learn.sac.PaperSAC` ask it).
+
+        Returns
+        -------
+        bool
+            ``bf16`` if it is true or false; for ``"auto"``,
+            :func:`fpctl.cpu.native_bf16` (the CPU has AMX).
+
+        Examples
+        --------
+        >>> SACSettings(bf16=False).uses_bf16(), SACSettings(bf16=True).number_format()
+        (False, 'bfloat16')
+        """
+        if self.bf16 == "auto":
+            from fpctl.cpu import native_bf16
+
+            return native_bf16()
+        return bool(self.bf16)
+
+    def number_format(self) -> str:
+        """The format of the networks' products on this CPU, ``"bfloat16"`` or ``"float32"`` (:meth:`uses_bf16`)."""
+        return "bfloat16" if self.uses_bf16() else "float32"
+
+    def updates(self, done_steps: int, total_steps: int) -> int:
+        """Gradient steps of a run from environment step ``done_steps`` to ``total_steps``.
+
+        ``gradient_steps`` of them after every environment step past ``learning_starts``.
+
+        Examples
+        --------
+        >>> SACSettings(learning_starts=1000).updates(0, 3000)
+        2000
+        """
+        return max(0, total_steps - max(done_steps, self.learning_starts)) * self.gradient_steps
+
+    def compiles(self, gradient_steps: int) -> bool:
+        """Whether the gradient step is compiled for a run with ``gradient_steps`` of them still to do.
+
+        The one place ``compile`` is resolved. Only the step of ``fast_update``
+        compiles; ``"auto"`` compiles when ``gradient_steps`` exceeds the
+        :data:`COMPILE_PAYBACK` of the run's :meth:`number_format`.
+
+        Examples
+        --------
+        >>> s = SACSettings(bf16=False)
+        >>> s.compiles(COMPILE_PAYBACK["float32"]), s.compiles(COMPILE_PAYBACK["float32"] + 1)
+        (False, True)
+        >>> SACSettings(compile=True, fast_update=False).compiles(10**6)
+        False
+        """
+        if not self.fast_update:
+            return False
+        if self.compile == "auto":
+            return gradient_steps > COMPILE_PAYBACK[self.number_format()]
+        return bool(self.compile)
 
     def _check(self) -> None:
         if self.w_p_low > self.w_p_high:
