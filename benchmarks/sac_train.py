@@ -1,25 +1,44 @@
-"""SAC training throughput: fpctl's PaperSAC against plain stable-baselines3, in one run.
+"""SAC training throughput: fpctl's PaperSAC against plain stable-baselines3, float32 and bfloat16, in one run.
 
 All train on ``fpctl/ForcePosition-v0`` (curriculum on) with one gradient step per
 environment step, batch 256 and the same layer sizes (256, 256, 128); plain SB3's
 ``SAC("MlpPolicy")`` has no LayerNorm and one learning rate, PaperSAC has the
-paper's networks and two. PaperSAC runs with its eager gradient step and with the
-compiled one (``fast_update``, the default; :mod:`fpctl.learn.fast`), each in
-float32 and with bfloat16 matrix products. After ``--warmup`` steps (random
-actions, then first updates, which compile the compiled step), ``--steps`` further
-steps are timed, ``--repeats`` times each, alternating the agents. The last row is
-``fpctl train --seeds``: ``--seeds`` seeds stacked in one process
-(:class:`fpctl.train.SeedStack`), its rate the environment steps of all seeds.
+paper's networks and two. PaperSAC runs with its eager gradient step
+(``fast_update = false``, and what ``compile = "auto"`` runs in a short run),
+with :class:`fpctl.learn.fast.FastUpdate`'s step uncompiled and compiled, and as
+``fpctl train --seeds`` (``--seeds`` seeds stacked in one process,
+:class:`fpctl.train.SeedStack`; its rate the environment steps of all seeds),
+each in float32 and with bfloat16 products side by side.
+
+The CPU comes first (:func:`fpctl.cpu.describe`): these rates hold for it only.
+After ``--warmup`` steps (random actions for the first half, then updates) the
+agents' ``--steps`` further steps are timed, ``--repeats`` times each,
+alternating the agents; the rate is the median. The compile is timed apart, in
+fresh processes: the first update of a compiled step less one steady step, with
+an empty compile cache (a new folder, as a first run on a machine has) and again
+from the cache that compile left (as every later run with the same shapes has).
+
+``--process STEPS`` instead trains plain SB3 alone for ``STEPS`` steps, as a
+whole process, with ``rl/sac.toml``'s ``learning_starts`` (so as many gradient
+steps as ``fpctl train --steps STEPS``), and prints its time: the baseline of
+whole-process comparisons, e.g.::
+
+    python benchmarks/sac_train.py --process 3000
+    fpctl train --steps 3000 --out /tmp/run --quiet
 
 Usage::
 
     python benchmarks/sac_train.py [--steps 1000] [--repeats 3] [--threads 1] [--seeds 3]
+    python benchmarks/sac_train.py --process STEPS [--threads 1]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -29,40 +48,131 @@ from rich.console import Console
 from rich.table import Table
 from stable_baselines3 import SAC
 
+from fpctl.cpu import describe
 from fpctl.env import ForcePositionEnv
+from fpctl.learn.fast import private_compile_cache
 from fpctl.learn.sac import PaperSAC
-from fpctl.learn.settings import SACSettings
+from fpctl.learn.settings import COMPILE_PAYBACK, SACSettings, load_sac_settings
 from fpctl.train import SeedStack
+
+SB3 = "stable-baselines3 SAC(MlpPolicy)"
+FORMATS = ("float32", "bfloat16")
+
+
+def sb3_model(learning_starts: int) -> SAC:
+    """Plain stable-baselines3 SAC with fpctl's layer sizes, batch and buffer."""
+    return SAC("MlpPolicy", ForcePositionEnv(curriculum=True), policy_kwargs={"net_arch": [256, 256, 128]},
+               learning_starts=learning_starts, batch_size=256, buffer_size=300_000, seed=0, device="cpu")
 
 
 class _Learner:
-    """``advance(n)``: train ``n`` more environment steps (per seed); ``seeds``: how many seeds it trains."""
+    """One agent: ``advance(n)`` trains ``n`` more environment steps (per seed); ``seeds`` it trains."""
 
-    def __init__(self, model=None, stack=None):  # noqa: ANN001
-        self.model, self.stack, self.seeds = model, stack, 1 if stack is None else len(stack.seeds)
+    def __init__(self, kind: str, bf16: bool, warmup: int, seeds: int, tmp: Path) -> None:
+        starts = warmup // 2
+        self.stack, self.seeds = None, seeds
+        fast, compiled = kind in ("fast", "compiled", "stack", "stack_eager"), kind in ("compiled", "stack")
+        s = SACSettings(learning_starts=starts, bf16=bf16, fast_update=fast, compile=compiled,
+                        eval_every=10**8, checkpoint_every=10**8)
+        if kind == "sb3":
+            self.model = sb3_model(starts)
+        elif kind.startswith("stack"):  # no evaluations or checkpoints inside the timed steps
+            self.stack = SeedStack(tmp / f"{kind}{int(bf16)}", list(range(seeds)), 10**8, settings=s).__enter__()
+        else:
+            self.model = PaperSAC(ForcePositionEnv(curriculum=True), s, seed=0)
+            if kind == "fast":  # FastUpdate, not compiled (what a short --seeds run takes, for one seed)
+                from fpctl.learn.fast import FastUpdate
 
-    def advance(self, n: int) -> None:
+                self.model._fast = FastUpdate(self.model, compile=False)
+        self.advance(starts)  # random actions, no update
+
+    def advance(self, n: int) -> float:
+        """Train ``n`` more steps; their seconds."""
+        t0 = time.perf_counter()
         if self.stack is None:
             self.model.learn(n, reset_num_timesteps=False)
         else:
             self.stack.run(self.stack.step + n)
+        return time.perf_counter() - t0
+
+    def close(self) -> None:
+        if self.stack is not None:
+            self.stack.__exit__(None, None, None)
 
 
-def build(kind: str, warmup: int, bf16: bool = False, fast: bool = True, seeds: int = 1,
-          tmp: Path | None = None) -> _Learner:
-    env = ForcePositionEnv(curriculum=True)
-    if kind == "sb3":
-        model = SAC("MlpPolicy", env, policy_kwargs={"net_arch": [256, 256, 128]}, learning_starts=warmup // 2,
-                    batch_size=256, buffer_size=300_000, seed=0, device="cpu")
-    elif kind == "stack":  # fpctl train --seeds: no evaluations or checkpoints inside the timed steps
-        s = SACSettings(learning_starts=warmup // 2, bf16=bf16, eval_every=10**8, checkpoint_every=10**8)
-        stack = SeedStack(tmp / f"stack{seeds}", list(range(seeds)), 10**8, settings=s).__enter__()
-        stack.run(warmup)
-        return _Learner(stack=stack)
-    else:
-        model = PaperSAC(env, SACSettings(learning_starts=warmup // 2, bf16=bf16, fast_update=fast), seed=0)
-    model.learn(warmup)
-    return _Learner(model)
+def first_update(args: argparse.Namespace) -> None:
+    """Print the seconds of a fresh agent's first update (``--first-update KIND FORMAT``): its compile."""
+    kind, fmt = args.first_update
+    with tempfile.TemporaryDirectory() as tmp:
+        learner = _Learner(kind, fmt == "bfloat16", args.warmup, args.seeds, Path(tmp))
+        print(learner.advance(1))
+        learner.close()
+
+
+def compile_times(kind: str, fmt: str, args: argparse.Namespace) -> tuple[float, float]:
+    """The first update's seconds in two fresh processes sharing a new compile cache: empty, then filled."""
+    with tempfile.TemporaryDirectory(prefix="fpctl-bench-inductor-") as cache:
+        cmd = [sys.executable, __file__, "--first-update", kind, fmt, "--warmup", str(args.warmup), "--seeds",
+               str(args.seeds), "--threads", str(args.threads)]
+        env = os.environ | {"TORCHINDUCTOR_CACHE_DIR": cache}
+        runs = [subprocess.run(cmd, env=env, check=True, capture_output=True, text=True) for _ in range(2)]
+    return float(runs[0].stdout.split()[-1]), float(runs[1].stdout.split()[-1])
+
+
+def bench(args: argparse.Namespace) -> None:
+    n = args.seeds
+    rows = {SB3: {"float32": "sb3"},
+            "fpctl PaperSAC, eager step (fast_update=false; compile=auto in short runs)": dict.fromkeys(FORMATS, "eager"),
+            "fpctl PaperSAC, FastUpdate uncompiled (compile=false)": dict.fromkeys(FORMATS, "fast"),
+            "fpctl PaperSAC, FastUpdate compiled (compile=true; auto in long runs)": dict.fromkeys(FORMATS, "compiled"),
+            f"fpctl train --seeds, {n} seeds stacked, uncompiled (steps/s in all)": dict.fromkeys(FORMATS, "stack_eager"),
+            f"fpctl train --seeds, {n} seeds stacked, compiled (steps/s in all)": dict.fromkeys(FORMATS, "stack")}
+    kinds = {(name, fmt): kind for name, by_format in rows.items() for fmt, kind in by_format.items()}
+    compiled = {key: compile_times(kind, key[1], args) for key, kind in kinds.items() if kind in ("compiled", "stack")}
+    with tempfile.TemporaryDirectory() as tmp:
+        learners = {}
+        for key, kind in kinds.items():
+            learners[key] = _Learner(kind, key[1] == "bfloat16", args.warmup, n, Path(tmp))
+            learners[key].advance(args.warmup - args.warmup // 2)
+        rates: dict[tuple[str, str], list[float]] = {key: [] for key in learners}
+        for _ in range(args.repeats):
+            for key, learner in learners.items():
+                rates[key].append(learner.seeds * args.steps / learner.advance(args.steps))
+        for learner in learners.values():
+            learner.close()
+    rate = {key: statistics.median(r) for key, r in rates.items()}
+    step_s = {key: learners[key].seeds / rate[key] for key in learners}  # one environment step of each seed
+    compile_s = {key: (cold - step_s[key], warm - step_s[key]) for key, (cold, warm) in compiled.items()}
+    base = rate[SB3, "float32"]
+    default = load_sac_settings()
+    fmt = default.number_format()
+    con = Console(width=170)
+    con.print(describe())
+    con.print(f"fpctl train's defaults here: bf16 = {default.bf16!r} -> {fmt}; compile = {default.compile!r} -> "
+              f"compiled past {COMPILE_PAYBACK[fmt]:,} gradient steps in {fmt} (fpctl.learn.settings.COMPILE_PAYBACK)")
+    table = Table(title=f"SAC training, {args.threads} torch thread(s), {args.steps} steps x {args.repeats}: median "
+                        "steps/s (ratio to SB3); compile s of a fresh process: empty cache / cached")
+    table.add_column("agent")
+    for f in FORMATS:
+        table.add_column(f"{f} steps/s", justify="right")
+    for f in FORMATS:
+        table.add_column(f"compile s, {f}", justify="right")
+    for name in rows:
+        cells = [f"{rate[name, f]:.1f} ({rate[name, f] / base:.2f}x)" if (name, f) in rate else "-" for f in FORMATS]
+        cells += [f"{compile_s[name, f][0]:.1f} / {compile_s[name, f][1]:.1f}" if (name, f) in compile_s else "-"
+                  for f in FORMATS]
+        table.add_row(name, *cells)
+    con.print(table)
+
+
+def process(args: argparse.Namespace) -> None:
+    """Plain SB3 alone for ``args.process`` steps, ``rl/sac.toml``'s learning_starts; its time."""
+    t0 = time.perf_counter()
+    model = sb3_model(load_sac_settings().learning_starts)
+    model.learn(args.process)
+    print(describe())
+    print(f"{SB3}: {args.process} steps in {time.perf_counter() - t0:.1f} s after imports "
+          f"({args.process / (time.perf_counter() - t0):.1f} steps/s)")
 
 
 def main() -> None:
@@ -72,33 +182,18 @@ def main() -> None:
     ap.add_argument("--warmup", type=int, default=600)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seeds", type=int, default=3, help="seeds of the stacked run (fpctl train --seeds)")
+    ap.add_argument("--process", type=int, metavar="STEPS",
+                    help="train plain SB3 alone for STEPS steps (a whole-process baseline)")
+    ap.add_argument("--first-update", nargs=2, metavar=("KIND", "FORMAT"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     th.set_num_threads(args.threads)
-    kinds = {"stable-baselines3 SAC(MlpPolicy)": ("sb3", False, False, 1),
-             "fpctl PaperSAC, eager step (fast_update=false)": ("ours", False, False, 1),
-             "fpctl PaperSAC, eager step, bf16": ("ours", True, False, 1),
-             "fpctl PaperSAC, compiled step (fast_update)": ("ours", False, True, 1),
-             "fpctl PaperSAC, compiled step, bf16 (fpctl train's default)": ("ours", True, True, 1),
-             f"fpctl train --seeds, {args.seeds} seeds stacked, bf16 (steps/s in all)": ("stack", True, True,
-                                                                                    args.seeds)}
-    with tempfile.TemporaryDirectory() as tmp:
-        learners = {name: build(k, args.warmup, bf, fast, n, Path(tmp)) for name, (k, bf, fast, n) in kinds.items()}
-        rates: dict[str, list[float]] = {name: [] for name in kinds}
-        for _ in range(args.repeats):
-            for name, learner in learners.items():
-                t0 = time.perf_counter()
-                learner.advance(args.steps)
-                rates[name].append(learner.seeds * args.steps / (time.perf_counter() - t0))
-        for learner in learners.values():
-            if learner.stack is not None:
-                learner.stack.__exit__(None, None, None)
-    base = statistics.median(rates["stable-baselines3 SAC(MlpPolicy)"])
-    table = Table(title=f"SAC training, {args.threads} torch thread(s), {args.steps} steps x {args.repeats}")
-    for col in ("agent", "median steps/s", "best steps/s", "ratio (median)"):
-        table.add_column(col, justify="right")
-    for name, r in rates.items():
-        table.add_row(name, f"{statistics.median(r):.1f}", f"{max(r):.1f}", f"{statistics.median(r) / base:.2f}x")
-    Console(width=120).print(table)
+    private_compile_cache()  # before SB3's optimisers import torch._dynamo
+    if args.first_update:
+        first_update(args)
+    elif args.process:
+        process(args)
+    else:
+        bench(args)
 
 
 if __name__ == "__main__":
