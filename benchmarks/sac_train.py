@@ -12,8 +12,10 @@ each in float32 and with bfloat16 products side by side.
 
 The CPU comes first (:func:`fpctl.cpu.describe`): these rates hold for it only.
 After ``--warmup`` steps (random actions for the first half, then updates) the
-agents' ``--steps`` further steps are timed, ``--repeats`` times each,
-alternating the agents; the rate is the median. The compile is timed apart, in
+agents' ``--steps`` further steps are timed, ``--repeats`` times each, the agents
+taking turns, so that a machine whose speed drifts (other work on its cores)
+slows all alike; the rate is the median, and the spread of SB3's stretches shows
+how steady the machine was. The compile is timed apart, in
 fresh processes: the first update of a compiled step less one steady step, with
 an empty compile cache (a new folder, as a first run on a machine has) and again
 from the cache that compile left (as every later run with the same shapes has).
@@ -28,7 +30,7 @@ whole-process comparisons, e.g.::
 
 Usage::
 
-    python benchmarks/sac_train.py [--steps 1000] [--repeats 3] [--threads 1] [--seeds 3]
+    python benchmarks/sac_train.py [--steps 200] [--repeats 10] [--threads 1] [--seeds 3]
     python benchmarks/sac_train.py --process STEPS [--threads 1]
 """
 
@@ -150,8 +152,10 @@ def bench(args: argparse.Namespace) -> None:
     con.print(describe())
     con.print(f"fpctl train's defaults here: bf16 = {default.bf16!r} -> {fmt}; compile = {default.compile!r} -> "
               f"compiled past {COMPILE_PAYBACK[fmt]:,} gradient steps in {fmt} (fpctl.learn.settings.COMPILE_PAYBACK)")
+    sb3 = rates[SB3, "float32"]
     table = Table(title=f"SAC training, {args.threads} torch thread(s), {args.steps} steps x {args.repeats}: median "
-                        "steps/s (ratio to SB3); compile s of a fresh process: empty cache / cached")
+                        f"steps/s (ratio to SB3; SB3's stretches ranged {min(sb3):.0f}-{max(sb3):.0f} steps/s); "
+                        "compile s of a fresh process: empty cache / cached")
     table.add_column("agent")
     for f in FORMATS:
         table.add_column(f"{f} steps/s", justify="right")
@@ -177,8 +181,8 @@ def process(args: argparse.Namespace) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=1000)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--steps", type=int, default=200, help="steps of each timed stretch of each agent")
+    ap.add_argument("--repeats", type=int, default=10, help="timed stretches of each agent, taken in turns")
     ap.add_argument("--warmup", type=int, default=600)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seeds", type=int, default=3, help="seeds of the stacked run (fpctl train --seeds)")
