@@ -59,7 +59,7 @@ class SACSettings(Settings):
                                 "'auto': compile when the run has more gradient steps left than COMPILE_PAYBACK, "
                                 f"{COMPILE_PAYBACK['bfloat16']:,} in bfloat16 and {COMPILE_PAYBACK['float32']:,} "
                                 "in float32: the compile (about 35 s with an empty "
-                                "cache) over the 1.46 ms and 0.34 ms the compiled step saved per step, measured "
+                                "cache) over the 1.3 ms and 0.3 ms the compiled step saved per step, measured "
                                 "on a Sapphire Rapids (docs/decisions.rst, 'When the step compiles').",
                                 choices=("auto",))
     bf16: bool | str = param("auto", "", "Mixed precision: the networks' forward passes in bfloat16 (torch.autocast; "
