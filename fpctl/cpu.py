@@ -56,6 +56,7 @@ def cpu_model() -> str:
     return name or "unknown CPU"
 
 
+@functools.lru_cache(maxsize=1)
 def cpu_flags() -> frozenset[str]:
     """The CPU's instruction-set flags (``flags`` on x86, ``Features`` on Arm); empty where unknown."""
     info = _cpuinfo()

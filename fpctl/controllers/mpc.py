@@ -192,7 +192,7 @@ class MPC(Controller):
         self.steps = 0
         self.budget_hits = 0  # solves stopped by their time budget (time_budget, cold_time_budget, max_cpu_time)
         self.iterations = 0  # Gauss-Newton iterations (QP solves) over all steps
-        self.max_step_iterations = 0  # the most iterations one step took
+        self.most_step_iterations = 0  # the most iterations one step took
         self._build()
         self._reset()
 
@@ -455,7 +455,7 @@ class MPC(Controller):
         return {"count_solver_failures": self.failures, "count_qp_failures": sum(s.failures for s in steps),
                 "count_qp_backups": sum(s.backups for s in steps),
                 "count_budget_hits": self.budget_hits, "count_steps": self.steps,
-                "count_iterations": self.iterations, "most_step_iterations": self.max_step_iterations}
+                "count_iterations": self.iterations, "most_step_iterations": self.most_step_iterations}
 
     def _wall_for_model(self, s: Any, x: float, vx: float) -> tuple[float, float]:
         """The wall the model plans against: its surface and stiffness, as the arm observes them.
@@ -521,7 +521,7 @@ class MPC(Controller):
                 w, over, done = solver(w0, p, budget)
                 self.budget_hits += over
                 self.iterations += done
-                self.max_step_iterations = max(self.max_step_iterations, done)
+                self.most_step_iterations = max(self.most_step_iterations, done)
                 ok = w is not None
                 if w is None:
                     return None, False

@@ -172,9 +172,10 @@ class PaperSAC(SAC):
         """
         self.policy.set_training_mode(True)
         self._update_learning_rate(None)
-        # This step's update and those to the end of the learn() (SB3 sets _total_timesteps).
-        left = self.settings.updates(self.num_timesteps - 1, int(getattr(self, "_total_timesteps", 0)))
-        if self.settings.compiles(left) and (self._fast is None or not self._fast.compiled):
+        # Once the step is compiled nothing is left to decide; else: this step's update and those to the end
+        # of the learn() (SB3 sets _total_timesteps).
+        if (self._fast is None or not self._fast.compiled) and self.settings.compiles(
+                self.settings.updates(self.num_timesteps - 1, int(getattr(self, "_total_timesteps", 0)))):
             from fpctl.learn.fast import FastUpdate
 
             self._fast = FastUpdate(self, compile=True)
