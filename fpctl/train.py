@@ -305,6 +305,7 @@ def _export(model: Any, out: Path, config: Config, seed: int, steps: int, episod
     ``machine`` (:func:`_machine`, as the run's ``settings.json`` has it) where it is known.
     """
     from fpctl.learn.policy import export_policy
+    from fpctl.model import arm_name
 
     s = model.settings
     final = evaluate_greedy(_greedy(model, s, config), config, episodes)
@@ -312,7 +313,7 @@ def _export(model: Any, out: Path, config: Config, seed: int, steps: int, episod
                 | ({"scenario": scenario} if scenario else {}))
     meta = {"training": training, "seed": seed, "steps": steps,
             "metrics": final, "metrics_protocol": f"greedy, {episodes} episodes, seeds 1000.."} | (extra or {})
-    export_policy(model, out, meta)
+    export_policy(model, out, meta, arm=arm_name(config))  # with its weights' digest and the arm it was trained on
     return meta
 
 

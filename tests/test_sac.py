@@ -116,7 +116,7 @@ def test_exported_policy_matches_the_sb3_actor(tmp_path):
     model.learn(300)
     from fpctl.learn.policy import export_policy
 
-    export_policy(model, tmp_path / "p", {"seed": 5, "steps": 300})
+    export_policy(model, tmp_path / "p", {"seed": 5, "steps": 300}, arm="")
     net, desc = load_policy(tmp_path / "p")
     assert desc["architecture"]["hidden"] == [16, 16, 8] and desc["seed"] == 5
     rng = np.random.default_rng(0)
@@ -131,7 +131,7 @@ def test_loading_refuses_bad_files(tmp_path):
     model = PaperSAC(env, SACSettings(**TINY), seed=0)
     from fpctl.learn.policy import export_policy
 
-    w, j = export_policy(model, tmp_path / "p", {})
+    w, j = export_policy(model, tmp_path / "p", {}, arm="")
     with pytest.raises(PolicyError, match="not found"):
         load_policy(tmp_path / "nope")
     raw = w.read_bytes()

@@ -39,7 +39,14 @@ class SACControllerSettings(Settings):
 
 
 class SACController(Controller):
-    """Runs an exported SAC policy greedily."""
+    """Runs an exported SAC policy greedily.
+
+    The policy is the one its settings name, else the shipped one for the task's arm
+    (:meth:`policy_of`). It must be intact (its weights those its description's
+    SHA-256 names) and trained on the task's arm (its description's ``arm``,
+    :func:`fpctl.model.arm_name`), with one input per observation and one output per
+    joint; otherwise the controller is not built (:class:`ControllerError`).
+    """
 
     name = "sac"
     Settings = SACControllerSettings
@@ -50,10 +57,11 @@ class SACController(Controller):
 
     def __init__(self, config=None, settings=None) -> None:  # type: ignore[no-untyped-def]
         super().__init__(config, settings)
-        from fpctl.learn.policy import PolicyError, load_policy
+        from fpctl.learn.policy import PolicyError, check_arm, load_policy
         from fpctl.model import arm_name
 
-        path = self.policy_of(self.settings, arm_name(self.config))
+        arm = arm_name(self.config)
+        path = self.policy_of(self.settings, arm)
         try:
             self.net, self.description = load_policy(path)
         except PolicyError as exc:
@@ -66,6 +74,10 @@ class SACController(Controller):
                     else f"the task has {size}")
             raise ControllerError(f"{self.name}: policy {path} is for {self.net.obs_dim} observations and "
                                   f"{self.net.act_dim} actions; on this {n}-joint arm {kind} and {n}")
+        try:  # after the sizes, which say more where they differ; the arm, where they agree
+            check_arm(self.description, arm, path)
+        except PolicyError as exc:
+            raise ControllerError(f"{self.name}: {exc}") from None
         self.policy_path = str(path)
         self._obs = np.zeros(want)
         self._obs[-1] = self.settings.w_p

@@ -7,7 +7,15 @@ conventions, training settings and config, seed, steps, metrics). Its
 number format of the products (``"bfloat16"`` or ``"float32"``, what
 ``bf16 = "auto"`` chose there) and whether the gradient step was compiled;
 policies exported before it was recorded have none, and load the same. The
-weights are float32 either way. Loading runs
+weights are float32 either way.
+
+The description says what it goes with: ``weights_sha256``, the SHA-256 of the
+weights file (hex), and ``arm``, the name of the arm the policy was trained on
+(:func:`fpctl.model.arm_name`: the URDF's or robot sub-chain's name, empty for
+the paper's arm). Loading compares the weights with the digest and, where the
+caller names the task's arm, that arm with the policy's (:func:`check_arm`); a
+description without either field is refused, so that files which do not belong
+together are never run. Loading runs
 no pickle and no code from either file; a corrupt or mismatched file is a
 :class:`PolicyError` that says what is wrong. The network is
 :class:`~fpctl.learn.nets.PolicyNet`.
@@ -15,7 +23,9 @@ no pickle and no code from either file; a corrupt or mismatched file is a
 
 from __future__ import annotations
 
+import hashlib
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +35,7 @@ from fpctl._io import write_atomic
 from fpctl.errors import FpctlError
 from fpctl.learn.nets import PolicyNet, hidden
 
-__all__ = ["FORMAT", "PolicyError", "export_policy", "load_policy", "policy_paths"]
+__all__ = ["FORMAT", "PolicyError", "check_arm", "export_policy", "load_policy", "policy_paths"]
 
 FORMAT = "fpctl-sac-actor"
 VERSION = 1
@@ -35,7 +45,10 @@ VERSION = 1
 MAX_WIDTH = 4096
 MAX_PARAMETERS = 20_000_000
 MAX_JSON = 1_000_000
+#: The longest arm name a description may give (a robot and its moving joints: ``ur5__shoulder_lift_elbow_wrist_1``).
+MAX_ARM_NAME = 200
 _FLOATS = {"F16": th.float16, "BF16": th.bfloat16, "F32": th.float32, "F64": th.float64}
+_HEX64 = re.compile(r"[0-9a-fA-F]{64}")
 
 
 class PolicyError(FpctlError, ValueError):
@@ -49,13 +62,30 @@ def policy_paths(path: str | Path) -> tuple[Path, Path]:
     return base.with_suffix(".safetensors"), base.with_suffix(".json")
 
 
-def export_policy(model: Any, path: str | Path, meta: dict[str, Any]) -> tuple[Path, Path]:
+def export_policy(model: Any, path: str | Path, meta: dict[str, Any], *, arm: str) -> tuple[Path, Path]:
     """Write the actor of a trained :class:`fpctl.learn.sac.PaperSAC` as safetensors + JSON.
 
-    Returns the two paths. Both are written atomically.
+    Parameters
+    ----------
+    model : PaperSAC
+        The trained agent; only its actor is written.
+    path : str or Path
+        The policy's path, with or without a suffix (:func:`policy_paths`).
+    meta : dict
+        More entries of the description (``training``, ``seed``, ``steps``, ``metrics``, ...).
+    arm : str
+        The name of the arm it was trained on (:func:`fpctl.model.arm_name`; empty: the paper's arm),
+        recorded as ``arm`` with the weights' SHA-256 as ``weights_sha256``.
+
+    Returns
+    -------
+    tuple of Path
+        The weights file and the description, each written atomically (the weights first).
     """
     from safetensors.torch import save
 
+    if not isinstance(arm, str):
+        raise TypeError(f"arm must be an arm's name (fpctl.model.arm_name), got {type(arm).__name__}")
     actor = model.actor
     s = model.settings
     widths = hidden(s)
@@ -65,7 +95,9 @@ def export_policy(model: Any, path: str | Path, meta: dict[str, Any]) -> tuple[P
     net.load_state_dict(state)  # checks that the two architectures agree
     w_path, j_path = policy_paths(path)
     tensors = {k: v.detach().contiguous().float() for k, v in net.state_dict().items()}
-    write_atomic(w_path, save(tensors))
+    weights = save(tensors)
+    write_atomic(w_path, weights)
+    own = {"weights": w_path.name, "weights_sha256": hashlib.sha256(weights).hexdigest(), "arm": arm}
     desc = {
         "format": FORMAT,
         "version": VERSION,
@@ -75,8 +107,7 @@ def export_policy(model: Any, path: str | Path, meta: dict[str, Any]) -> tuple[P
         "observation": f"the environment's {net.obs_dim - int(s.conditioned)} numbers, as is (task §4)",
         "conditioned": None,
         "action": "tanh(mu) in [-1, 1]: joint torque / URDF effort limit",
-        "weights": w_path.name,
-    } | meta
+    } | own | meta | own  # what the weights are and their arm are this function's, whatever meta says
     if s.conditioned:
         desc["observation"] = (f"the environment's {net.obs_dim - 1} numbers, as is (task §4), then the reward's "
                                "position weight w_p (fpctl.env.WeightConditioned)")
@@ -85,14 +116,23 @@ def export_policy(model: Any, path: str | Path, meta: dict[str, Any]) -> tuple[P
     return w_path, j_path
 
 
-def load_policy(path: str | Path) -> tuple[PolicyNet, dict[str, Any]]:
+def load_policy(path: str | Path, arm: str | None = None) -> tuple[PolicyNet, dict[str, Any]]:
     """Load ``NAME.safetensors`` + ``NAME.json`` into a :class:`PolicyNet`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The policy, with or without a suffix (:func:`policy_paths`).
+    arm : str, optional
+        The task's arm (:func:`fpctl.model.arm_name`; empty: the paper's): the policy must have been
+        trained on it (:func:`check_arm`). ``None``: any arm (to read a policy, not to run it on a task).
 
     Raises
     ------
     PolicyError
-        Missing file, unreadable JSON, wrong format, corrupt weights, or weights that
-        do not match the described architecture.
+        Missing file, unreadable JSON, wrong format, a description without the weights' digest or the
+        arm's name, corrupt weights, weights that do not match the described architecture or are not
+        the ones described (their SHA-256 differs), or a policy trained on another arm than ``arm``.
     """
     from safetensors import SafetensorError
     from safetensors.torch import load_file
@@ -112,9 +152,17 @@ def load_policy(path: str | Path) -> tuple[PolicyNet, dict[str, Any]]:
     if desc.get("version") != VERSION:
         raise PolicyError(f"{j_path}: version {desc.get('version')!r} is not supported (expected {VERSION})")
     obs_dim, act_dim, widths = _architecture(desc, j_path)
+    digest = _recorded_digest(desc, j_path, w_path)
+    _recorded_arm(desc, j_path)
+    if arm is not None:
+        check_arm(desc, arm, j_path)
     with th.device("meta"):  # the declared network's tensors, shapes only: nothing is allocated
         shapes = {k: tuple(v.shape) for k, v in PolicyNet(obs_dim, act_dim, widths).state_dict().items()}
     _check_header(w_path, shapes, j_path.name)
+    found = _sha256(w_path)
+    if found != digest:
+        raise PolicyError(f"{w_path}: not the weights that {j_path} describes (their SHA-256 is {found[:16]}..., "
+                          f"its weights_sha256 {digest[:16]}...); keep each policy's two files together")
     try:
         tensors = load_file(str(w_path))
     except (SafetensorError, OSError, ValueError) as exc:
@@ -125,6 +173,72 @@ def load_policy(path: str | Path) -> tuple[PolicyNet, dict[str, Any]]:
     net.load_state_dict({k: v.float() for k, v in tensors.items()}, strict=True)  # names and shapes checked above
     net.eval()
     return net, desc
+
+
+def check_arm(desc: dict[str, Any], arm: str, path: str | Path) -> None:
+    """Refuse a policy trained on another arm than the task's ``arm``.
+
+    Parameters
+    ----------
+    desc : dict
+        The policy's description, as :func:`load_policy` returns it.
+    arm : str
+        The task's arm (:func:`fpctl.model.arm_name`; empty: the paper's).
+    path : str or Path
+        The policy (named in the error).
+
+    Raises
+    ------
+    PolicyError
+        The description names no arm, or another one (both are named).
+    """
+    j_path = policy_paths(path)[1]
+    trained = _recorded_arm(desc, j_path)
+    if trained != arm:
+        raise PolicyError(f"{j_path}: trained on {_arm_label(trained)}, but the task's arm is {_arm_label(arm)}; "
+                          "a policy runs only on the arm it was trained on (fpctl train on this arm trains one)")
+
+
+def _arm_label(name: str) -> str:
+    return f"the arm {name!r}" if name else "the paper's arm ('')"
+
+
+def _recorded_arm(desc: dict[str, Any], j_path: Path) -> str:
+    """The description's ``arm``: a string of at most :data:`MAX_ARM_NAME` characters."""
+    if "arm" not in desc:
+        raise PolicyError(f"{j_path}: no arm, the name of the arm the policy was trained on (exported by an older "
+                          "fpctl?); export it again (fpctl export), or add it (fpctl.model.arm_name of the training "
+                          "config, '' for the paper's arm)")
+    arm = desc["arm"]
+    if not isinstance(arm, str) or len(arm) > MAX_ARM_NAME:
+        raise PolicyError(f"{j_path}: arm must be an arm's name (fpctl.model.arm_name, '' for the paper's arm) of "
+                          f"at most {MAX_ARM_NAME} characters, got {str(arm)[:40]!r}")
+    return arm
+
+
+def _recorded_digest(desc: dict[str, Any], j_path: Path, w_path: Path) -> str:
+    """The description's ``weights_sha256``: 64 hexadecimal digits, lower case."""
+    if "weights_sha256" not in desc:
+        raise PolicyError(f"{j_path}: no weights_sha256, the SHA-256 of the weights it describes (exported by an "
+                          f"older fpctl?); export it again (fpctl export), or add it (sha256sum {w_path.name}) "
+                          "once you know the two files belong together")
+    digest = desc["weights_sha256"]
+    if not isinstance(digest, str) or not _HEX64.fullmatch(digest):
+        raise PolicyError(f"{j_path}: weights_sha256 must be the 64 hexadecimal digits of a SHA-256, "
+                          f"got {str(digest)[:40]!r}")
+    return digest.lower()
+
+
+def _sha256(path: Path) -> str:
+    """The SHA-256 of a file (hex), read in pieces."""
+    h = hashlib.sha256()
+    try:
+        with path.open("rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+    except OSError as exc:
+        raise PolicyError(f"{path}: cannot be read ({exc})") from None
+    return h.hexdigest()
 
 
 def _architecture(desc: dict[str, Any], j_path: Path) -> tuple[int, int, tuple[int, int, int]]:
