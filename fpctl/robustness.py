@@ -177,7 +177,7 @@ def make_plan(controllers: Sequence[str], config: Config, families: Mapping[str,
     index: dict[tuple[str, str], int] = {}
     rows: list[Row] = []
     for ctrl in controllers:
-        digest = fingerprint(ctrl)
+        digest = fingerprint(ctrl, config)  # as loaded for the task's arm
         for family, magnitude, scenario in plants:
             slug = _slug(scenario, config, family == SCENARIO)
             if (ctrl, slug) not in index:

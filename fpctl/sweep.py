@@ -176,7 +176,9 @@ def make_jobs(family: str, weights: Sequence[float], out: str | Path, *, seeds: 
                     episodes=episodes, eval_seed=eval_seed) for w in weights for s in seeds]
     if family == "conditioned":
         return _conditioned_jobs(weights, out, policy, cfg, settings, episodes, eval_seed)
-    mark = fingerprint("mpc") if family == "mpc" else ""
+    # The MPC as loaded for the task's arm, and the paper's tuning, which _mpc_point rescales: both, so that
+    # an edit of either runs the points again.
+    mark = fingerprint("mpc", config) + fingerprint("mpc") if family == "mpc" else ""
     return [Job(family, w, str(out), config=cfg, settings=dict(settings or {}), episodes=episodes,
                 eval_seed=eval_seed, fingerprint=mark) for w in weights]
 

@@ -29,6 +29,7 @@ import importlib
 import os
 import sys
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Callable
 
 from fpctl.config import Config
@@ -146,12 +147,32 @@ def make(name: str, config: Any = None, settings: Any = None, **kwargs: Any) -> 
     return get_spec(name).load()(config or Config(), settings=settings, **kwargs)
 
 
-def fingerprint(controller: str) -> str:
-    """A digest of a controller as shipped: its settings, the files they load (a policy) and the source of
-    the modules of its class and the classes it derives from.
+def fingerprint(controller: str, config: Config | None = None) -> str:
+    """A digest of a controller as it is loaded for the task ``config``'s arm.
+
+    It covers what :meth:`Controller.__init__` reads for that arm
+    (:func:`fpctl.model.arm_name`): the values of its settings and the bytes of
+    the file they come from (``baselines/<arm>/<name>.toml`` when the arm has one,
+    else the paper's ``baselines/<name>.toml``), the files those settings load
+    (:meth:`Controller.data_files`: a policy, the arm's own where one is shipped),
+    the arm's description (the URDF's bytes; a robot's name and the version of
+    ``example-robot-data``) and the source of the modules of its class and the
+    classes it derives from.
 
     Experiments that keep results (``fpctl robustness``, ``fpctl sweep``) store it with each, and evaluate
     again when it changes.
+
+    Parameters
+    ----------
+    controller : str
+        A name :func:`get_spec` knows.
+    config : Config, optional
+        The task the controller is built for; ``None``: the task's defaults (the paper's arm).
+
+    Returns
+    -------
+    str
+        16 hexadecimal digits.
     """
     import hashlib
     import inspect
@@ -159,13 +180,21 @@ def fingerprint(controller: str) -> str:
     import sys
     from dataclasses import asdict
 
+    from fpctl import resources
     from fpctl.config import load_settings
+    from fpctl.model import arm_name
 
+    cfg = config if config is not None else Config()
+    arm = arm_name(cfg)
     cls = get_spec(controller).load()
-    settings, _ = load_settings(cls.Settings, None, controller)
+    settings, provenance = load_settings(cls.Settings, None, cls.name, arm=arm)
     h = hashlib.sha256(json.dumps(asdict(settings), sort_keys=True, default=str).encode())
-    for path in cls.data_files(settings):
+    if "file" in provenance:  # which shipped file (the arm's own or the paper's), and its bytes
+        path = Path(provenance["file"])
+        h.update(_relative(path, resources.shipped("baselines")).encode() + b"\0" + path.read_bytes())
+    for path in _data_files(cls, settings, arm):
         h.update(path.read_bytes() if path.is_file() else b"missing:" + str(path).encode())
+    h.update(_arm_description(cfg))
     modules = dict.fromkeys(k.__module__ for k in cls.__mro__ if k.__module__ != "builtins")
     for name in modules:
         try:
@@ -173,6 +202,61 @@ def fingerprint(controller: str) -> str:
         except (OSError, TypeError, KeyError):
             h.update(name.encode())  # no source to read (a frozen or interactive module): its name only
     return h.hexdigest()[:16]
+
+
+def _relative(path: Path, folder: Path) -> str:
+    """``path`` inside ``folder`` (POSIX), else the whole path."""
+    try:
+        return path.resolve().relative_to(folder.resolve()).as_posix()
+    except ValueError:
+        return str(path)
+
+
+def _data_files(cls: type[Controller], settings: Any, arm: str) -> list[Path]:
+    """The files beyond its settings that ``cls`` loads with ``settings`` on ``arm``.
+
+    A :meth:`Controller.data_files` that takes ``arm`` names them itself. One that
+    does not names the paper's arm's; then the arm's copy of each shipped one,
+    ``<folder>/<arm>/<file>`` beside ``<folder>/<file>`` (the layout of the shipped
+    per-arm policies and settings), is added where it exists: the files it may
+    load, both.
+    """
+    import inspect
+
+    from fpctl import resources
+
+    try:
+        takes_arm = "arm" in inspect.signature(cls.data_files).parameters
+    except (TypeError, ValueError):  # no signature to read
+        takes_arm = False
+    if takes_arm:
+        return list(cls.data_files(settings, arm=arm))
+    files = list(cls.data_files(settings))
+    if not arm:
+        return files
+    shipped = [resources.shipped(folder).resolve() for folder in ("rl", "baselines")]
+    own = []
+    for path in files:
+        copy = path.parent / arm / path.name
+        if copy.is_file() and any(path.resolve().is_relative_to(top) for top in shipped):
+            own.append(copy)
+    return files + own
+
+
+def _arm_description(config: Config) -> bytes:
+    """What the arm of ``config`` is read from: its URDF's bytes, or a robot's name and the version of
+    ``example-robot-data`` that describes it."""
+    from fpctl.model import resolve_urdf
+
+    if config.arm.robot:
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            where = version("example-robot-data")
+        except PackageNotFoundError:
+            where = "unknown"
+        return f"robot:{config.arm.robot}:example-robot-data {where}".encode()
+    return resolve_urdf(config.arm.urdf).read_bytes()
 
 
 register("pid", "fpctl.controllers.pid:PID", "the paper's Cartesian PID baseline (no force feedback)")
