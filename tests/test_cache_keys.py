@@ -14,7 +14,7 @@ from typing import ClassVar
 import numpy as np
 import pytest
 
-import fpctl.controllers.sac  # noqa: F401 - imported before its reference to shipped is replaced
+import fpctl.controllers.sac  # imported before its reference to shipped is replaced
 from fpctl import controllers, resources, robustness, sweep
 from fpctl.compare import evaluate
 from fpctl.config import Config
