@@ -31,12 +31,14 @@ stable-baselines3's own in float32, to 1e-5).
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch as th
 from torch.nn import functional as F
 
@@ -180,6 +182,38 @@ def private_compile_cache() -> Path:
     return path
 
 
+def _workers_off_the_current_folder() -> None:
+    """Keep the current folder off the import path of the Python processes Inductor starts.
+
+    Inductor gives its compile workers and its probes of the CPU
+    (``python -c ...``) a ``PYTHONPATH`` of this process's ``sys.path``
+    (``torch._inductor.utils.python_subprocess_env``), unless
+    ``TORCH_CUSTOM_PYTHONPATH`` says otherwise. ``sys.path`` can hold the current
+    folder (``""`` under ``python -c`` or ``-m``, the folder itself where a
+    ``module:Class`` controller was looked up there), and a ``ctypes.py`` or
+    ``triton.py`` there would then be imported by those processes. So, unless the
+    user has set it, the variable is set to ``sys.path`` without the current
+    folder and without relative entries (read against the current folder);
+    those processes import only torch and the standard library.
+    """
+    if "TORCH_CUSTOM_PYTHONPATH" in os.environ:
+        return
+    here = os.path.realpath(os.getcwd())
+    keep = [p for p in sys.path if p and os.path.isabs(p) and os.path.realpath(p) != here]
+    os.environ["TORCH_CUSTOM_PYTHONPATH"] = os.pathsep.join(dict.fromkeys(keep))
+
+
+def _reason(exc: BaseException) -> str:
+    """One line on why a compile failed: the compiler's own error (Dynamo wraps it), its first line."""
+    seen = set()
+    while getattr(exc, "inner_exception", None) is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        exc = exc.inner_exception  # type: ignore[attr-defined]
+    text = next((line.strip() for line in str(exc).splitlines() if line.strip()), "")
+    reason = f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+    return reason if len(reason) <= 300 else reason[:297] + "..."
+
+
 def _headers_into(path: Path) -> None:
     """Inductor's precompiled headers under ``path`` (see :func:`private_compile_cache`)."""
     from torch._inductor import codecache
@@ -215,6 +249,21 @@ class FastUpdate:
         Each seed's generators of the noise and of its minibatch's indices. Without
         them (one model, as stable-baselines3's ``train``) the noise comes from
         torch's global generator and the minibatch from the buffer's ``sample``.
+
+    Notes
+    -----
+    A compiled step that cannot be built (no C++ compiler, a cache removed or
+    corrupted under it, any error of ``torch.compile``, Dynamo or Inductor) does
+    not end the training: the step runs eagerly instead, an uncompiled run's
+    numbers, and one line on stderr says why (:attr:`failure`). Inductor compiles at the
+    first call of each loss, forward at the call and backward at the first
+    ``backward()``, so the actor's compile comes after the critics' Adam step has
+    changed their weights and moments. The first compiled step (:meth:`attempt`)
+    therefore starts from a copy of everything a step changes (weights,
+    gradients, optimiser states, the generators of the minibatch and the noise)
+    and, where it fails, puts it all back before the eager step runs: no half of
+    a step is applied twice and the eager step draws the same minibatch and noise.
+    The compile is not tried again.
     """
 
     def __init__(self, models: Any, compile: bool = True, generators: list[tuple[Any, Any]] | None = None) -> None:
@@ -225,13 +274,54 @@ class FastUpdate:
         self.target = [p for m in self.models for p in critic_params(m.critic_target)]
         #: Whether the products run in bfloat16 (the settings' ``bf16`` as resolved on this CPU).
         self.bf16 = self.models[0].settings.uses_bf16()
-        #: Whether the two losses are compiled (``compile``).
+        #: Whether the two losses are compiled (``compile``, and the compiled step could be built).
         self.compiled = bool(compile)
+        #: Why the compiled step could not be built (it then runs eagerly); None when it could, or was not asked.
+        self.failure: str | None = None
+        self._built = False  # whether a compiled step has run to its end
         self.critic_loss, self.actor_loss = critic_loss, actor_loss
         if compile:
+            _workers_off_the_current_folder()
             private_compile_cache()
-            self.critic_loss = th.compile(critic_loss, dynamic=False)
-            self.actor_loss = th.compile(actor_loss, dynamic=False)
+            try:
+                self.critic_loss = th.compile(critic_loss, dynamic=False)
+                self.actor_loss = th.compile(actor_loss, dynamic=False)
+            except Exception as exc:  # noqa: BLE001 - whatever stops the compile, the eager step runs
+                self._fall_back(exc)
+
+    def _fall_back(self, exc: BaseException) -> None:
+        """The eager losses from now on, and the one line on stderr that says why."""
+        self.compiled = False
+        self.critic_loss, self.actor_loss = critic_loss, actor_loss
+        self.failure = _reason(exc)
+        print(f"fpctl: the compiled gradient step could not be built ({self.failure}); training goes on with "
+              "the eager step", file=sys.stderr, flush=True)
+
+    def _state(self) -> tuple[Any, ...]:
+        """A copy of what a step changes: weights, gradients, optimiser states, the generators it draws from."""
+        params = [*self.actor, *self.critic, *self.target, *(m.log_ent_coef for m in self.models)]
+        optimisers = [o for m in self.models for o in (m.actor.optimizer, m.critic.optimizer, m.ent_coef_optimizer)]
+        states = [{p: {k: v.clone() if isinstance(v, th.Tensor) else copy.deepcopy(v) for k, v in st.items()}
+                   for p, st in o.state.items()} for o in optimisers]
+        generators = (th.get_rng_state(), np.random.get_state(),
+                      [(g.get_state(), rng.bit_generator.state) for g, rng in self.generators or ()])
+        return params, [p.detach().clone() for p in params], [p.grad for p in params], optimisers, states, generators
+
+    def _restore(self, saved: tuple[Any, ...]) -> None:
+        """Everything :meth:`_state` copied, as it was."""
+        params, values, grads, optimisers, states, (torch_rng, numpy_rng, own) = saved
+        with th.no_grad():
+            for p, v, g in zip(params, values, grads):
+                p.copy_(v)
+                p.grad = g
+        for o, st in zip(optimisers, states):
+            o.state.clear()
+            o.state.update(st)
+        th.set_rng_state(torch_rng)
+        np.random.set_state(numpy_rng)
+        for (g, rng), (g_state, rng_state) in zip(self.generators or (), own):
+            g.set_state(g_state)
+            rng.bit_generator.state = rng_state
 
     @staticmethod
     def _adam(optimisers: list[Any]) -> None:
@@ -283,7 +373,34 @@ class FastUpdate:
 
     def __call__(self, batch_size: int) -> th.Tensor:
         """One step on a minibatch of ``batch_size`` from each model's buffer; returns each seed's
-        ``[alpha, alpha_loss, critic_loss, actor_loss]``, ``[S, 4]``."""
+        ``[alpha, alpha_loss, critic_loss, actor_loss]``, ``[S, 4]``.
+
+        Eagerly where the compiled step could not be built (see the class's notes).
+        """
+        out = self.attempt(batch_size)
+        return self._step(batch_size) if out is None else out
+
+    def attempt(self, batch_size: int) -> th.Tensor | None:
+        """One step as :meth:`__call__` takes it, or ``None`` where the compiled step could not be built.
+
+        ``None`` leaves the models, their optimisers and the generators as they
+        were before the call (nothing of the step is applied), and this object
+        eager from then on (:attr:`compiled` false, :attr:`failure` why), so that
+        the caller can take an eager step of its own instead.
+        """
+        if not self.compiled or self._built:
+            return self._step(batch_size)
+        saved = self._state()
+        try:
+            out = self._step(batch_size)
+        except Exception as exc:  # noqa: BLE001 - compiling is the one difference from the eager step
+            self._restore(saved)
+            self._fall_back(exc)
+            return None
+        self._built = True
+        return out
+
+    def _step(self, batch_size: int) -> th.Tensor:
         ms = self.models
         batches = self._batches(batch_size)
         obs = th.stack([d.observations for d in batches]).float()  # as SB3's feature extractor

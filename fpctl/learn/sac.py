@@ -17,7 +17,8 @@ has one), automatic entropy with target ``-2``, buffer 300,000, batch 256,
 faster :meth:`~PaperSAC.train`. By default (``fast_update``), in a run long enough
 to pay for the compile (setting ``compile``), each gradient step is
 :class:`fpctl.learn.fast.FastUpdate`'s: the two losses as functions of the weights,
-compiled with ``torch.compile``. Otherwise it is SB3's step in eager PyTorch
+compiled with ``torch.compile`` (where it cannot be built, the run goes on with the
+eager step, and says so once). Otherwise it is SB3's step in eager PyTorch
 with fused Adam, one fused Polyak update (``torch._foreach_lerp_``), no gradients
 into the critics' weights from the actor loss (SB3 computes and discards them),
 and one host synchronisation per update for logging. Either way the sequence of
@@ -131,6 +132,8 @@ class PaperSAC(SAC):
     #: gradient update: where a training run checkpoints (:mod:`fpctl.learn.checkpoint`).
     after_store: Any = None
     _fast: Any = None  # the compiled step (fpctl.learn.fast.FastUpdate), built at the first update that compiles
+    #: Why the compiled step could not be built in this process (FastUpdate.failure); it is then not tried again.
+    _compile_failure: str | None = None
     #: A checkpoint's step whose gradient update is still to do (set by :func:`fpctl.learn.checkpoint.load`).
     pending_update: bool = False
 
@@ -169,25 +172,40 @@ class PaperSAC(SAC):
         ``learn()`` pays for it. Uncompiled, the step is the eager one below, which is faster than
         ``FastUpdate(compile=False)`` for one seed (docs/decisions.rst, "When the step compiles"). Either
         step computes in the format of :meth:`~fpctl.learn.settings.SACSettings.uses_bf16`.
+
+        Where the compiled step cannot be built (:meth:`fpctl.learn.fast.FastUpdate.attempt`: nothing of
+        that step applied, one line on stderr), this and every later step of the model is the eager one,
+        the step an uncompiled run takes, from the same minibatch and noise.
         """
         self.policy.set_training_mode(True)
         self._update_learning_rate(None)
-        # Once the step is compiled nothing is left to decide; else: this step's update and those to the end
-        # of the learn() (SB3 sets _total_timesteps).
-        if (self._fast is None or not self._fast.compiled) and self.settings.compiles(
+        # Once the step is compiled, or could not be, nothing is left to decide; else: this step's update and
+        # those to the end of the learn() (SB3 sets _total_timesteps).
+        undecided = (self._fast is None or not self._fast.compiled) and self._compile_failure is None
+        if undecided and self.settings.compiles(
                 self.settings.updates(self.num_timesteps - 1, int(getattr(self, "_total_timesteps", 0)))):
             from fpctl.learn.fast import FastUpdate
 
             self._fast = FastUpdate(self, compile=True)
-        if self._fast is not None:
-            stats = th.zeros(4)
-            for _ in range(gradient_steps):
-                stats += self._fast(batch_size)[0]
-            self._log_update(gradient_steps, stats)
-            return
+            if self._fast.failure is not None:
+                self._compile_failure, self._fast = self._fast.failure, None
+        stats = th.zeros(4)
+        done = 0
+        while self._fast is not None and done < gradient_steps:
+            out = self._fast.attempt(batch_size)
+            if out is None:  # not built, nothing applied (FastUpdate said why): the eager step from here on
+                self._compile_failure, self._fast = self._fast.failure, None
+                break
+            stats += out[0]
+            done += 1
+        self._eager_steps(gradient_steps - done, batch_size, stats)
+        self._log_update(gradient_steps, stats)
+
+    def _eager_steps(self, gradient_steps: int, batch_size: int, stats: th.Tensor) -> None:
+        """``gradient_steps`` of SB3's step in eager PyTorch; their ``[alpha, alpha_loss, critic_loss,
+        actor_loss]`` added to ``stats``."""
         actor, critic, critic_target = self.actor, self.critic, self.critic_target
         log_alpha, target_entropy = self.log_ent_coef, float(self.target_entropy)
-        stats = th.zeros(4)
         autocast = th.autocast("cpu", dtype=th.bfloat16, enabled=self.settings.uses_bf16())
         for _ in range(gradient_steps):
             data = self.replay_buffer.sample(batch_size)  # type: ignore[union-attr]
@@ -227,7 +245,6 @@ class PaperSAC(SAC):
             with th.no_grad():
                 th._foreach_lerp_(self._target_params, self._critic_params, self.tau)
                 stats += th.stack([alpha.reshape(()), alpha_loss.detach(), critic_loss.detach(), actor_loss.detach()])
-        self._log_update(gradient_steps, stats)
 
     def _log_update(self, gradient_steps: int, stats: th.Tensor) -> None:
         self._n_updates += gradient_steps
