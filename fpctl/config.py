@@ -28,12 +28,23 @@ The same machinery serves every component's own settings (a controller's
 gains, SAC's hyperparameters): a frozen dataclass deriving from
 :class:`Settings` whose fields are declared with :func:`param`, read from TOML
 or a dict by :func:`load_settings`.
+
+Every file and string read here is bounded before it is parsed (docs/decisions.rst,
+"Parsers that cannot be made to crash or hang"): only a regular file of at most
+:data:`MAX_TOML_BYTES`, nested at most :data:`MAX_DEPTH` levels deep, and
+overrides of at most :data:`MAX_OVERRIDE_CHARS` characters. Whatever is wrong
+with one is a :class:`ConfigError` of one line.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+import os
+import re
+import reprlib
+import stat
 import sys
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -48,6 +59,10 @@ from fpctl.errors import FpctlError
 from fpctl.resources import shipped
 
 __all__ = [
+    "MAX_DEPTH",
+    "MAX_INT",
+    "MAX_OVERRIDE_CHARS",
+    "MAX_TOML_BYTES",
     "ActuatorConfig",
     "ArmConfig",
     "Config",
@@ -59,18 +74,79 @@ __all__ = [
     "Settings",
     "TaskConfig",
     "WallConfig",
+    "check_depth",
+    "check_field",
     "check_keys",
     "describe_fields",
     "load_settings",
     "load_toml",
     "param",
     "range_text",
+    "read_bounded",
+    "shown",
+    "shown_name",
     "split_override",
 ]
+
+#: The largest TOML file fpctl reads (a config, a scenario, settings), in bytes: 1 MiB, some 350 times the
+#: largest shipped one (3 kB), and parsed in about a second.
+MAX_TOML_BYTES = 1 << 20
+#: The deepest nesting of arrays and tables (dotted keys included) in a TOML file or override: the shipped
+#: files nest at most 7 levels; Python's parser recurses (and fails) some 400 levels down.
+MAX_DEPTH = 32
+#: The longest ``section.field=value`` override (``--set``, ``--plant-set``, ``--sac-set``), in characters.
+MAX_OVERRIDE_CHARS = 4096
+#: The largest magnitude of an integer field: what a signed 64-bit integer holds, as numpy and torch take it.
+MAX_INT = 2**63 - 1
 
 
 class ConfigError(FpctlError, ValueError):
     """A configuration value is unknown, of the wrong type or out of range."""
+
+
+class _Shown(reprlib.Repr):
+    """``repr`` cut short: a few levels, a few items, integers too long for ``int`` to print told by size."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.maxlevel, self.maxlist, self.maxtuple, self.maxdict, self.maxstring, self.maxother = 3, 6, 6, 4, 60, 60
+
+    def repr_int(self, x: int, level: int) -> str:
+        if x.bit_length() <= 64:
+            return repr(x)
+        return f"{'-' if x < 0 else ''}<an integer of about {int(x.bit_length() * math.log10(2)) + 1} digits>"
+
+
+_SHOWN = _Shown()
+
+
+def shown(value: Any, limit: int = 120) -> str:
+    """``value`` as an error message shows it: its ``repr``, on one line and at most about ``limit`` characters.
+
+    Nested containers show a few levels and items, long strings their start, and
+    integers too long to print their size, so that no value a file can hold makes
+    a message long, multi-line, or fail to be made.
+
+    Examples
+    --------
+    >>> shown([[[[1]]]]), shown(10**400), shown("a\\nb")
+    ('[[[[...]]]]', '<an integer of about 401 digits>', "'a\\\\nb'")
+    """
+    try:
+        text = _SHOWN.repr(value)
+    except Exception:  # noqa: BLE001 - any value's repr may fail (it is user data); its type still tells
+        text = f"<a {type(value).__name__}>"
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def shown_name(name: Any) -> str:
+    """A key or path as a message names it: as is when short and printable, else :func:`shown` (quoted, escaped).
+
+    >>> shown_name("wall.x"), shown_name("a\\nb")
+    ('wall.x', "'a\\\\nb'")
+    """
+    text = str(name)
+    return text if len(text) <= 200 and text.isprintable() else shown(text)
 
 
 def param(
@@ -135,7 +211,7 @@ class Section:
     _name: str = ""
 
     def __post_init__(self) -> None:
-        hints = get_type_hints(type(self))
+        hints = _hints(type(self))
         for f in fields(self):
             value = getattr(self, f.name)
             object.__setattr__(self, f.name, _coerce(self._name, f, hints[f.name], value))
@@ -148,49 +224,65 @@ class Section:
         raise ConfigError(f"{self._name}.{name}: {message}")
 
 
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    """The type hints of a section or settings class, resolved once (``get_type_hints`` is slow)."""
+    return get_type_hints(cls)
+
+
 def _coerce(section: str, f: dataclasses.Field, hint: Any, value: Any) -> Any:
     meta = f.metadata
     where = f"{section}.{f.name}"
     unit = f" ({meta['unit']})" if meta.get("unit") else ""
     if hint is bool:
         if not isinstance(value, bool):
-            raise ConfigError(f"{where}: must be true or false, got {value!r}")
+            raise ConfigError(f"{where}: must be true or false, got {shown(value)}")
         return value
     if hint == bool | str:  # a switch with words of its own: true, false or one of choices
         if not isinstance(value, bool) and value not in (meta["choices"] or ()):
-            raise ConfigError(f"{where}: must be {range_text(meta, hint)}, got {value!r}")
+            raise ConfigError(f"{where}: must be {range_text(meta, hint)}, got {shown(value)}")
         return value
     if hint is str:
         if not isinstance(value, str):
-            raise ConfigError(f"{where}: must be a string, got {value!r}")
+            raise ConfigError(f"{where}: must be a string, got {shown(value)}")
         if meta["choices"] and value not in meta["choices"]:
-            raise ConfigError(f"{where}: must be {range_text(meta)}, got {value!r}")
+            raise ConfigError(f"{where}: must be {range_text(meta)}, got {shown(value)}")
         return value
     if hint is float:
         return _number(where, meta, value, unit)
     if hint == tuple[float, float]:
         if not isinstance(value, (list, tuple)) or len(value) != 2:
-            raise ConfigError(f"{where}: must be a pair [low, high]{unit}, got {value!r}")
+            raise ConfigError(f"{where}: must be a pair [low, high]{unit}, got {shown(value)}")
         lo, hi = (_number(where, meta, v, unit) for v in value)
         if not lo < hi:
             raise ConfigError(f"{where}: low must be below high, got [{lo:g}, {hi:g}]{unit}")
         return (lo, hi)
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{where}: must be an integer, got {value!r}")
+            raise ConfigError(f"{where}: must be an integer, got {shown(value)}")
         _in_range(where, meta, value, unit)
+        if abs(value) > MAX_INT:  # within a range open at one end, but more than numpy's integers hold
+            raise ConfigError(f"{where}: must be within ±{MAX_INT}{unit}, a 64-bit integer, got {_number_text(value)}")
         return value
     raise TypeError(f"unsupported config type {hint!r} for {where}")  # pragma: no cover
 
 
 def _number(where: str, meta: Any, value: Any, unit: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"{where}: must be a number{unit}, got {value!r}")
-    value = float(value)
+        raise ConfigError(f"{where}: must be a number{unit}, got {shown(value)}")
+    try:
+        value = float(value)
+    except OverflowError:  # an integer past the largest float (1.8e308)
+        raise ConfigError(f"{where}: must be a finite number{unit}, got {_number_text(value)}") from None
     if not math.isfinite(value):
         raise ConfigError(f"{where}: must be finite{unit}, got {value!r}")
     _in_range(where, meta, value, unit)
     return value
+
+
+def _number_text(value: float) -> str:
+    """A number as a message shows it: a float by ``:g``, an integer whole (:func:`shown`: by size when huge)."""
+    return shown(value) if isinstance(value, int) else f"{value:g}"
 
 
 def in_range(meta: Any, value: float) -> bool:
@@ -202,7 +294,7 @@ def in_range(meta: Any, value: float) -> bool:
 
 def _in_range(where: str, meta: Any, value: float, unit: str) -> None:
     if not in_range(meta, value):
-        raise ConfigError(f"{where}: must be {range_text(meta)}{unit}, got {value:g}")
+        raise ConfigError(f"{where}: must be {range_text(meta)}{unit}, got {_number_text(value)}")
 
 
 @dataclass(frozen=True)
@@ -392,9 +484,9 @@ class Config:
         kwargs = {}
         for name, values in data.items():
             if name not in _SECTIONS:
-                raise ConfigError(f"{name}: unknown section; sections are: {', '.join(_SECTIONS)}")
+                raise ConfigError(f"{shown_name(name)}: unknown section; sections are: {', '.join(_SECTIONS)}")
             if not isinstance(values, dict):
-                raise ConfigError(f"{name}: must be a table of fields, got {values!r}")
+                raise ConfigError(f"{name}: must be a table of fields, got {shown(values)}")
             section = _SECTIONS[name]
             check_keys(name, values, [f.name for f in fields(section)])
             kwargs[name] = section(**values)
@@ -402,8 +494,21 @@ class Config:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Config:
-        """Load a TOML file of sections; see :meth:`from_dict`."""
-        return cls.from_dict(load_toml(path))
+        """Load a TOML file of sections; see :meth:`from_dict`.
+
+        Raises
+        ------
+        ConfigError
+            A file that cannot be read (:func:`load_toml`), or a bad value: naming
+            the file and the field.
+        """
+        data = load_toml(path)
+        try:
+            return cls.from_dict(data)
+        except ConfigError as exc:
+            raise ConfigError(f"{shown_name(path)}: {exc}") from None
+        except (RecursionError, OverflowError, MemoryError) as exc:  # a backstop: nothing should raise these
+            raise ConfigError(f"{shown_name(path)}: cannot be checked ({type(exc).__name__})") from None
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """Plain nested dict (tuples as lists), suitable for TOML or JSON."""
@@ -422,10 +527,10 @@ class Config:
         items = overrides.items() if isinstance(overrides, dict) else (split_override(o) for o in overrides)
         data = self.to_dict()
         for key, value in items:
-            section, _, name = key.partition(".")
+            section, _, name = str(key).partition(".")
             if not name or section not in data:
                 raise ConfigError(
-                    f"{key}: overrides are section.field=value with section one of {', '.join(_SECTIONS)}"
+                    f"{shown_name(key)}: overrides are section.field=value with section one of {', '.join(_SECTIONS)}"
                 )
             check_keys(section, [name], list(data[section]))
             data[section][name] = value
@@ -433,16 +538,70 @@ class Config:
 
 
 def split_override(text: str) -> tuple[str, Any]:
-    """``"key=value"`` as ``(key, value)``, the value parsed as TOML (a bare word as a string)."""
+    """``"key=value"`` as ``(key, value)``, the value parsed as TOML (a bare word as a string).
+
+    Raises
+    ------
+    ConfigError
+        No ``=`` or no key; more than :data:`MAX_OVERRIDE_CHARS` characters, or
+        more than one line; a value nested deeper than :data:`MAX_DEPTH`.
+
+    Examples
+    --------
+    >>> split_override("wall.x=0.7"), split_override("wall.model=hunt_crossley")
+    (('wall.x', 0.7), ('wall.model', 'hunt_crossley'))
+    """
+    if not isinstance(text, str):
+        raise ConfigError(f"override {shown(text)}: expected section.field=value")
+    if len(text) > MAX_OVERRIDE_CHARS:
+        raise ConfigError(f"override {shown(text, 60)}: longer than {MAX_OVERRIDE_CHARS} characters")
+    if "\n" in text or "\r" in text:
+        raise ConfigError(f"override {shown(text, 60)}: must be one line")
     key, sep, raw = text.partition("=")
     if not sep or not key.strip():
-        raise ConfigError(f"override {text!r}: expected section.field=value")
+        raise ConfigError(f"override {shown(text)}: expected section.field=value")
+    where = f"override {shown_name(key.strip())}"
     raw = raw.strip()
+    check_depth(raw, where)
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw
+    except (ValueError, RecursionError, OverflowError, MemoryError) as exc:  # the parser's own limits
+        raise ConfigError(f"{where}: the value cannot be read ({_first_line(exc)})") from None
+    check_depth(value, where)
     return key.strip(), value
+
+
+def check_field(key: str, value: Any) -> Any:
+    """``value`` checked as config field ``key`` (``"section.field"``) of the task's defaults; returned as taken.
+
+    The same as ``Config().with_overrides({key: value})`` (a :class:`Config` has
+    no checks across sections: each section checks its own fields together), at a
+    fraction of the cost: only the field's section is built.
+
+    Raises
+    ------
+    ConfigError
+        An unknown field, a value of the wrong type or out of range.
+
+    Examples
+    --------
+    >>> check_field("actuator.delay", 2), check_field("wall.x", 1)
+    (2, 1.0)
+    """
+    section, _, name = str(key).partition(".")
+    if not name or section not in _SECTIONS:
+        raise ConfigError(f"{shown_name(key)}: expected section.field with section one of {', '.join(_SECTIONS)}")
+    cls = _SECTIONS[section]
+    check_keys(section, [name], [f.name for f in fields(cls)])
+    return getattr(cls(**{name: value}), name)
+
+
+def field_type(key: str) -> Any:
+    """The type of config field ``key`` (``"section.field"``), e.g. ``int`` for ``actuator.delay``."""
+    section, _, name = key.partition(".")
+    return _hints(_SECTIONS[section])[name]
 
 
 def check_keys(section: str, given: Any, known: list[str], what: str = "key") -> None:
@@ -456,25 +615,174 @@ def check_keys(section: str, given: Any, known: list[str], what: str = "key") ->
     """
     for key in given:
         if key not in known:
-            raise ConfigError(f"{section}.{key}: unknown {what}; {section} has: {', '.join(known)}")
+            raise ConfigError(f"{section}.{shown_name(key)}: unknown {what}; {section} has: {', '.join(known)}")
+
+
+_FILE_KINDS = ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+               (stat.S_ISSOCK, "a socket"))
+
+
+def _not_regular(mode: int) -> str | None:
+    """What a file of ``mode`` is when it is not a regular file (``"a FIFO"``), else None."""
+    if stat.S_ISREG(mode):
+        return None
+    return next((kind for test, kind in _FILE_KINDS if test(mode)), "not a regular file")
+
+
+def read_bounded(path: str | Path, limit: int = MAX_TOML_BYTES, what: str = "a TOML file") -> bytes:
+    """The bytes of the regular file ``path``, refused unread when it is anything else or larger than ``limit``.
+
+    The file is looked at before it is opened (a FIFO would block the open, a
+    device like ``/dev/zero`` never ends), opened without blocking, and looked at
+    again through the open descriptor (in case it was swapped meanwhile); then at
+    most ``limit + 1`` bytes are read.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    limit : int
+        The most bytes it may have.
+    what : str
+        What it should be, for the messages (``"a TOML file"``: "give a TOML file").
+
+    Raises
+    ------
+    ConfigError
+        Naming the path: missing, a folder, not a regular file (a FIFO, a device,
+        a socket), unreadable, or larger than ``limit``.
+    """
+    p = Path(path)
+    name = shown_name(p)
+    try:
+        try:
+            st = os.stat(p)
+        except FileNotFoundError:
+            raise ConfigError(f"config file not found: {name}") from None
+        if stat.S_ISDIR(st.st_mode):
+            raise ConfigError(f"{name}: is a folder, not {what}")
+        if kind := _not_regular(st.st_mode):
+            raise ConfigError(f"{name}: not a regular file ({kind}); give {what}")
+        flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_NOCTTY", 0)
+        fd = os.open(p, flags)
+        with os.fdopen(fd, "rb") as fh:
+            if kind := _not_regular(os.fstat(fd).st_mode):
+                raise ConfigError(f"{name}: not a regular file ({kind}); give {what}")
+            data = fh.read(limit + 1)
+    except ConfigError:
+        raise
+    except IsADirectoryError:
+        raise ConfigError(f"{name}: is a folder, not {what}") from None
+    except FileNotFoundError:
+        raise ConfigError(f"config file not found: {name}") from None
+    except OSError as exc:
+        raise ConfigError(f"{name}: cannot be read ({exc.strerror or exc})") from None
+    except ValueError as exc:  # a path the system cannot take (a NUL byte)
+        raise ConfigError(f"{name}: cannot be read ({_first_line(exc)})") from None
+    if len(data) > limit:
+        size = max(st.st_size, len(data))
+        raise ConfigError(f"{name}: {size:,} bytes{' or more' if size == len(data) else ''}; fpctl reads at most "
+                          f"{limit:,} bytes of {what}")
+    return data
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file, turning a missing file or a syntax error into :class:`ConfigError`."""
+    """Read a TOML file, turning anything wrong with it into one :class:`ConfigError` naming it.
+
+    The file is read by :func:`read_bounded` (a regular file of at most
+    :data:`MAX_TOML_BYTES`) and its nesting bounded by :func:`check_depth`, before
+    and after it is parsed.
+
+    Raises
+    ------
+    ConfigError
+        A missing, unreadable, too large or non-regular file; not UTF-8; not valid
+        TOML; nested deeper than :data:`MAX_DEPTH`.
+    """
     p = Path(path)
+    name = shown_name(p)
     try:
-        with p.open("rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(f"config file not found: {p}") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{p}: is a folder, not a TOML file") from None
+        text = read_bounded(p).decode("utf-8")
     except UnicodeDecodeError:
-        raise ConfigError(f"{p}: not a text file (TOML must be UTF-8)") from None
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot be read ({exc.strerror or exc})") from None
+        raise ConfigError(f"{name}: not a text file (TOML must be UTF-8)") from None
+    check_depth(text, name)
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+        raise ConfigError(f"{name}: not valid TOML: {_first_line(exc)}") from None
+    except ValueError as exc:  # the parser's own limits, e.g. an integer of more than 4300 digits
+        raise ConfigError(f"{name}: not valid TOML: {_first_line(exc).split(';')[0]}") from None
+    except (RecursionError, OverflowError, MemoryError) as exc:  # a backstop: check_depth stops these first
+        raise ConfigError(f"{name}: cannot be parsed ({type(exc).__name__}); "
+                          f"nest arrays and tables at most {MAX_DEPTH} deep") from None
+    check_depth(data, name)
+    return data
+
+
+def _first_line(exc: BaseException) -> str:
+    """The first line of an exception's message (its type's name when it has none), fit for one of ours."""
+    lines = str(exc).splitlines()
+    return shown_name(lines[0]) if lines else type(exc).__name__
+
+
+#: What can nest in TOML text: the strings and comments in which brackets do not count, and the brackets. Every
+#: alternative of a string matches to its end or, unterminated, to the end of its line or of the text, so that the
+#: scan reads each character once whatever the text.
+_NESTING = re.compile(
+    r'"""(?:[^"\\]|\\[\s\S]|"(?!""))*(?:"{3,5}|\Z)'  # a multi-line basic string
+    r"|'''(?:[^']|'(?!''))*(?:'{3,5}|\Z)"  # a multi-line literal string
+    r'|"(?:[^"\\\n]|\\.)*"?'  # a basic string
+    r"|'[^'\n]*'?"  # a literal string
+    r"|#[^\n]*"  # a comment
+    r"|(?P<open>[\[{])|(?P<close>[\]}])"
+    r"|[^\"'#\[\]{}]+"
+)
+
+
+def check_depth(data: Any, where: str, limit: int = MAX_DEPTH) -> None:
+    """Refuse TOML text, or the data parsed from it, nested more than ``limit`` levels deep.
+
+    In text, the brackets of arrays and inline tables (and of table headers)
+    count, outside strings and comments; in data, the keys and indices that lead
+    to a list or dict (its level; the whole document's is 0), so dotted keys
+    (``a.b.c = 1``) count too. Neither walk recurses.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``where``, and the line or the keys of the nesting.
+
+    Examples
+    --------
+    >>> check_depth("x = [[1]]  # [[[[", "f.toml", limit=2)
+    >>> check_depth({"a": {"b": [1]}}, "f.toml", limit=2)
+    >>> check_depth({"a": {"b": [[1]]}}, "f.toml", limit=2)
+    Traceback (most recent call last):
+    ...
+    fpctl.config.ConfigError: f.toml: a.b[0]: nested deeper than 2 levels
+    """
+    if isinstance(data, str):
+        depth = 0
+        for m in _NESTING.finditer(data):
+            if m.lastgroup == "open":
+                depth += 1
+                if depth > limit:
+                    line = data.count("\n", 0, m.start()) + 1
+                    raise ConfigError(f"{where}: line {line}: arrays and tables nested deeper than {limit} levels")
+            elif m.lastgroup == "close":
+                depth = max(0, depth - 1)
+        return
+    stack: list[tuple[Any, int, tuple[Any, ...]]] = [(data, 0, ())]
+    while stack:
+        node, depth, keys = stack.pop()
+        if not isinstance(node, (dict, list)):
+            continue
+        if depth > limit:
+            path = "".join(f"[{k}]" if isinstance(k, int) else f"{'.' if i else ''}{shown_name(k)}"
+                           for i, k in enumerate(keys[:4]))
+            raise ConfigError(f"{where}: {path}{'...' if len(keys) > 4 else ''}: nested deeper than {limit} levels")
+        children = node.items() if isinstance(node, dict) else enumerate(node)
+        stack.extend((v, depth + 1, keys + (k,)) for k, v in children if isinstance(v, (dict, list)))
 
 
 def describe_fields() -> list[dict[str, Any]]:
@@ -484,7 +792,7 @@ def describe_fields() -> list[dict[str, Any]]:
     """
     rows = []
     for name, section in _SECTIONS.items():
-        hints = get_type_hints(section)
+        hints = _hints(section)
         for f in fields(section):
             rows.append({
                 "section": name,
@@ -540,15 +848,26 @@ def load_settings(cls: type[Settings], source: Any, name: str, arm: str = "") ->
         source = path
         if arm and path != own:
             provenance["arm"] = f"tuned for the paper's arm: no baselines/{arm}/{name}.toml (fpctl tune {name})"
+    where = ""
     if isinstance(source, (str, Path)):
         data = load_toml(source)
+        where = shown_name(source)
         unknown = set(data) - {"settings", "provenance"}
         if unknown:
-            raise ConfigError(f"{source}: unknown table(s) {sorted(unknown)}; expected [settings] and [provenance]")
+            raise ConfigError(f"{where}: unknown table(s) {shown(sorted(unknown))}; expected [settings] and "
+                              "[provenance]")
+        for table in ("settings", "provenance"):
+            if not isinstance(data.get(table, {}), dict):
+                raise ConfigError(f"{where}: [{table}] must be a table, got {shown(data[table])}")
         provenance = dict(data.get("provenance", {})) | provenance
         provenance.setdefault("file", str(source))
         source = data.get("settings", {})
     if not isinstance(source, dict):
         raise ConfigError(f"{name} settings must be a table, got {type(source).__name__}")
-    check_keys(name, source, [f.name for f in fields(cls)], what="setting")
-    return cls(**source), provenance
+    try:
+        check_keys(name, source, [f.name for f in fields(cls)], what="setting")
+        return cls(**source), provenance
+    except ConfigError as exc:
+        if not where:
+            raise
+        raise ConfigError(f"{where}: {exc}") from None

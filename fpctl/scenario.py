@@ -36,14 +36,24 @@ import math
 from dataclasses import dataclass, field
 from importlib.resources import files
 from pathlib import Path
-from typing import Any, get_type_hints
+from typing import Any
 
 import numpy as np
 
-from fpctl.config import Config, ConfigError, check_keys, load_toml, split_override
+from fpctl.config import (
+    Config,
+    ConfigError,
+    check_field,
+    check_keys,
+    field_type,
+    load_toml,
+    shown,
+    shown_name,
+    split_override,
+)
 
-__all__ = ["FAMILIES", "PLANT_FIELDS", "Distribution", "Family", "Scenario", "generator", "load_scenario",
-           "plant_overrides", "scenario_names"]
+__all__ = ["FAMILIES", "MAX_CHOICES", "PLANT_FIELDS", "Distribution", "Family", "Scenario", "generator",
+           "load_scenario", "plant_overrides", "scenario_names"]
 
 #: The config fields a scenario (or ``--plant-set``) may change: the plant, not the task.
 PLANT_FIELDS: dict[str, tuple[str, ...]] = {
@@ -54,6 +64,8 @@ PLANT_FIELDS: dict[str, tuple[str, ...]] = {
 }
 
 _KINDS = ("uniform", "log_uniform", "choice")
+#: The most values a ``choice`` may list (each distinct one is checked once, in time linear in their number).
+MAX_CHOICES = 1000
 #: Salt of the scenario's generator: its draws never reuse the environment's own stream.
 _SALT = 0x5CE7A
 
@@ -61,11 +73,6 @@ _SALT = 0x5CE7A
 def generator(seed: int | None) -> np.random.Generator:
     """The generator of a scenario's draws for an episode reset with ``seed`` (its own stream)."""
     return np.random.default_rng(None if seed is None else [int(seed), _SALT])
-
-
-def _hint(key: str) -> Any:
-    section, _, name = key.partition(".")
-    return get_type_hints(type(getattr(Config(), section)))[name]
 
 
 @dataclass(frozen=True)
@@ -157,16 +164,16 @@ class Scenario:
             raise ConfigError(f"{where}: must be a table of sections")
         description = data.get("description", "")
         if not isinstance(description, str):
-            raise ConfigError(f"{where}: description must be a string, got {description!r}")
+            raise ConfigError(f"{where}: description must be a string, got {shown(description)}")
         fields_: dict[str, Any] = {}
         for section, values in data.items():
             if section == "description":
                 continue
             if section not in PLANT_FIELDS:
-                raise ConfigError(f"{where}: {section}: not a plant section; a scenario changes "
+                raise ConfigError(f"{where}: {shown_name(section)}: not a plant section; a scenario changes "
                                   f"{', '.join(PLANT_FIELDS)} (the task itself comes from --config and --set)")
             if not isinstance(values, dict):
-                raise ConfigError(f"{where}: {section}: must be a table of fields, got {values!r}")
+                raise ConfigError(f"{where}: {section}: must be a table of fields, got {shown(values)}")
             try:
                 check_keys(section, values, list(PLANT_FIELDS[section]), what="plant field")
             except ConfigError as exc:
@@ -187,41 +194,71 @@ class Scenario:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Scenario:
-        """Load a scenario file (see the module's documentation for the format)."""
+        """Load a scenario file (see the module's documentation for the format).
+
+        Raises
+        ------
+        ConfigError
+            A file that cannot be read (:func:`fpctl.config.load_toml`: not a
+            regular file, too large, not TOML, nested too deeply) or a bad field,
+            naming the file.
+        """
         p = Path(path)
-        return cls.from_dict(load_toml(p), p.stem, where=str(p))
+        where = shown_name(p)
+        data = load_toml(p)
+        try:
+            return cls.from_dict(data, p.stem, where=where)
+        except (RecursionError, OverflowError, MemoryError) as exc:  # a backstop: nothing should raise these
+            raise ConfigError(f"{where}: cannot be checked ({type(exc).__name__})") from None
+
+
+def _whole(a: float) -> bool:
+    """Whether the number ``a`` is a whole number (an int of any size, or a float without a fraction)."""
+    return isinstance(a, int) or float(a).is_integer()
 
 
 def _parse_field(key: str, value: Any, where: str) -> Any:
-    integer = _hint(key) is int
+    integer = field_type(key) is int
     if isinstance(value, dict):
         if len(value) != 1 or next(iter(value)) not in _KINDS:
             raise ConfigError(f"{where}: {key}: a distribution is one of {{uniform = [low, high]}}, "
-                              f"{{log_uniform = [low, high]}} or {{choice = [...]}}, got {value!r}")
+                              f"{{log_uniform = [low, high]}} or {{choice = [...]}}, got {shown(value)}")
         kind, args = next(iter(value.items()))
         if not isinstance(args, list) or not args:
-            raise ConfigError(f"{where}: {key}: {kind} needs a non-empty list, got {args!r}")
+            raise ConfigError(f"{where}: {key}: {kind} needs a non-empty list, got {shown(args)}")
         if kind in ("uniform", "log_uniform"):
             numeric = all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in args)
             if len(args) != 2 or not numeric or not args[0] <= args[1]:
-                raise ConfigError(f"{where}: {key}: {kind} needs [low, high] with low <= high, got {args!r}")
+                raise ConfigError(f"{where}: {key}: {kind} needs [low, high] with low <= high, got {shown(args)}")
             if kind == "log_uniform" and (args[0] <= 0 or integer):
-                raise ConfigError(f"{where}: {key}: log_uniform needs low > 0 and a real-valued field, got {args!r}")
-            if integer and not all(float(a).is_integer() for a in args):
-                raise ConfigError(f"{where}: {key}: an integer field's uniform needs whole ends, got {args!r}")
+                raise ConfigError(f"{where}: {key}: log_uniform needs low > 0 and a real-valued field, "
+                                  f"got {shown(args)}")
+            if integer and not all(_whole(a) for a in args):
+                raise ConfigError(f"{where}: {key}: an integer field's uniform needs whole ends, got {shown(args)}")
+        elif len(args) > MAX_CHOICES:
+            raise ConfigError(f"{where}: {key}: choice lists at most {MAX_CHOICES} values, got {len(args)}")
         dist = Distribution(kind, tuple(args), integer=integer and kind == "uniform")
-        for v in dist.support():
-            _check_value(key, v, where)
+        _check_values(key, dist.support(), where)
         return dist
-    _check_value(key, value, where)
+    _check_values(key, [value], where)
     return value
 
 
-def _check_value(key: str, value: Any, where: str) -> None:
-    try:
-        Config().with_overrides({key: value})
-    except ConfigError as exc:
-        raise ConfigError(f"{where}: {exc}") from None
+def _check_values(key: str, values: list[Any], where: str) -> None:
+    """Check each distinct value of ``values`` once as config field ``key`` (:func:`fpctl.config.check_field`)."""
+    seen: set[tuple[type, Any]] = set()
+    for value in values:
+        try:
+            token = (type(value), value)
+            if token in seen:
+                continue
+            seen.add(token)
+        except TypeError:  # unhashable (a list, a table): checked, and refused, each time
+            pass
+        try:
+            check_field(key, value)
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
 
 
 def _shipped_dir() -> Path:
@@ -242,11 +279,15 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         An unknown name (listing the shipped ones) or a bad file.
     """
     text = str(name_or_path)
-    shipped = _shipped_dir() / f"{text}.toml"
     if "/" not in text and not text.endswith(".toml"):
-        if shipped.is_file():
+        shipped = _shipped_dir() / f"{text}.toml"
+        try:
+            known = shipped.is_file()
+        except OSError:  # a name the system cannot take (too long)
+            known = False
+        if known:
             return Scenario.from_toml(shipped)
-        raise ConfigError(f"--scenario: unknown scenario {text!r}; shipped: {', '.join(scenario_names())} "
+        raise ConfigError(f"--scenario: unknown scenario {shown(text)}; shipped: {', '.join(scenario_names())} "
                           "(or give the path of a TOML file)")
     return Scenario.from_toml(text)
 
@@ -258,7 +299,7 @@ def plant_overrides(items: list[str], name: str = "plant-set") -> Scenario:
         key, value = split_override(item)
         section, _, field_ = key.partition(".")
         if section not in PLANT_FIELDS or not field_:
-            raise ConfigError(f"--plant-set {key}: not a plant field; plant fields are "
+            raise ConfigError(f"--plant-set {shown_name(key)}: not a plant field; plant fields are "
                               + ", ".join(f"{s}.{f}" for s, fs in PLANT_FIELDS.items() for f in fs))
         data.setdefault(section, {})[field_] = value
     return Scenario.from_dict(data, name, where="--plant-set")
@@ -309,7 +350,7 @@ class Family:
 
     def parse(self, text: str) -> tuple[Any, ...]:
         """Magnitudes from ``"a,b,c"``, of the field's type (each checked by :meth:`scenario`)."""
-        hint = _hint(self.field)
+        hint = field_type(self.field)
         out: list[Any] = []
         for item in (t.strip() for t in str(text).split(",")):
             if not item:

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from fpctl.config import Config, ConfigError, describe_fields
+from fpctl.config import MAX_OVERRIDE_CHARS, Config, ConfigError, check_field, describe_fields, split_override
 
 
 def test_defaults_are_spec():
@@ -94,3 +96,36 @@ def test_describe_fields_covers_every_field():
     assert all(r["doc"] for r in rows)
     units = {(r["section"], r["name"]): r["unit"] for r in rows}
     assert units[("wall", "stiffness")] == "N/m" and units[("task", "dt")] == "s"
+
+
+_FIELDS = [f"{r['section']}.{r['name']}" for r in describe_fields()]
+
+
+@settings(max_examples=300)
+@given(key=st.sampled_from(_FIELDS), value=st.one_of(
+    st.integers(-5, 5), st.integers(), st.integers(-(10**400), 10**400), st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(-1.0, 1.0), st.booleans(), st.sampled_from(["paper", "hunt_crossley", "up", "down", "auto", "", "x"]),
+    st.lists(st.floats(-1.0, 1.0), max_size=3), st.tuples(st.floats(0.0, 0.5), st.floats(0.5, 1.0))))
+def test_check_field_is_an_override_of_the_defaults(key, value):
+    """What a scenario's values are checked with: the same verdict, value and message as a whole config's."""
+    section, _, name = key.partition(".")
+    try:
+        expected = getattr(getattr(Config().with_overrides({key: value}), section), name)
+    except ConfigError as exc:
+        with pytest.raises(ConfigError) as got:
+            check_field(key, value)
+        assert str(got.value) == str(exc)
+    else:
+        assert check_field(key, value) == expected
+
+
+def test_overrides_are_one_line_of_bounded_length():
+    assert split_override("wall.x = 0.7") == ("wall.x", 0.7)
+    assert split_override("arm.posture=" + "j=1," * 500)[1] == "j=1," * 500  # long, under the cap: a bare word
+    with pytest.raises(ConfigError, match=f"longer than {MAX_OVERRIDE_CHARS} characters"):
+        split_override("arm.posture=" + "x" * MAX_OVERRIDE_CHARS)
+    with pytest.raises(ConfigError, match="must be one line"):
+        split_override("wall.x=0.7\nwall.stiffness=5")
+    with pytest.raises(ConfigError, match=r"override wall.x: line 1: arrays and tables nested deeper than 32"):
+        split_override("wall.x=" + "[" * 33 + "]" * 33)
+    assert split_override("wall.x=" + "[" * 32 + "]" * 32)[0] == "wall.x"  # at the cap: parsed (and later refused)

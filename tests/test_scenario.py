@@ -63,6 +63,8 @@ def test_draws_depend_on_the_seed_alone():
     ('[actuator]\ndelay = 7\n', "actuator.delay: must be >= 0 and <= 3"),
     ('[wall]\nmodel = {choice = ["paper", "rubber"]}\n', "wall.model: must be one of 'paper', 'hunt_crossley'"),
     ('description = 3\n', "description must be a string"),
+    ('[wall]\nx = {choice = [' + ', '.join(['0.7'] * 1001) + ']}\n', "wall.x: choice lists at most 1000 values, got 1001"),
+    (f'[actuator]\ndelay = {{uniform = [0, {10**400}]}}\n', "actuator.delay: must be >= 0 and <= 3 \\(steps\\), got <an"),
 ])
 def test_a_bad_scenario_file_names_the_field(tmp_path, text, match):
     path = tmp_path / "bad.toml"
