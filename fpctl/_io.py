@@ -14,8 +14,8 @@ from typing import Any
 
 from fpctl.errors import FpctlError
 
-__all__ = ["FolderInUse", "OutputError", "check_output", "finished_result", "folder_lock", "whole_folder",
-           "write_atomic"]
+__all__ = ["FolderInUse", "OutputError", "check_output", "deferred_signals", "finished_result", "folder_lock",
+           "output_lock", "recover_folder", "swap_in", "whole_folder", "write_atomic"]
 
 
 class OutputError(FpctlError, OSError):
@@ -62,33 +62,127 @@ def check_output(path: str | Path, what: str = "--out", *, folder: bool = True) 
 def whole_folder(out: str | Path) -> Iterator[Path]:
     """Write a result folder as a whole: the block writes into a new sibling folder, which then replaces ``out``.
 
-    A reader sees the old folder or the new one, never a mix (an interrupted
-    write leaves ``out`` as it was and a hidden ``.<name>.*.tmp`` sibling, which
-    the next write removes); the files are flushed to disk before the swap.
+    A reader sees the old folder or the new one, never a mix; the files are
+    flushed to disk before the swap. The block holds ``out``'s
+    :func:`output_lock`, so the hidden ``.<name>.*.tmp`` siblings that no
+    writer holds are the leftovers of an interrupted write: on entry they are
+    removed, except that an old copy put aside just before a crash
+    (``.<name>.<pid>.old.tmp`` while ``out`` is missing) is first moved back.
+    SIGINT and SIGTERM wait for the two renames of the swap (:func:`deferred_signals`).
     """
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    for stale in out.parent.glob(f".{out.name}.*.tmp"):
-        shutil.rmtree(stale, ignore_errors=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp"))
+    with output_lock(out):
+        recover_folder(out)
+        tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.{os.getpid()}.", suffix=".tmp"))
+        try:
+            yield tmp
+            for f in tmp.rglob("*"):
+                if f.is_file():
+                    with f.open("rb") as fh:
+                        os.fsync(fh.fileno())
+            os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700; results are ordinary folders
+            swap_in(tmp, out)
+        except BaseException as exc:
+            shutil.rmtree(tmp, ignore_errors=True)
+            if isinstance(exc, OSError) and isinstance(exc.filename, str) and exc.filename.startswith(str(tmp)):
+                exc.filename = str(out) + exc.filename[len(str(tmp)):]  # the user's path, not the staging one
+            raise
+
+
+def swap_in(new: Path, target: Path) -> None:
+    """Replace the folder ``target`` (if any) by the complete folder ``new``, by two renames and no copy.
+
+    The old ``target`` is put aside as ``.<name>.<pid>.old.tmp`` and removed once
+    ``new`` is in place; a crash between the renames leaves it there, and
+    :func:`recover_folder` moves it back. Signals wait for both renames.
+    """
+    old = target.parent / f".{target.name}.{os.getpid()}.old.tmp"
+    with deferred_signals():
+        shutil.rmtree(old, ignore_errors=True)
+        if target.exists():
+            replace(target, old)
+        replace(new, target)
+        _fsync_dir(target.parent)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def replace(src: Path, dst: Path) -> None:
+    """``os.replace`` (one name, so that tests can interrupt a swap between its two renames)."""
+    os.replace(src, dst)
+
+
+def recover_folder(target: Path, partial: tuple[str, ...] = (),
+                   complete: Callable[[Path], bool] | None = None) -> Path | None:
+    """Clean up after an interrupted :func:`swap_in` of ``target``; the caller holds the folder's lock.
+
+    When ``target`` is missing, the newest complete copy beside it is moved back:
+    first one of the sibling folders named in ``partial`` (a new copy that was
+    being written), then the old copies (``.<name>.<pid>.old.tmp``, newest
+    first), each only if ``complete(folder)`` (default: always). Then every
+    other leftover (``.<name>.*.tmp`` and ``partial``) is removed. Returns the copy moved back, or
+    None.
+    """
+    target = Path(target)
+    parent = target.parent
+    if not parent.is_dir():
+        return None
+    restored = None
+    if not target.exists():
+        candidates = [parent / n for n in partial if (parent / n).is_dir()]
+        candidates += sorted(parent.glob(f".{glob_escape(target.name)}.*.old.tmp"), key=_mtime, reverse=True)
+        for c in candidates:
+            if c.is_dir() and (complete is None or complete(c)):
+                os.replace(c, target)
+                _fsync_dir(parent)
+                restored = c
+                break
+    for stale in [*parent.glob(f".{glob_escape(target.name)}.*.tmp"), *(parent / n for n in partial)]:
+        if stale.is_dir():
+            shutil.rmtree(stale, ignore_errors=True)
+    return restored
+
+
+def glob_escape(name: str) -> str:
+    """``name`` with the glob's special characters taken literally."""
+    import glob
+
+    return glob.escape(name)
+
+
+def _mtime(p: Path) -> float:
     try:
-        yield tmp
-        for f in tmp.rglob("*"):
-            if f.is_file():
-                with f.open("rb") as fh:
-                    os.fsync(fh.fileno())
-        os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700; results are ordinary folders
-        old = None
-        if out.exists():
-            old = out.parent / f".{out.name}.{os.getpid()}.old.tmp"
-            os.replace(out, old)
-        os.replace(tmp, out)
-        _fsync_dir(out.parent)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+        return p.stat().st_mtime
+    except OSError:
+        return 0.0
+
+
+@contextlib.contextmanager
+def deferred_signals() -> Iterator[None]:
+    """SIGINT and SIGTERM that arrive during the block take effect at its end (a swap is never cut in two).
+
+    In a thread other than the main one (where handlers cannot be set) the block runs as it is.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    got: list[int] = []
+    saved = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        saved[sig] = signal.signal(sig, lambda n, _frame: got.append(n))
+    try:
+        yield
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+        for n in got[:1]:
+            handler = saved[n]
+            if callable(handler):
+                handler(n, None)
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(n)
 
 
 def _umask() -> int:
@@ -125,8 +219,10 @@ def write_atomic(path: Path, data: bytes | str) -> None:
             os.fsync(fh.fileno())
         os.replace(tmp, path)
         _fsync_dir(path.parent)
-    except BaseException:
+    except BaseException as exc:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(exc, OSError) and exc.filename is None:
+            exc.filename = str(path)  # a failed write() names no file: the one-line error names this one
         raise
 
 
@@ -181,3 +277,59 @@ def folder_lock(folder: Path) -> Iterator[None]:
         yield
     finally:
         os.close(fd)  # releases the lock
+
+
+_HELD: dict[Path, int] = {}
+
+
+@contextlib.contextmanager
+def output_lock(path: str | Path, what: str = "--out") -> Iterator[None]:
+    """Hold the lock of the output ``path`` (a folder written as a whole, or a file) for the block.
+
+    An exclusive ``flock`` on the sibling ``.<name>.lock``, which records the
+    holder's pid and is removed on release; a second process stops at once with
+    :class:`FolderInUse` naming ``what``, the path and the pid. Re-entrant within
+    a process (an experiment that holds it may write through :func:`whole_folder`).
+    The operating system drops the lock of a process that dies, so a stale lock
+    file never blocks.
+    """
+    import fcntl
+
+    key = Path(os.path.abspath(path))
+    if key in _HELD:
+        _HELD[key] += 1
+        try:
+            yield
+        finally:
+            _HELD[key] -= 1
+        return
+    key.parent.mkdir(parents=True, exist_ok=True)
+    lock = key.parent / f".{key.name}.lock"
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+            os.close(fd)
+            raise FolderInUse(f"{what}: {path} is being written by another fpctl process (pid {holder}); wait "
+                              f"for it to finish or give another {what}") from None
+        try:  # the file may have been removed by its last holder between our open and our lock: try again
+            same = os.fstat(fd).st_ino == os.stat(lock).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        _HELD[key] = 1
+        yield
+    finally:
+        _HELD.pop(key, None)
+        try:
+            os.unlink(lock)  # while still holding it: a waiting opener sees another inode and retries
+        except OSError:
+            pass
+        os.close(fd)

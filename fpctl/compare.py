@@ -16,6 +16,7 @@ Files are written atomically (to a temporary name, then renamed).
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import math
@@ -27,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from fpctl import executors
-from fpctl._io import check_output, whole_folder, write_atomic
+from fpctl._io import check_output, output_lock, whole_folder, write_atomic
 from fpctl.config import Config
 from fpctl.controllers import Controller, get_spec, make
 from fpctl.env import ForcePositionEnv
@@ -117,13 +118,28 @@ def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int 
     ``ray``, :mod:`fpctl.executors`) spread the episodes over processes, in
     chunks of consecutive seeds; each chunk builds its own controller and resets
     it per episode, so the results are the serial run's.
-    """
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+    ``out`` has one writer: the run holds its :func:`~fpctl._io.output_lock` from
+    start to end, so a second run into the same folder stops at once
+    (:class:`~fpctl._io.FolderInUse`).
+    """
     for n in names:
         get_spec(n)  # unknown names fail before any work
-    if out is not None:
-        check_output(out)  # so does an output folder that cannot be written
+    run = functools.partial(_compare, names, config, episodes, seed, out, show_progress, sac_seeds, scenario,
+                            workers, executor, address)
+    if out is None:
+        return run()
+    check_output(out)  # so does an output folder that cannot be written
+    with output_lock(out):
+        return run()
+
+
+def _compare(names: Sequence[str], config: Config, episodes: int, seed: int, out: Path | None,
+             show_progress: bool, sac_seeds: Sequence[int] | None, scenario: Scenario | None,
+             workers: int | None, executor: str, address: str | None) -> dict[str, ControllerResult]:
+    """:func:`compare`'s work, with ``out``'s lock held."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
     seeded = {n for n in names if sac_seeds and get_spec(n).load().trained}
     units = [(n, s) for n in names for s in (list(sac_seeds) if n in seeded else [None])]
     with Progress(TextColumn("{task.description:>12}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),

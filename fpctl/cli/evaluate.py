@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import shlex
 from pathlib import Path
 from typing import Any
 
-from fpctl._io import check_output, whole_folder
+from fpctl._io import check_output, output_lock, whole_folder
 from fpctl.cli._common import (
     CLIError,
     add_config_args,
@@ -88,16 +89,16 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     base = plant_overrides(args.plant_set) if args.plant_set else None
     plan = robustness.make_plan(names, cfg, families, scenarios, out, episodes=args.episodes, seed=args.seed,
                                 base=base)
-    with Progress(TextColumn("robustness {task.description}"), BarColumn(), MofNCompleteColumn(),
-                  TimeElapsedColumn(), disable=args.quiet) as bar:
+    with output_lock(out), Progress(TextColumn("robustness {task.description}"), BarColumn(),
+                                    MofNCompleteColumn(), TimeElapsedColumn(), disable=args.quiet) as bar:
         task = bar.add_task("", total=len(plan.points))
 
         def done(point: Any, result: dict[str, Any]) -> None:
             bar.update(task, advance=1, description=f"{point.controller} {point.slug}")
 
         results = robustness.run_plan(plan, args.executor, workers=args.workers, address=args.address, on_done=done)
-    report = robustness.collect(plan, results)
-    paths = robustness.write_report(report, out)
+        report = robustness.collect(plan, results)
+        paths = robustness.write_report(report, out)
     con = Console()
     if not con.is_terminal:
         con = Console(width=160)
@@ -131,17 +132,18 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     out = check_output(Path(args.out) if args.out else Path("results") / f"rollout__{name}__seed{args.seed}")
     env = ForcePositionEnv(cfg, scenario=scenario_from(args))
     ctrl = make(name, cfg)  # told the nominal task only
-    ro = run_episode(env, ctrl, args.seed)
-    plant = ro.extra["plant"]
-    m = episode_metrics(ro, plant, target_y=ro.extra["target_y"])
-    title = f"{name}, seed {args.seed}: pos err {m.pos_error:.4f} m, force err {m.force_error:.3f} N, " \
-            f"contact {m.contact_ratio:.3f}"
-    files = ["fig6.png", "fig7.png"] + (["rollout.gif"] if args.gif else [])
-    with whole_folder(out) as tmp:
-        fig6(env.arm, ro, plant, tmp / "fig6.png", title)
-        fig7(ro, plant, tmp / "fig7.png", title)
-        if args.gif:
-            gif(env.arm, ro, plant, tmp / "rollout.gif")
+    with output_lock(out):
+        ro = run_episode(env, ctrl, args.seed)
+        plant = ro.extra["plant"]
+        m = episode_metrics(ro, plant, target_y=ro.extra["target_y"])
+        title = f"{name}, seed {args.seed}: pos err {m.pos_error:.4f} m, force err {m.force_error:.3f} N, " \
+                f"contact {m.contact_ratio:.3f}"
+        files = ["fig6.png", "fig7.png"] + (["rollout.gif"] if args.gif else [])
+        with whole_folder(out) as tmp:
+            fig6(env.arm, ro, plant, tmp / "fig6.png", title)
+            fig7(ro, plant, tmp / "fig7.png", title)
+            if args.gif:
+                gif(env.arm, ro, plant, tmp / "rollout.gif")
     print(title)
     print(f"written to {out}/: {', '.join(files)}")
     return 0
@@ -196,9 +198,10 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     search = _search_bounds(args.search) if args.search else None
     require = parse_require(args.require) if args.require else None
     cfg = config_from(args)
-    settings, prov = tune(args.name, cfg, n_train=args.train_episodes, maxiter=args.maxiter,
-                          out=Path(args.out) if args.out else None, search=search, command=_tune_command(args),
-                          require=require)
+    with output_lock(args.out) if args.out else contextlib.nullcontext():
+        settings, prov = tune(args.name, cfg, n_train=args.train_episodes, maxiter=args.maxiter,
+                              out=Path(args.out) if args.out else None, search=search,
+                              command=_tune_command(args), require=require)
     print(settings)
     print(json.dumps(prov.get("training_metrics", {}), indent=2))
     return 0
