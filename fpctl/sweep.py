@@ -178,7 +178,7 @@ def make_jobs(family: str, weights: Sequence[float], out: str | Path, *, seeds: 
         return _conditioned_jobs(weights, out, policy, cfg, settings, episodes, eval_seed)
     # The MPC as loaded for the task's arm, and the paper's tuning, which _mpc_point rescales: both, so that
     # an edit of either runs the points again.
-    mark = fingerprint("mpc", config) + fingerprint("mpc") if family == "mpc" else ""
+    mark = fingerprint("mpc", config) if family == "mpc" else ""
     return [Job(family, w, str(out), config=cfg, settings=dict(settings or {}), episodes=episodes,
                 eval_seed=eval_seed, fingerprint=mark) for w in weights]
 
@@ -188,6 +188,7 @@ def _conditioned_jobs(weights: Sequence[float], out: str | Path, policy: str | P
                       eval_seed: int) -> list[Job]:
     """One job per weight and weight-conditioned policy (several: one per training seed, each its own seed)."""
     from fpctl.learn.policy import PolicyError, load_policy, policy_paths
+    from fpctl.model import arm_name
 
     policies = [policy] if isinstance(policy, (str, Path)) else list(policy)
     if not policies or not all(str(p) for p in policies):
@@ -195,7 +196,7 @@ def _conditioned_jobs(weights: Sequence[float], out: str | Path, policy: str | P
     jobs, seen = [], {}
     for p in policies:
         try:
-            _, desc = load_policy(p)
+            _, desc = load_policy(p, arm=arm_name(Config.from_dict(cfg)))  # another arm's: refused now
         except PolicyError as exc:
             raise SweepError(f"--conditioned: {exc}") from None
         if not desc.get("conditioned"):
@@ -260,7 +261,7 @@ def _sac_point(job: Job, cfg: Config) -> tuple[Controller, dict[str, Any]]:
     settings = SACSettings(**job.settings)
     resume = (job.dir / "checkpoint" / "state.json").is_file()
     meta = train(job.dir, seed=job.seed, steps=job.steps, config=train_cfg, settings=settings,
-                 resume=resume, progress=False)
+                 resume=None, progress=False)  # None: from its checkpoint if it has one, else afresh
     ctrl = make("sac", cfg, settings={"policy": str(job.dir / "policy")})
     return ctrl, {"train_steps": meta["steps"], "resumed": resume}
 
@@ -278,8 +279,9 @@ def _conditioned_point(job: Job, cfg: Config) -> tuple[Controller, dict[str, Any
 def _mpc_point(job: Job, cfg: Config) -> tuple[Controller, dict[str, Any]]:
     """The MPC with its tuned cost weights rescaled to the job's weight (0.5: the shipped tuning)."""
     from fpctl.controllers.mpc import MPCSettings
+    from fpctl.model import arm_name
 
-    base, _ = load_settings(MPCSettings, job.settings or None, "mpc")
+    base, _ = load_settings(MPCSettings, job.settings or None, "mpc", arm_name(cfg))  # the arm's own tuning
     scaled = asdict(base) | {"w_y": base.w_y * job.w_p / 0.5, "w_F": base.w_F * (1.0 - job.w_p) / 0.5}
     return make("mpc", cfg, settings=scaled), {"w_y": scaled["w_y"], "w_F": scaled["w_F"]}
 
@@ -363,7 +365,7 @@ def run_group(group: Sequence[Job]) -> list[dict[str, Any]]:
     t0 = time.perf_counter()
     seeds = [j.seed for j in todo]
     with SeedStack(first.out, seeds, first.steps, train_cfg, SACSettings(**first.settings), resume=stack,
-                   folders=[j.dir for j in todo]) as runs:
+                   folders=[j.dir for j in todo], overwrite=True) as runs:
         runs.run(first.steps)
         metas = runs.finish(time.perf_counter() - t0)
     for j in todo:

@@ -26,7 +26,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 import shutil
 import time
 from pathlib import Path
@@ -35,7 +34,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from fpctl._io import check_output, folder_lock, write_atomic
+from fpctl._io import check_output, folder_lock, recover_folder, swap_in, write_atomic
 from fpctl.config import Config
 from fpctl.env import ForcePositionEnv, WeightConditioned
 from fpctl.errors import FpctlError
@@ -44,8 +43,8 @@ from fpctl.metrics import episode_metrics
 from fpctl.rollout import Recorder, record
 from fpctl.scenario import Scenario
 
-__all__ = ["CheckpointNotFound", "SeedStack", "TrainError", "evaluate_greedy", "export_checkpoint", "train",
-           "train_seeds"]
+__all__ = ["RUN_FILES", "CheckpointNotFound", "RunExists", "SeedStack", "TrainError", "evaluate_greedy",
+           "export_checkpoint", "train", "train_seeds"]
 
 EPISODE_FIELDS = ["step", "episode", "return", "pos_error", "force_error", "contact_ratio", "near_wall"]
 EVAL_FIELDS = ["step", "return", "pos_error", "force_error", "contact_ratio"]
@@ -57,6 +56,15 @@ class TrainError(FpctlError, ValueError):
 
 class CheckpointNotFound(TrainError, FileNotFoundError):
     """A run folder has no checkpoint to resume or export."""
+
+
+class RunExists(TrainError, FileExistsError):
+    """A fresh run's folder already holds another run (give ``resume`` or ``overwrite``)."""
+
+
+#: What a run writes into its folder: a fresh run into a folder holding any of them is refused or, with
+#: ``overwrite``, starts by removing them.
+RUN_FILES = ("checkpoint", "episodes.csv", "evals.csv", "settings.json", "policy.safetensors", "policy.json", "tb")
 
 
 class _ResetSnapshot(gym.Wrapper):
@@ -160,19 +168,52 @@ class _Run:
         self.task: Any = None
 
     def checkpoint(self, model: Any, step: int, pending_update: bool, generators: Any = None) -> None:
-        """Write the checkpoint folder as a whole (a new one beside, then swapped in)."""
+        """Write the checkpoint folder as a whole (a new one beside, then swapped in: :func:`fpctl._io.swap_in`)."""
         from fpctl.learn import checkpoint
 
         tmp = self.out / ".checkpoint.tmp"
         shutil.rmtree(tmp, ignore_errors=True)
         env_rng = self.env.get_wrapper_attr("before_reset") if self.env is not None else None
-        checkpoint.save(model, tmp, step, self.seed, env_rng, pending_update, generators)
-        old = self.out / ".checkpoint.old"
-        shutil.rmtree(old, ignore_errors=True)
-        if self.ckpt.exists():
-            os.replace(self.ckpt, old)
-        os.replace(tmp, self.ckpt)
-        shutil.rmtree(old, ignore_errors=True)
+        try:
+            checkpoint.save(model, tmp, step, self.seed, env_rng, pending_update, generators)
+        except OSError as exc:  # a full disk: the last checkpoint is kept; the error names where it is
+            shutil.rmtree(tmp, ignore_errors=True)
+            if isinstance(exc.filename, str) and exc.filename.startswith(str(tmp)):
+                exc.filename = str(self.ckpt) + exc.filename[len(str(tmp)):]
+            raise
+        swap_in(tmp, self.ckpt)
+
+    def recover(self) -> None:
+        """After a crash between the two renames of a checkpoint's swap: ``checkpoint/`` from the complete
+        copy beside it (the new one, else the old one), and no leftovers. The caller holds the folder's lock."""
+        from fpctl.learn.checkpoint import STATE
+
+        recover_folder(self.ckpt, partial=(".checkpoint.tmp", ".checkpoint.old"),
+                       complete=lambda folder: (folder / STATE).is_file())
+
+    def start(self, overwrite: bool) -> None:
+        """Make sure a fresh run does not silently replace another: a folder that holds a run's files is
+        refused (:class:`RunExists`), or with ``overwrite`` emptied of them first."""
+        found = [n for n in RUN_FILES if (self.out / n).exists()]
+        if not found:
+            return
+        if not overwrite:
+            from fpctl.learn import checkpoint
+
+            try:
+                at = checkpoint.read_state(self.ckpt)["step"]
+            except checkpoint.CheckpointError:
+                raise RunExists(f"--out: {self.out} already holds a training run's files ({', '.join(found)}) but "
+                                "no checkpoint to resume; give another --out, or start it again with --overwrite"
+                                ) from None
+            raise RunExists(f"--out: {self.out} already holds a training run (a checkpoint at step {at}); continue "
+                            "it with --resume, give another --out, or start it again with --overwrite")
+        for n in found:
+            path = self.out / n
+            if path.is_dir():
+                shutil.rmtree(path)
+            else:
+                path.unlink()
 
     def after_store(self, step: int) -> None:
         """PaperSAC's hook: the periodic checkpoint, after the step's transition is stored."""
@@ -263,6 +304,11 @@ def _machine(settings: SACSettings, updates: int) -> dict[str, Any]:
     return {"cpu": cpu_model(), "number_format": settings.number_format(), "compiled": settings.compiles(updates)}
 
 
+def _fell_back(machine: dict[str, Any], reason: str) -> dict[str, Any]:
+    """``machine`` of a run whose compiled step could not be built: it trained with the eager step."""
+    return machine | {"compiled": False, "compile_failed": reason}
+
+
 def _training_env(config: Config, s: SACSettings, scenario: Scenario | None = None) -> Any:
     """The training environment: the task with the curriculum (on ``scenario``'s drawn plants, if one is
     given), weight-conditioned if asked, monitored."""
@@ -318,14 +364,20 @@ def _export(model: Any, out: Path, config: Config, seed: int, steps: int, episod
 
 
 def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Config | None = None,
-          settings: SACSettings | None = None, resume: bool = False, progress: bool = True,
-          tensorboard: bool = False, scenario: Scenario | None = None) -> dict[str, Any]:
+          settings: SACSettings | None = None, resume: bool | None = False, progress: bool = True,
+          tensorboard: bool = False, scenario: Scenario | None = None, overwrite: bool = False) -> dict[str, Any]:
     """Train the paper's SAC and export its policy; returns the final greedy metrics.
 
     Parameters
     ----------
     out : path
         Run folder (created). With ``resume=True`` it must hold a checkpoint.
+    resume : bool or None
+        Continue from the folder's checkpoint; ``None``: when it has one, else start
+        afresh (replacing what the folder holds), as a sweep's point does.
+    overwrite : bool
+        Start afresh in a folder that holds another run, removing its files
+        (:data:`RUN_FILES`); without it such a folder is refused.
     steps : int, optional
         Total environment steps (default ``settings.steps``, the paper's 300,000).
     scenario : Scenario, optional
@@ -337,6 +389,8 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
     ------
     CheckpointNotFound
         ``resume=True`` and the folder has no checkpoint.
+    RunExists
+        A fresh run (``resume=False``, no ``overwrite``) into a folder that holds a run.
     TrainError
         ``resume=True`` and the checkpoint is of another seed.
     """
@@ -352,6 +406,11 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
         th.set_num_threads(s.threads)
         env = _training_env(cfg, s, scenario)
         run = _Run(out, cfg, s, seed, env)
+        run.recover()
+        if resume is None:
+            resume, overwrite = (run.ckpt / "state.json").is_file(), True
+        if not resume:
+            run.start(overwrite)
         plain = scenario.to_plain() if scenario is not None else None
         if resume:
             model, _, reset_seed = run.resume()
@@ -375,6 +434,9 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
         # export and policy.* below are the same network.
         run.checkpoint(model, model.num_timesteps, pending_update=False)
         speed = {"steps_per_second": (model.num_timesteps - done_steps) / max(elapsed, 1e-9)}
+        if model._compile_failure is not None:  # it fell back to the eager step: say so where it was recorded
+            machine = _fell_back(machine, model._compile_failure)
+            run.write_settings(total, plain, machine)
         return _export(model, out / "policy", cfg, seed, int(model.num_timesteps), s.eval_episodes, speed, plain,
                        machine)
 
@@ -407,7 +469,8 @@ class SeedStack:
 
     def __init__(self, out: str | Path, seeds: list[int], total: int, config: Config | None = None,
                  settings: SACSettings | None = None, resume: bool = False,
-                 scenario: Scenario | None = None, folders: list[str | Path] | None = None) -> None:
+                 scenario: Scenario | None = None, folders: list[str | Path] | None = None,
+                 overwrite: bool = False) -> None:
         import contextlib
 
         self.config, self.settings = config or Config(), settings or load_sac_settings()
@@ -416,7 +479,7 @@ class SeedStack:
             raise TrainError(f"--seeds: give distinct seeds, got {self.seeds}")
         if not self.settings.fast_update:
             raise TrainError("--seeds trains the seeds as one stacked step: it needs fast_update = true")
-        self.out, self.total, self.resume = Path(out), int(total), resume
+        self.out, self.total, self.resume, self.overwrite = Path(out), int(total), resume, overwrite
         if folders is not None and len(folders) != len(self.seeds):
             raise TrainError(f"SeedStack: {len(folders)} folders for {len(self.seeds)} seeds")
         self.folders = None if folders is None else [Path(f) for f in folders]
@@ -442,6 +505,9 @@ class SeedStack:
             self._stack.enter_context(folder_lock(folder))
             env = _training_env(cfg, s, self.scenario)
             run = _Run(folder, cfg, s, seed, env)
+            run.recover()
+            if not self.resume:
+                run.start(self.overwrite)
             noise, sampler = _seed_generators(seed)
             if self.resume:
                 model, state, reset_seed = run.resume()
@@ -527,6 +593,10 @@ class SeedStack:
             run.close_logs()
         speed = {"steps_per_second": len(self.models) * (self.step - self.first) / max(elapsed, 1e-9),
                  "stacked_with": self.seeds}
+        if self.update.failure is not None:
+            self.machine = _fell_back(self.machine, self.update.failure)
+            for run in self.runs:
+                run.write_settings(self.total, self.plain, self.machine, stacked_with=self.seeds)
         metas = {}
         for run, model, g in zip(self.runs, self.models, self.gens):
             run.checkpoint(model, self.step, False, g)
@@ -537,14 +607,15 @@ class SeedStack:
 
 def train_seeds(out: str | Path, seeds: list[int], steps: int | None = None, config: Config | None = None,
                 settings: SACSettings | None = None, resume: bool = False, progress: bool = True,
-                scenario: Scenario | None = None) -> dict[int, dict[str, Any]]:
+                scenario: Scenario | None = None, overwrite: bool = False) -> dict[int, dict[str, Any]]:
     """Train several seeds side by side in one process (:class:`SeedStack`); each seed's final metadata.
 
-    ``resume=True`` continues every seed from its checkpoint (they are taken at the same steps).
+    ``resume=True`` continues every seed from its checkpoint (they are taken at the same steps);
+    ``overwrite`` starts afresh in seed folders that hold runs (else refused, as :func:`train` does).
     """
     s = settings or load_sac_settings()
     total = int(steps if steps is not None else s.steps)
-    with SeedStack(out, seeds, total, config, s, resume, scenario) as stack:
+    with SeedStack(out, seeds, total, config, s, resume, scenario, overwrite=overwrite) as stack:
         t0 = time.perf_counter()
         with _progress(progress) as bar:
             for run in stack.runs:

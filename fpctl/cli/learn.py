@@ -27,12 +27,15 @@ def _cmd_train(args: argparse.Namespace) -> int:
     settings = sac_settings(args)
     if args.steps is not None and args.steps < 1:
         raise CLIError(f"--steps must be >= 1, got {args.steps}")
+    if args.resume and args.overwrite:
+        raise CLIError("--resume and --overwrite: give one of them (continue the run, or start it again)")
     if args.seeds is not None:
         return _train_seeds(args, cfg, settings)
     args.seed = 42 if args.seed is None else args.seed
     out = Path(args.out) if args.out else Path("runs") / f"sac_seed{args.seed}"
     meta = train(out, seed=args.seed, steps=args.steps, config=cfg, settings=settings, resume=args.resume,
-                 progress=not args.quiet, tensorboard=args.tensorboard, scenario=scenario_from(args))
+                 progress=not args.quiet, tensorboard=args.tensorboard, scenario=scenario_from(args),
+                 overwrite=args.overwrite)
     print(f"trained {meta['steps']} steps ({meta['steps_per_second']:.1f} steps/s); "
           f"{meta['metrics_protocol']}: {json.dumps(meta['metrics'])}")
     print(f"policy: {out / 'policy.safetensors'} + policy.json; logs: {out}/episodes.csv, evals.csv")
@@ -50,7 +53,7 @@ def _train_seeds(args: argparse.Namespace, cfg: Any, settings: Any) -> int:
     seeds = parse_seeds(args.seeds)
     out = Path(args.out) if args.out else Path("runs") / ("sac_seeds" + "_".join(map(str, seeds)))
     metas = train_seeds(out, list(seeds), steps=args.steps, config=cfg, settings=settings, resume=args.resume,
-                        progress=not args.quiet, scenario=scenario_from(args))
+                        progress=not args.quiet, scenario=scenario_from(args), overwrite=args.overwrite)
     for seed, meta in metas.items():
         print(f"seed {seed}: trained {meta['steps']} steps; {meta['metrics_protocol']}: {json.dumps(meta['metrics'])}")
     first = next(iter(metas.values()))
@@ -120,9 +123,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
+    from fpctl._io import output_lock
     from fpctl.train import export_checkpoint
 
-    meta = export_checkpoint(args.run, args.out, args.episodes)
+    with output_lock(args.out):
+        meta = export_checkpoint(args.run, args.out, args.episodes)
     print(f"exported step {meta['steps']} of seed {meta['seed']} to {args.out}.safetensors/.json; "
           f"{meta['metrics_protocol']}: {json.dumps(meta['metrics'])}")
     return 0
@@ -154,6 +159,9 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--steps", type=int, help="environment steps (default rl/sac.toml's, the paper's 300000)")
     p.add_argument("--out", help="run folder (default runs/sac_seedS, or runs/sac_seedsS1_S2_... with --seeds)")
     p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
+    p.add_argument("--overwrite", action="store_true",
+                   help="start again in a run folder that holds a run, replacing it (without it, or --resume, "
+                        "such a folder is refused)")
     p.add_argument("--sac-settings", metavar="FILE", help="SAC hyperparameters (TOML; default rl/sac.toml)")
     p.add_argument("--sac-set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override one SAC hyperparameter, e.g. --sac-set batch_size=128")
