@@ -144,9 +144,10 @@ def test_robustness_and_sweep_key_their_jobs_for_the_tasks_arm(shipped_copy, tmp
     plan = robustness.make_plan(["impedance", "pid"], THREE, {"payload": (0.0,)}, [], tmp_path)
     assert [p.fingerprint for p in plan.points] == [fingerprint("impedance", THREE), fingerprint("pid", THREE)]
     marks = [sweep.make_jobs("mpc", (0.5,), tmp_path, config=THREE, episodes=1)[0].fingerprint]
-    # The sweep's MPC rescales the paper's tuning: an edit of it, or of the arm's, runs its points again.
+    # The sweep's MPC rescales the arm's own tuning: an edit of it runs its points again, the paper's or
+    # another arm's does not.
     for path in (shipped_copy / "baselines" / "mpc.toml", shipped_copy / "baselines" / "planar_3dof" / "mpc.toml",
                  shipped_copy / "baselines" / UR5 / "mpc.toml"):
         _edit(path, "[settings]", "[settings]\n# retuned")
         marks.append(sweep.make_jobs("mpc", (0.5,), tmp_path, config=THREE, episodes=1)[0].fingerprint)
-    assert len(set(marks[:3])) == 3 and marks[3] == marks[2]
+    assert marks[1] == marks[0] and marks[2] != marks[1] and marks[3] == marks[2]

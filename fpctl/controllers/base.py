@@ -101,11 +101,13 @@ class Controller:
         return {}
 
     @classmethod
-    def data_files(cls, settings: Any) -> list[Path]:
-        """The files beyond its settings that a controller with ``settings`` loads (a policy's weights).
+    def data_files(cls, settings: Any, arm: str = "") -> list[Path]:
+        """The files beyond its settings that a controller with ``settings`` loads for the arm ``arm``
+        (:func:`fpctl.model.arm_name`; empty: the paper's), such as a policy's weights.
 
-        Experiments that keep results (``fpctl robustness``) hash them, so that a
-        changed file is evaluated again; the base class loads none.
+        Experiments that keep results (``fpctl robustness``, ``fpctl sweep``) hash them
+        (:func:`fpctl.controllers.fingerprint`), so that a changed file is evaluated
+        again; the base class loads none.
         """
         return []
 

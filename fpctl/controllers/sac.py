@@ -94,10 +94,10 @@ class SACController(Controller):
         return shipped_policy(settings.seed, family=cls.family)
 
     @classmethod
-    def data_files(cls, settings: SACControllerSettings) -> list[Path]:
+    def data_files(cls, settings: SACControllerSettings, arm: str = "") -> list[Path]:
         from fpctl.learn.policy import policy_paths
 
-        return list(policy_paths(cls.policy_of(settings)))
+        return list(policy_paths(cls.policy_of(settings, arm)))
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
         if self.conditioned:
