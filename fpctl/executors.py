@@ -68,20 +68,63 @@ def _run_local(fn: Callable[[Any], Any], jobs: Sequence[Any], done: Callable[[in
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     # One thread per worker process: n processes of several BLAS / torch threads each fight over the cores
-    # (measured: two workers' SAC episodes 1.9x slower). Spawned children inherit the environment.
-    saved = {k: os.environ.get(k) for k in _THREAD_VARIABLES}
-    os.environ.update({k: "1" for k in _THREAD_VARIABLES})
+    # (measured: two workers' SAC episodes 1.9x slower). Spawned children inherit the environment; with
+    # PYTHONSAFEPATH their interpreter does not put the current folder on sys.path before it runs
+    # multiprocessing's bootstrap (a folder holding a multiprocessing.py or ctypes.py runs nothing).
+    saved = {k: os.environ.get(k) for k in (*_THREAD_VARIABLES, "PYTHONSAFEPATH")}
+    os.environ.update({k: "1" for k in (*_THREAD_VARIABLES, "PYTHONSAFEPATH")})
     try:
-        with ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn")) as pool:
+        pool = ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"), initializer=_worker_start,
+                                   initargs=(os.getpid(),))
+        try:
             futures = {pool.submit(fn, job): i for i, job in enumerate(jobs)}
             for fut in as_completed(futures):
                 done(futures[fut], fut.result())
+        except BaseException:  # an error, Ctrl-C or SIGTERM here: the workers go with it, now
+            _stop_workers(pool)
+            raise
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
     finally:
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+def _worker_start(parent: int) -> None:
+    """A pool worker's start: Ctrl-C is the parent's to handle (it stops the pool), and the worker exits
+    within a fraction of a second of its parent's death, however the parent died."""
+    import signal
+    import threading
+    import time
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.2)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="fpctl-parent-watch", daemon=True).start()
+
+
+def _stop_workers(pool: Any) -> None:
+    """Kill the pool's worker processes (the standard library's executor has no public way before 3.14).
+
+    multiprocessing's resource tracker exits by itself once this process and the workers are gone (its pipe
+    closes); stopping it here would unlink the semaphores this process still holds."""
+    kill = getattr(pool, "kill_workers", None)
+    if callable(kill):
+        kill()
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        try:
+            proc.kill()
+        except (OSError, ValueError):
+            pass
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        proc.join(timeout=1)
 
 
 def _run_ray(fn: Callable[[Any], Any], jobs: Sequence[Any], done: Callable[[int, Any], None],

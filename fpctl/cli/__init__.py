@@ -23,7 +23,7 @@ from fpctl.cli import evaluate, inspect, learn
 from fpctl.cli._common import check_shared_options
 from fpctl.errors import FpctlError
 
-__all__ = ["build_parser", "main"]
+__all__ = ["Terminated", "build_parser", "main", "os_error"]
 
 _GROUPS = (inspect, evaluate, learn)
 
@@ -42,10 +42,40 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the process is so that it stops as after Ctrl-C: pools stopped, files whole."""
+
+
+#: What an interrupted command leaves, by command (default: nothing half-written).
+_KEPT = {
+    "train": "the run's last checkpoint is kept: the same command with --resume goes on from it",
+    "sweep": "finished points and checkpoints are kept: the same command goes on from them",
+    "robustness": "finished points are kept: the same command goes on from them",
+}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``fpctl`` with ``argv`` (default: the process's); returns the exit status."""
+    """Run ``fpctl`` with ``argv`` (default: the process's); returns the exit status.
+
+    Exit status 2: input fpctl cannot use (one line naming the field). 1: the
+    operating system refused (a full disk, no permission: one line naming the path
+    and the error). 130 after Ctrl-C, 143 after SIGTERM: the command stops, its
+    worker processes with it, and what it had finished is kept.
+    """
+    import os
+    import signal
+    import threading
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    # Every Python process fpctl starts (worker pools, multiprocessing's resource tracker, torch's compiler
+    # probes) gets an interpreter that does not put the current folder on sys.path: a folder holding a
+    # ctypes.py runs nothing. `module:Class` controllers are still found there (fpctl.controllers.get_spec).
+    safe_path = os.environ.get("PYTHONSAFEPATH")
+    os.environ["PYTHONSAFEPATH"] = "1"
+    main_thread = threading.current_thread() is threading.main_thread()
+    if main_thread:
+        previous = signal.signal(signal.SIGTERM, _terminated)
     try:
         check_shared_options(args)
         return int(args.func(args))
@@ -53,7 +83,39 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"fpctl {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # the reader went away (`fpctl model --json | head`): stop quietly
-        import os
-
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit's flush
         return 1
+    except KeyboardInterrupt as exc:
+        what = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
+        kept = _KEPT.get(args.command, "nothing half-written is left (results are written whole)")
+        print(f"fpctl {args.command}: {what}; {kept}", file=sys.stderr)
+        return 143 if isinstance(exc, Terminated) else 130
+    except OSError as exc:
+        print(f"fpctl {args.command}: error: {os_error(exc)}", file=sys.stderr)
+        return 1
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
+        if safe_path is None:
+            os.environ.pop("PYTHONSAFEPATH", None)
+        else:
+            os.environ["PYTHONSAFEPATH"] = safe_path
+
+
+def _terminated(signum: int, frame: object) -> None:
+    raise Terminated
+
+
+def os_error(exc: OSError) -> str:
+    """One line for an error of the operating system: the path(s), what went wrong and the errno's name.
+
+    >>> import errno
+    >>> os_error(OSError(errno.ENOSPC, "No space left on device", "out/x/summary.json"))
+    'out/x/summary.json: No space left on device (ENOSPC); what was there before is kept'
+    """
+    import errno
+
+    paths = " -> ".join(str(p) for p in (exc.filename, exc.filename2) if p is not None)
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    code = f" ({errno.errorcode.get(exc.errno, exc.errno)})" if exc.errno else ""
+    return f"{paths + ': ' if paths else ''}{reason}{code}; what was there before is kept"
