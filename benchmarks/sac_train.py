@@ -26,7 +26,7 @@ steps as ``fpctl train --steps STEPS``), and prints its time: the baseline of
 whole-process comparisons, e.g.::
 
     python benchmarks/sac_train.py --process 3000
-    fpctl train --steps 3000 --out /tmp/run --quiet
+    fpctl train --steps 3000 --out /tmp/run --quiet --overwrite   # --overwrite: run it again into /tmp/run
 
 Usage::
 

@@ -282,6 +282,18 @@ def folder_lock(folder: Path) -> Iterator[None]:
 _HELD: dict[Path, int] = {}
 
 
+def _holder(fd: int) -> str:
+    """The pid a lock file records (its holder writes it just after taking the lock: wait a moment for it)."""
+    import time
+
+    for _ in range(20):
+        holder = os.pread(fd, 32, 0).decode(errors="replace").strip()
+        if holder:
+            return holder
+        time.sleep(0.005)
+    return "unknown"
+
+
 @contextlib.contextmanager
 def output_lock(path: str | Path, what: str = "--out") -> Iterator[None]:
     """Hold the lock of the output ``path`` (a folder written as a whole, or a file) for the block.
@@ -310,7 +322,7 @@ def output_lock(path: str | Path, what: str = "--out") -> Iterator[None]:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+            holder = _holder(fd)
             os.close(fd)
             raise FolderInUse(f"{what}: {path} is being written by another fpctl process (pid {holder}); wait "
                               f"for it to finish or give another {what}") from None

@@ -353,7 +353,12 @@ def run_group(group: Sequence[Job]) -> list[dict[str, Any]]:
     """Run the seeds of one weight of a SAC sweep: trained side by side (:class:`fpctl.train.SeedStack`),
     then each evaluated as :func:`run_job` does. A group of one, or one that cannot be stacked
     (see ``_stackable``), runs point by point."""
+    from fpctl.train import recover_run
+
     todo = [j for j in group if _finished(j) is None]
+    for j in todo:
+        if j.family == "sac":
+            recover_run(j.dir)  # a checkpoint cut between its two renames is whole again before it is read
     stack = _stackable(todo) if len(todo) > 1 and todo[0].family == "sac" else None
     if stack is None:
         return [run_job(j) for j in group]

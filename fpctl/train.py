@@ -23,6 +23,7 @@ One process writes a run folder at a time (:func:`fpctl._io.folder_lock`).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -44,7 +45,7 @@ from fpctl.rollout import Recorder, record
 from fpctl.scenario import Scenario
 
 __all__ = ["RUN_FILES", "CheckpointNotFound", "RunExists", "SeedStack", "TrainError", "evaluate_greedy",
-           "export_checkpoint", "train", "train_seeds"]
+           "export_checkpoint", "recover_run", "train", "train_seeds"]
 
 EPISODE_FIELDS = ["step", "episode", "return", "pos_error", "force_error", "contact_ratio", "near_wall"]
 EVAL_FIELDS = ["step", "return", "pos_error", "force_error", "contact_ratio"]
@@ -186,10 +187,7 @@ class _Run:
     def recover(self) -> None:
         """After a crash between the two renames of a checkpoint's swap: ``checkpoint/`` from the complete
         copy beside it (the new one, else the old one), and no leftovers. The caller holds the folder's lock."""
-        from fpctl.learn.checkpoint import STATE
-
-        recover_folder(self.ckpt, partial=(".checkpoint.tmp", ".checkpoint.old"),
-                       complete=lambda folder: (folder / STATE).is_file())
+        recover_run(self.out, locked=True)
 
     def start(self, overwrite: bool) -> None:
         """Make sure a fresh run does not silently replace another: a folder that holds a run's files is
@@ -302,6 +300,21 @@ def _machine(settings: SACSettings, updates: int) -> dict[str, Any]:
     from fpctl.cpu import cpu_model
 
     return {"cpu": cpu_model(), "number_format": settings.number_format(), "compiled": settings.compiles(updates)}
+
+
+def recover_run(folder: str | Path, locked: bool = False) -> None:
+    """Rebuild a run folder's ``checkpoint/`` after a crash between the two renames of its swap, from the
+    complete copy beside it: the new ``.checkpoint.tmp`` when its ``state.json`` (written last) is there,
+    else the old one; then remove the leftovers. Takes the folder's lock unless ``locked`` (the caller
+    holds it). A folder that does not exist is left alone."""
+    from fpctl.learn.checkpoint import STATE
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        return
+    with contextlib.nullcontext() if locked else folder_lock(folder):
+        recover_folder(folder / "checkpoint", partial=(".checkpoint.tmp", ".checkpoint.old"),
+                       complete=lambda copy: (copy / STATE).is_file())
 
 
 def _fell_back(machine: dict[str, Any], reason: str) -> dict[str, Any]:

@@ -174,9 +174,7 @@ def test_a_checkpoint_survives_a_kill_at_either_rename(tmp_path, when, n):
 def test_recovery_takes_a_complete_copy_only(tmp_path):
     """A new copy that was still being written (no state.json yet) is never taken for the checkpoint; the old
     one is (also under the name of earlier versions, .checkpoint.old)."""
-    from fpctl.config import Config
-    from fpctl.learn.settings import SACSettings
-    from fpctl.train import _Run
+    from fpctl.train import recover_run
 
     out = tmp_path / "run"
     for old_name in (".checkpoint.7.old.tmp", ".checkpoint.old"):
@@ -184,8 +182,8 @@ def test_recovery_takes_a_complete_copy_only(tmp_path):
         (out / ".checkpoint.tmp" / "weights.safetensors").write_text("half")
         (out / old_name).mkdir()
         (out / old_name / "state.json").write_text("{}")
-        _Run(out, Config(), SACSettings(), 3).recover()
-        assert sorted(p.name for p in out.iterdir()) == ["checkpoint"]
+        recover_run(out)  # as a sweep does before it reads its points' checkpoints
+        assert sorted(p.name for p in out.iterdir() if p.name != ".lock") == ["checkpoint"]
         assert (out / "checkpoint" / "state.json").read_text() == "{}"
         (out / "checkpoint" / "state.json").unlink()
         (out / "checkpoint").rmdir()

@@ -141,11 +141,12 @@ def _cmd_plot(args: argparse.Namespace) -> int:
         for f in ("episodes.csv", "evals.csv"):
             if not (r / f).is_file():
                 raise CLIError(f"{r}: no {f} (is it a run folder of fpctl train, or rl/logs/seedN?)")
-    from fpctl._io import check_output
+    from fpctl._io import check_output, output_lock
 
     out = check_output(Path(args.out) if args.out else Path("results") / "training")
-    for p in training_figures(runs, out):
-        print(p)
+    with output_lock(out):
+        for p in training_figures(runs, out):
+            print(p)
     return 0
 
 
