@@ -1,0 +1,193 @@
+"""Controlled remedies for the paper's SAC: variants × seeds, each trained by ``fpctl train`` and evaluated by
+the task's protocol, with the fraction of seeds stuck at a height offset and Table 1's metrics over seeds.
+
+Each variant is a set of ``--sac-set`` / ``--set`` overrides of the shipped training (``rl/sac.toml`` and
+the task), named in ``rl/ablation/variants.toml``. Every variant trains the same seeds from the same starts.
+Runs are ordinary run folders (``OUT/<variant>/seed<N>``, checkpointed and resumed: run the command again
+after an interruption); a finished run is evaluated once (30 greedy episodes, seeds 1000..1029), its
+``eval.json`` kept beside it. ``report`` writes ``summary.json`` and ``table.md``.
+
+Usage::
+
+    python benchmarks/sac_ablation.py run --variants baseline,near_wall_low --seeds 42,43,44,45,46 \\
+        --steps 100000 --parallel 2 --out runs/ablation
+    python benchmarks/sac_ablation.py report --out runs/ablation --write rl/ablation
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+VARIANTS = ROOT / "rl" / "ablation" / "variants.toml"
+#: A seed is stuck when its mean steady-state height error (last 2 s, over the evaluation's episodes) exceeds it.
+STUCK = 0.03
+METRICS = ("pos_error", "force_error", "contact_ratio", "ret", "ss_y_error")
+
+
+def variants() -> dict[str, dict[str, Any]]:
+    return tomllib.loads(VARIANTS.read_text())["variant"]
+
+
+def _fpctl() -> list[str]:
+    exe = Path(sys.executable).with_name("fpctl")
+    return [str(exe)] if exe.is_file() else [sys.executable, "-m", "fpctl.cli"]
+
+
+def _command(variant: dict[str, Any], seed: int, steps: int, folder: Path) -> list[str]:
+    cmd = [*_fpctl(), "train", "--seed", str(seed), "--steps", str(steps), "--out", str(folder), "--quiet"]
+    for k, v in variant.get("sac", {}).items():
+        cmd += ["--sac-set", f"{k}={json.dumps(v)}"]
+    for k, v in variant.get("task", {}).items():
+        cmd += ["--set", f"{k}={json.dumps(v)}"]
+    if (folder / "checkpoint" / "state.json").is_file():
+        cmd.append("--resume")
+    elif folder.exists():
+        cmd.append("--overwrite")  # logs of a start that never reached its first checkpoint
+    return cmd
+
+
+def _finished(folder: Path, steps: int) -> bool:
+    try:
+        return json.loads((folder / "policy.json").read_text())["steps"] == steps
+    except (OSError, ValueError, KeyError):
+        return False
+
+
+def run(names: list[str], seeds: list[int], steps: int, out: Path, parallel: int) -> None:
+    table = variants()
+    todo = [(n, s) for n in names for s in seeds if not _finished(out / n / f"seed{s}", steps)]
+    print(f"{len(todo)} runs to train ({steps} steps each), {parallel} at a time; CPU: {_cpu()}", flush=True)
+    live: list[tuple[subprocess.Popen, str, int, float, Any]] = []
+    while todo or live:
+        while todo and len(live) < parallel:
+            n, s = todo.pop(0)
+            folder = out / n / f"seed{s}"
+            folder.parent.mkdir(parents=True, exist_ok=True)
+            log = open(out / n / f"seed{s}.log", "a")
+            cmd = _command(table[n], s, steps, folder)
+            log.write(" ".join(cmd) + "\n")
+            log.flush()
+            live.append((subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT), n, s, time.time(), log))
+        time.sleep(2)
+        for item in list(live):
+            proc, n, s, t0, log = item
+            if proc.poll() is not None:
+                live.remove(item)
+                log.close()
+                print(f"{n} seed {s}: exit {proc.returncode} after {time.time() - t0:.0f} s", flush=True)
+    for n in names:
+        for s in seeds:
+            folder = out / n / f"seed{s}"
+            if _finished(folder, steps) and not (folder / "eval.json").is_file():
+                evaluate(folder)
+
+
+def evaluate(folder: Path, episodes: int = 30, seed: int = 1000) -> dict[str, Any]:
+    """The task's protocol on the run's policy (greedy, the nominal task); written to ``eval.json``."""
+    from dataclasses import asdict
+
+    from fpctl._io import write_atomic
+    from fpctl.compare import evaluate as protocol
+    from fpctl.config import Config
+
+    settings = json.loads((folder / "settings.json").read_text())
+    cfg = Config.from_dict(settings["config"])
+    r = protocol("sac", cfg, episodes, seed, settings={"policy": str(folder / "policy")})
+    data = {"episodes": [asdict(e) for e in r.episodes], "seeds": r.seeds, "steps": settings["steps"],
+            "seed": settings["seed"], "speed": _speed(folder)}
+    write_atomic(folder / "eval.json", json.dumps(data, indent=1, default=float))
+    print(f"evaluated {folder}: ss |y err| {np.mean([e.ss_y_error for e in r.episodes]):.4f} m", flush=True)
+    return data
+
+
+def _speed(folder: Path) -> float | None:
+    try:
+        return json.loads((folder / "policy.json").read_text()).get("steps_per_second")
+    except (OSError, ValueError):
+        return None
+
+
+def _cpu() -> str:
+    from fpctl.cpu import cpu_model
+
+    return f"{cpu_model()}, {os.cpu_count()} cores"
+
+
+def report(out: Path, write: Path | None) -> dict[str, Any]:
+    from fpctl.metrics import mean_interval
+
+    table = variants()
+    summary: dict[str, Any] = {"stuck_threshold_m": STUCK, "cpu": _cpu(), "variants": {}}
+    for n in table:
+        evals = sorted((out / n).glob("seed*/eval.json"))
+        if not evals:
+            continue
+        per_seed = {}
+        for e in evals:
+            d = json.loads(e.read_text())
+            per_seed[d["seed"]] = {m: float(np.nanmean([ep[m] for ep in d["episodes"]])) for m in METRICS} | {
+                "steps": d["steps"], "steps_per_second": d.get("speed")}
+        row: dict[str, Any] = {"description": table[n].get("description", ""), "overrides": {
+            k: table[n].get(k, {}) for k in ("sac", "task")}, "seeds": per_seed,
+            "stuck": sum(v["ss_y_error"] > STUCK for v in per_seed.values()), "n_seeds": len(per_seed)}
+        for m in METRICS:
+            mean, lo, hi = mean_interval([v[m] for v in per_seed.values()])
+            row[m] = {"mean": mean, "low": lo, "high": hi}
+        summary["variants"][n] = row
+    lines = ["| variant | seeds stuck (ss \\|y err\\| > 30 mm) | position error (m) | force error (N) | contact | "
+             "return |", "|---|---|---|---|---|---|"]
+    for n, r in summary["variants"].items():
+        cells = [f"{r[m]['mean']:.4g} [{r[m]['low']:.4g}, {r[m]['high']:.4g}]"
+                 for m in ("pos_error", "force_error", "contact_ratio", "ret")]
+        lines.append(f"| {n} | {r['stuck']} of {r['n_seeds']} | " + " | ".join(cells) + " |")
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if write is not None:
+        write.mkdir(parents=True, exist_ok=True)
+        (write / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        (write / "table.md").write_text(text)
+        for n in summary["variants"]:  # the learning curves beside the summary
+            for log in sorted((out / n).glob("seed*/evals.csv")):
+                dest = write / n / log.parent.name
+                dest.mkdir(parents=True, exist_ok=True)
+                shutil.copy(log, dest / "evals.csv")
+    return summary
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="what", required=True)
+    r = sub.add_parser("run", help="train (or resume) and evaluate the variants' seeds")
+    r.add_argument("--variants", required=True, help=f"comma-separated names from {VARIANTS.relative_to(ROOT)}")
+    r.add_argument("--seeds", default="42,43,44,45,46")
+    r.add_argument("--steps", type=int, default=100_000)
+    r.add_argument("--parallel", type=int, default=2, help="training processes at a time (one torch thread each)")
+    r.add_argument("--out", default="runs/ablation")
+    p = sub.add_parser("report", help="the summary over seeds of every evaluated variant")
+    p.add_argument("--out", default="runs/ablation")
+    p.add_argument("--write", help="also write summary.json, table.md and the learning curves here")
+    args = ap.parse_args()
+    if args.what == "run":
+        names = [n.strip() for n in args.variants.split(",") if n.strip()]
+        unknown = set(names) - set(variants())
+        if unknown:
+            ap.error(f"--variants: unknown {sorted(unknown)}; known: {', '.join(variants())}")
+        run(names, [int(s) for s in args.seeds.split(",")], args.steps, Path(args.out), args.parallel)
+    else:
+        report(Path(args.out), Path(args.write) if args.write else None)
+
+
+if __name__ == "__main__":
+    main()
