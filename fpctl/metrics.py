@@ -28,6 +28,9 @@ import numpy as np
 from fpctl.config import Config
 
 __all__ = [
+    "OFFSET_CONTACT",
+    "OFFSET_EVALS",
+    "OFFSET_HEIGHT",
     "Aggregate",
     "EpisodeMetrics",
     "Rollout",
@@ -35,6 +38,7 @@ __all__ = [
     "aggregate",
     "aggregate_seeds",
     "episode_metrics",
+    "height_offsets",
     "mean_interval",
     "METRIC_UNITS",
 ]
@@ -259,4 +263,56 @@ def aggregate_seeds(per_seed: dict[Any, list[EpisodeMetrics]], confidence: float
         means = means[np.isfinite(means)]
         m, lo, hi = mean_interval(means, confidence, n_resamples, seed)
         out[f.name] = SeedAggregate(m, lo, hi, tuple(float(v) for v in means))
+    return out
+
+
+#: A greedy policy holds a height offset when, for :data:`OFFSET_EVALS` evaluations in a row during training,
+#: it keeps contact (contact ratio at least :data:`OFFSET_CONTACT`) with a steady-state height error (last 2 s)
+#: above :data:`OFFSET_HEIGHT` (m): it presses the wall at the wrong height and has stopped moving towards y*.
+OFFSET_HEIGHT = 0.03
+#: Evaluations in a row (see :data:`OFFSET_HEIGHT`); at the default period, 25,000 training steps.
+OFFSET_EVALS = 5
+#: The contact ratio from which an evaluation counts as pressing the wall (see :data:`OFFSET_HEIGHT`).
+OFFSET_CONTACT = 0.8
+
+
+def height_offsets(evals: list[dict[str, Any]], height: float = OFFSET_HEIGHT, n: int = OFFSET_EVALS,
+                   contact: float = OFFSET_CONTACT) -> list[tuple[int, int]]:
+    """The stretches of a training run's greedy evaluations in which its policy holds a height offset.
+
+    Parameters
+    ----------
+    evals : list of dict
+        The evaluations in order (``evals.csv``'s rows): each with ``ss_y_error`` and
+        ``contact_ratio`` (strings or numbers); rows without ``ss_y_error`` (logs
+        written before it was recorded) never count.
+    height, n, contact
+        The rule (:data:`OFFSET_HEIGHT`, :data:`OFFSET_EVALS`, :data:`OFFSET_CONTACT`).
+
+    Returns
+    -------
+    list of (first, last)
+        Indices into ``evals`` of each stretch of at least ``n`` evaluations in a row
+        in contact with a steady-state height error above ``height``.
+
+    Examples
+    --------
+    >>> rows = [{"ss_y_error": e, "contact_ratio": 0.95} for e in (0.2, 0.2, 0.01, 0.2, 0.2, 0.2)]
+    >>> height_offsets(rows, n=3)
+    [(3, 5)]
+    """
+    def stuck(row: dict[str, Any]) -> bool:
+        try:
+            return float(row["ss_y_error"]) > height and float(row["contact_ratio"]) >= contact
+        except (KeyError, TypeError, ValueError):
+            return False
+
+    out, start = [], None
+    for i, row in enumerate([*evals, {}]):  # the sentinel closes a stretch that runs to the end
+        if stuck(row):
+            start = i if start is None else start
+            continue
+        if start is not None and i - start >= n:
+            out.append((start, i - 1))
+        start = None
     return out

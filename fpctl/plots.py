@@ -19,6 +19,8 @@ from fpctl._io import write_atomic
 if TYPE_CHECKING:  # pragma: no cover
     from collections.abc import Mapping, Sequence
 
+    from matplotlib.axes import Axes
+
 __all__ = ["fig6", "fig7", "fig8", "fig9", "gif", "robustness_figure", "training_figures"]
 
 
@@ -235,12 +237,31 @@ def training_figures(runs: list, out) -> list:
             ax.set_xlabel("environment steps")
             ax.set_title(f"greedy {label}")
             ax.grid(alpha=0.3)
+        marked = _mark_height_offsets(axes[1], runs, evals, m)
         axes[0].legend()
-        fig.suptitle("Fig. 5: greedy evaluation during training")
+        if marked:
+            axes[1].legend(fontsize=7)
+        fig.suptitle("Fig. 5: greedy evaluation during training"
+                     + (f" ({marked} of {len(runs)} run(s) held a height offset)" if marked else ""))
         path = out / "fig5_greedy_eval.png"
         _save(fig, path)
         written.append(path)
     return written
+
+
+def _mark_height_offsets(ax: Axes, runs: list, evals: list[list[dict]], m: int) -> int:
+    """Shade on ``ax`` each stretch in which a run's greedy policy held a height offset
+    (:func:`fpctl.metrics.height_offsets`); the number of runs that did."""
+    from fpctl.metrics import OFFSET_HEIGHT, height_offsets
+
+    marked = 0
+    for k, (run, rows) in enumerate(zip(runs, evals)):
+        stretches = height_offsets(rows[:m])
+        for j, (first, last) in enumerate(stretches):
+            ax.axvspan(float(rows[first]["step"]), float(rows[last]["step"]), color=f"C{k}", alpha=0.15,
+                       label=f"{Path(run).name}: pressing {OFFSET_HEIGHT * 1000:.0f}+ mm off y*" if j == 0 else None)
+        marked += bool(stretches)
+    return marked
 
 
 def fig9(fronts: Mapping[str, Sequence[dict]], path, *, knees: Mapping[str, int],

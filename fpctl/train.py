@@ -28,6 +28,7 @@ import csv
 import io
 import json
 import shutil
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -40,7 +41,7 @@ from fpctl.config import Config
 from fpctl.env import ForcePositionEnv, WeightConditioned
 from fpctl.errors import FpctlError
 from fpctl.learn.settings import SACSettings, load_sac_settings
-from fpctl.metrics import episode_metrics
+from fpctl.metrics import OFFSET_HEIGHT, episode_metrics, height_offsets
 from fpctl.rollout import Recorder, record
 from fpctl.scenario import Scenario
 
@@ -48,7 +49,7 @@ __all__ = ["RUN_FILES", "CheckpointNotFound", "RunExists", "SeedStack", "TrainEr
            "export_checkpoint", "recover_run", "train", "train_seeds"]
 
 EPISODE_FIELDS = ["step", "episode", "return", "pos_error", "force_error", "contact_ratio", "near_wall"]
-EVAL_FIELDS = ["step", "return", "pos_error", "force_error", "contact_ratio"]
+EVAL_FIELDS = ["step", "return", "pos_error", "force_error", "contact_ratio", "ss_y_error"]
 
 
 class TrainError(FpctlError, ValueError):
@@ -87,10 +88,10 @@ def evaluate_greedy(actor_fn: Any, config: Config, episodes: int, seed: int = 10
     for i in range(episodes):
         ro = record(env, actor_fn, seed=seed + i)
         m = episode_metrics(ro, config, target_y=ro.extra["target_y"])
-        rows.append((m.ret, m.pos_error, m.force_error, m.contact_ratio))
+        rows.append((m.ret, m.pos_error, m.force_error, m.contact_ratio, m.ss_y_error))
     a = np.mean(rows, axis=0)
     return {"return": float(a[0]), "pos_error": float(a[1]), "force_error": float(a[2]),
-            "contact_ratio": float(a[3])}
+            "contact_ratio": float(a[3]), "ss_y_error": float(a[4])}
 
 
 def _greedy(model: Any, settings: SACSettings, config: Config) -> Any:
@@ -120,6 +121,7 @@ class _CSV:
         write_atomic(path, buf.getvalue())
         self.fh = path.open("a", newline="")
         self.writer = csv.DictWriter(self.fh, fields)
+        self.rows = rows
         self.n = len(rows)
 
     def write(self, row: dict[str, Any]) -> None:
@@ -167,6 +169,8 @@ class _Run:
         self.greedy: Any = None  # the policy being trained, obs -> action (set once the model exists)
         self.bar: Any = None
         self.task: Any = None
+        self.eval_rows: list[dict[str, Any]] = []  # the greedy evaluations so far (the run's health)
+        self.warned = False
 
     def checkpoint(self, model: Any, step: int, pending_update: bool, generators: Any = None) -> None:
         """Write the checkpoint folder as a whole (a new one beside, then swapped in: :func:`fpctl._io.swap_in`)."""
@@ -247,6 +251,8 @@ class _Run:
         keep = resumed_at if resumed_at is not None else -1
         self.episodes = _CSV(self.out / "episodes.csv", EPISODE_FIELDS, keep)
         self.evals = _CSV(self.out / "evals.csv", EVAL_FIELDS, keep)
+        self.eval_rows = list(self.evals.rows)
+        self.warned = bool(height_offsets(self.eval_rows))  # told before the checkpoint: not again
 
     def close_logs(self) -> None:
         """Close the logs (if open; again is a no-op)."""
@@ -281,7 +287,28 @@ class _Run:
             ev = evaluate_greedy(self.greedy, self.config, self.settings.eval_episodes)
             self.evals.write({"step": step} | ev)
             self.last_eval = ev
+            self.eval_rows.append({"step": step} | ev)
+            self.check_health()
         self.tick(step)
+
+    def check_health(self) -> None:
+        """Warn once, in one line, when the greedy policy holds a height offset (:func:`fpctl.metrics.height_offsets`):
+        pressing the wall at the wrong height for evaluations in a row, which more training rarely mends."""
+        found = height_offsets(self.eval_rows)
+        if self.warned or not found:
+            return
+        self.warned = True
+        first, last = found[0]
+        rows = self.eval_rows[first:last + 1]
+        errs = [float(r["ss_y_error"]) for r in rows]
+        line = (f"fpctl train: warning: seed {self.seed}: the greedy policy has pressed the wall with a steady-state "
+                f"height error of {min(errs):.3f}-{max(errs):.3f} m (above {OFFSET_HEIGHT * 1000:.0f} mm) for "
+                f"{len(rows)} evaluations in a row, steps {rows[0]['step']}-{rows[-1]['step']}: it is likely stuck at a "
+                f"height offset (evals.csv; fpctl plot training marks it)")
+        if self.bar is not None:
+            self.bar.console.print(line, markup=False, highlight=False)
+        else:
+            print(line, file=sys.stderr, flush=True)
 
     def tick(self, step: int) -> None:
         if self.bar is not None:
