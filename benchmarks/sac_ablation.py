@@ -67,7 +67,8 @@ def _finished(folder: Path, steps: int) -> bool:
 
 def run(names: list[str], seeds: list[int], steps: int, out: Path, parallel: int) -> None:
     table = variants()
-    todo = [(n, s) for n in names for s in seeds if not _finished(out / n / f"seed{s}", steps)]
+    # Seed by seed across the variants: stopped at any point, every variant has as many seeds as the others.
+    todo = [(n, s) for s in seeds for n in names if not _finished(out / n / f"seed{s}", steps)]
     print(f"{len(todo)} runs to train ({steps} steps each), {parallel} at a time; CPU: {_cpu()}", flush=True)
     live: list[tuple[subprocess.Popen, str, int, float, Any]] = []
     while todo or live:
