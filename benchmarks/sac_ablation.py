@@ -23,11 +23,11 @@ import shutil
 import subprocess
 import sys
 import time
-import tomllib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
 VARIANTS = ROOT / "rl" / "ablation" / "variants.toml"
@@ -76,7 +76,7 @@ def run(names: list[str], seeds: list[int], steps: int, out: Path, parallel: int
             n, s = todo.pop(0)
             folder = out / n / f"seed{s}"
             folder.parent.mkdir(parents=True, exist_ok=True)
-            log = open(out / n / f"seed{s}.log", "a")
+            log = open(out / n / f"seed{s}.log", "a")  # noqa: SIM115 (closed when its process ends, below)
             cmd = _command(table[n], s, steps, folder)
             log.write(" ".join(cmd) + "\n")
             log.flush()
@@ -147,8 +147,9 @@ def report(out: Path, write: Path | None) -> dict[str, Any]:
             mean, lo, hi = mean_interval([v[m] for v in per_seed.values()])
             row[m] = {"mean": mean, "low": lo, "high": hi}
         summary["variants"][n] = row
-    lines = ["| variant | seeds stuck (ss \\|y err\\| > 30 mm) | position error (m) | force error (N) | contact | "
-             "return |", "|---|---|---|---|---|---|"]
+    header = ("| variant | seeds stuck (ss \\|y err\\| > 30 mm) | position error (m) | force error (N) | contact | "
+              "return |")
+    lines = [header, "|---|---|---|---|---|---|"]
     for n, r in summary["variants"].items():
         cells = [f"{r[m]['mean']:.4g} [{r[m]['low']:.4g}, {r[m]['high']:.4g}]"
                  for m in ("pos_error", "force_error", "contact_ratio", "ret")]

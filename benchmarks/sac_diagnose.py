@@ -45,7 +45,6 @@ def diagnose(run: Path, heights: np.ndarray, samples: int = 64) -> dict[str, Any
     from fpctl.config import Config
     from fpctl.env import ForcePositionEnv
     from fpctl.learn import checkpoint
-    from fpctl.learn.settings import SACSettings
     from fpctl.metrics import height_offsets
 
     settings = json.loads((run / "settings.json").read_text())
