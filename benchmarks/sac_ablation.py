@@ -58,6 +58,23 @@ def _command(variant: dict[str, Any], seed: int, steps: int, folder: Path) -> li
     return cmd
 
 
+def _in_use(folder: Path) -> bool:
+    """Whether another process holds the run folder's lock (a run of an earlier invocation still going)."""
+    import fcntl
+
+    try:
+        fd = os.open(folder / ".lock", os.O_RDONLY)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)
+    return False
+
+
 def _finished(folder: Path, steps: int) -> bool:
     try:
         return json.loads((folder / "policy.json").read_text())["steps"] == steps
@@ -72,8 +89,10 @@ def run(names: list[str], seeds: list[int], steps: int, out: Path, parallel: int
     print(f"{len(todo)} runs to train ({steps} steps each), {parallel} at a time; CPU: {_cpu()}", flush=True)
     live: list[tuple[subprocess.Popen, str, int, float, Any]] = []
     while todo or live:
-        while todo and len(live) < parallel:
-            n, s = todo.pop(0)
+        busy = [(n, s) for n, s in todo if _in_use(out / n / f"seed{s}")]  # trained by another process now
+        while len(todo) > len(busy) and len(live) + len(busy) < parallel:
+            n, s = next(t for t in todo if t not in busy)
+            todo.remove((n, s))
             folder = out / n / f"seed{s}"
             folder.parent.mkdir(parents=True, exist_ok=True)
             log = open(out / n / f"seed{s}.log", "a")  # noqa: SIM115 (closed when its process ends, below)
