@@ -107,10 +107,15 @@ def run(names: list[str], seeds: list[int], steps: int, out: Path, parallel: int
                 live.remove(item)
                 log.close()
                 print(f"{n} seed {s}: exit {proc.returncode} after {time.time() - t0:.0f} s", flush=True)
+        _evaluate_finished(names, seeds, steps, out)  # as each run ends, its own or another invocation's
+    _evaluate_finished(names, seeds, steps, out)
+
+
+def _evaluate_finished(names: list[str], seeds: list[int], steps: int, out: Path) -> None:
     for n in names:
         for s in seeds:
             folder = out / n / f"seed{s}"
-            if _finished(folder, steps) and not (folder / "eval.json").is_file():
+            if _finished(folder, steps) and not _in_use(folder) and not (folder / "eval.json").is_file():
                 evaluate(folder)
 
 
