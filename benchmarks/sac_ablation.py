@@ -94,6 +94,8 @@ def run(names: list[str], seeds: list[int], steps: int, out: Path, parallel: int
             n, s = next(t for t in todo if t not in busy)
             todo.remove((n, s))
             folder = out / n / f"seed{s}"
+            if _finished(folder, steps):  # finished meanwhile by another invocation
+                continue
             folder.parent.mkdir(parents=True, exist_ok=True)
             log = open(out / n / f"seed{s}.log", "a")  # noqa: SIM115 (closed when its process ends, below)
             cmd = _command(table[n], s, steps, folder)
@@ -138,7 +140,15 @@ def evaluate(folder: Path, episodes: int = 30, seed: int = 1000) -> dict[str, An
 
 
 def _speed(folder: Path) -> float | None:
+    """The run's training steps/s: its log's first ``fpctl train`` summary with steps trained (a resumed
+    run's later segments are shorter), else its policy's record."""
+    import re
+
     try:
+        found = re.findall(r"trained \d+ steps \(([\d.]+) steps/s\)", folder.with_suffix(".log").read_text())
+        speeds = [float(v) for v in found if float(v) > 0]
+        if speeds:
+            return speeds[0]
         return json.loads((folder / "policy.json").read_text()).get("steps_per_second")
     except (OSError, ValueError):
         return None
