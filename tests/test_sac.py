@@ -379,24 +379,33 @@ def test_training_on_a_scenario_records_it(tmp_path):
     assert exported["training"]["scenario"]["name"] == "randomized"
 
 
-@pytest.mark.parametrize("compiled", [False, True])
-def test_the_fast_step_is_stable_baselines3s_step(compiled):
+@pytest.mark.parametrize("fast_update, compiled, n_steps", [(True, False, 1), (True, True, 1), (True, False, 3),
+                                                             (False, False, 3)])
+def test_the_fast_step_is_stable_baselines3s_step(fast_update, compiled, n_steps):
     """One gradient step of fpctl.learn.fast equals stable-baselines3's own SAC.train step in float32, from the
-    same weights, minibatch and noise: every loss, every gradient, and (eagerly) the weights after Adam."""
+    same weights, minibatch and noise: every loss, every gradient, and (eagerly) the weights after Adam; with
+    n-step returns too (stable-baselines3's NStepReplayBuffer, each sample's own discount)."""
     from stable_baselines3 import SAC
+    from stable_baselines3.common.buffers import NStepReplayBuffer
     from stable_baselines3.common.logger import configure
 
     from fpctl.learn.fast import FastUpdate
 
-    s = SACSettings(learning_starts=300, buffer_size=2000, batch_size=256, fast_update=True, bf16=False)
+    s = SACSettings(learning_starts=300, buffer_size=2000, batch_size=256, fast_update=fast_update, bf16=False,
+                    compile=compiled, n_steps=n_steps)
     fast = PaperSAC(ForcePositionEnv(curriculum=True), s, seed=0)
     fast.learn(300)  # random actions into the buffer, no update yet
+    assert isinstance(fast.replay_buffer, NStepReplayBuffer) == (n_steps > 1)
+    if n_steps > 1:
+        d = fast.replay_buffer.sample(256)
+        assert d.discounts is not None and float(d.discounts.min()) < s.gamma  # some samples span several steps
     ref = PaperSAC(ForcePositionEnv(curriculum=True), s, seed=1)
     ref.policy.load_state_dict(fast.policy.state_dict())
     ref.replay_buffer = fast.replay_buffer
     for m in (fast, ref):
         m.set_logger(configure(None, []))
-    fast._fast = FastUpdate(fast, compile=compiled)
+    if fast_update:
+        fast._fast = FastUpdate(fast, compile=compiled)
     before = {k: v.clone() for k, v in fast.policy.state_dict().items()}
     grads = {}
     for name, m in (("fast", fast), ("ref", ref)):
@@ -659,3 +668,24 @@ def test_a_compiled_step_writes_nothing_to_the_shared_temp_folder(tmp_path):
     assert any(private.rglob("*.so")) and any(private.rglob("*.gch"))  # it did compile, there
     assert not list(tmp.glob("torchinductor_*"))
     assert [p for p in tmp.rglob("*") if not p.is_dir()] == []
+
+
+def test_n_step_returns_train_checkpoint_and_resume(tmp_path, capsys):
+    """n_steps = 3 trains into stable-baselines3's n-step buffer, which a checkpoint restores on resume; with
+    relabelling (whose rewards are one-step) it is refused in one line."""
+    from stable_baselines3.common.buffers import NStepReplayBuffer
+
+    from fpctl.cli import main
+    from fpctl.learn import checkpoint
+
+    s = dict(TINY, learning_starts=100, eval_every=200, checkpoint_every=200, n_steps=3, bf16=False)
+    out = tmp_path / "run"
+    train(out, seed=2, steps=200, config=SHORT, settings=SACSettings(**s), progress=False)
+    train(out, seed=2, steps=400, config=SHORT, settings=SACSettings(**s), resume=True, progress=False)
+    model, state = checkpoint.load(out / "checkpoint", lambda st: ForcePositionEnv(SHORT, curriculum=True))
+    assert state["step"] == 400 and isinstance(model.replay_buffer, NStepReplayBuffer)
+    assert model.replay_buffer.n_steps == 3 and model.replay_buffer.pos == 400
+    assert main(["train", "--conditioned", "--sac-set", "relabel=1", "--sac-set", "n_steps=3", "--steps", "10",
+                 "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "sac.n_steps: n-step returns cannot be relabelled" in err

@@ -107,7 +107,7 @@ def _q(p: list[th.Tensor], obs: th.Tensor, act: th.Tensor) -> th.Tensor:
 
 def critic_loss(cp: list[th.Tensor], tp: list[th.Tensor], ap: list[th.Tensor], obs: th.Tensor, act: th.Tensor,
                 rew: th.Tensor, nobs: th.Tensor, dones: th.Tensor, eps2: th.Tensor, alpha: th.Tensor,
-                gamma: float, bf16: bool) -> tuple[th.Tensor, th.Tensor]:
+                gamma: float | th.Tensor, bf16: bool) -> tuple[th.Tensor, th.Tensor]:
     """Σ_seeds 0.5 Σ_j mean (Q_j(s, a) - y)², the target ``y`` without gradients (``ap``, ``tp`` detached),
     and each seed's term (detached).
 
@@ -406,6 +406,8 @@ class FastUpdate:
         obs = th.stack([d.observations for d in batches]).float()  # as SB3's feature extractor
         nobs = th.stack([d.next_observations for d in batches]).float()
         act, rew, dones = (th.stack([getattr(d, k) for d in batches]).float() for k in ("actions", "rewards", "dones"))
+        # An n-step buffer gives each sample its own discount (gamma^k, k <= n); a one-step buffer, gamma.
+        gamma = float(ms[0].gamma) if batches[0].discounts is None else th.stack([d.discounts for d in batches]).float()
         shape = (batch_size, ms[0].action_space.shape[0])
         # The noise of both samples, in stable-baselines3's order and from its generator calls.
         eps1 = self._noise(shape)
@@ -413,7 +415,7 @@ class FastUpdate:
         log_alpha = th.stack([m.log_ent_coef.detach() for m in ms]).reshape(-1, 1, 1)
         alpha = th.exp(log_alpha)
         c_loss, c_losses = self.critic_loss(self.critic, [p.detach() for p in self.target], [p.detach() for p in self.actor],
-                                  obs, act, rew, nobs, dones, eps2, alpha, float(ms[0].gamma), self.bf16)
+                                  obs, act, rew, nobs, dones, eps2, alpha, gamma, self.bf16)
         for m in ms:
             m.critic.optimizer.zero_grad(set_to_none=True)
         c_loss.backward()

@@ -116,6 +116,8 @@ class PaperSAC(SAC):
         private_compile_cache()  # before the optimisers import torch._dynamo, which would pick the shared one
         self.settings = settings
         kwargs.setdefault("verbose", 0)
+        if settings.n_steps > 1:
+            kwargs["n_steps"] = settings.n_steps  # stable-baselines3's NStepReplayBuffer and its per-sample discounts
         if settings.relabel > 0:
             kwargs["replay_buffer_class"] = WeightRelabelBuffer
             kwargs["replay_buffer_kwargs"] = {"w_range": (settings.w_p_low, settings.w_p_high),
@@ -223,7 +225,8 @@ class PaperSAC(SAC):
                                 keepdim=True)[0]
             with th.no_grad():
                 next_q = next_q.float() - alpha * next_log_prob.float().reshape(-1, 1)
-                target_q = data.rewards + (1 - data.dones) * self.gamma * next_q
+                discount = self.gamma if data.discounts is None else data.discounts  # gamma^k of an n-step return
+                target_q = data.rewards + (1 - data.dones) * discount * next_q
             with autocast:
                 current_q = critic(data.observations, data.actions)
             critic_loss = 0.5 * sum(F.mse_loss(q.float(), target_q) for q in current_q)

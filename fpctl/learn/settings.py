@@ -34,6 +34,9 @@ class SACSettings(Settings):
     batch_size: int = param(256, "", "Minibatch size.", lo=1, hi=65536)
     tau: float = param(0.005, "", "Polyak coefficient of the target critics.", lo=0.0, hi=1.0)
     gamma: float = param(0.99, "", "Discount factor.", lo=0.0, hi=1.0)
+    n_steps: int = param(1, "steps", "Steps of reward in the critics' target: 1 is the paper's one-step target; "
+                         "n > 1 the n-step return (stable-baselines3's NStepReplayBuffer), which carries the "
+                         "height term n times faster along the wall.", lo=1, hi=100)
     learning_starts: int = param(1000, "steps", "Random-action steps before the first update (paper: not stated).",
                               lo=0)
     gradient_steps: int = param(1, "", "Gradient steps per environment step.", lo=1, hi=100)
@@ -132,6 +135,9 @@ class SACSettings(Settings):
             self._fail("w_p_high", f"must be >= w_p_low ({self.w_p_low:g}), got {self.w_p_high:g}")
         if self.relabel > 0 and not self.conditioned:
             self._fail("relabel", f"needs conditioned = true (w_p must be in the observation), got {self.relabel:g}")
+        if self.n_steps > 1 and self.relabel > 0:
+            self._fail("n_steps", f"n-step returns cannot be relabelled with new weights: give relabel = 0, or "
+                                  f"n_steps = 1 (got {self.n_steps})")
 
 
 def load_sac_settings(source: Any = None) -> SACSettings:
