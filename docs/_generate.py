@@ -284,6 +284,27 @@ def pareto_tables(pareto: Path) -> str:
     return "".join(parts)
 
 
+def ablation_table(summary: Path) -> str:
+    """The remedies compared over seeds (``rl/ablation/summary.json``, from ``benchmarks/sac_ablation.py``)."""
+    import json
+
+    if not summary.is_file():
+        return "*No comparison is shipped yet (rl/ablation/summary.json is missing).*\n"
+    data = json.loads(summary.read_text())
+    body = []
+    for name, r in data["variants"].items():
+        cells = [f"{r[m]['mean']:.4g} [{r[m]['low']:.4g}, {r[m]['high']:.4g}]"
+                 for m in ("pos_error", "force_error", "contact_ratio", "ret")]
+        steps = sorted({v["steps"] for v in r["seeds"].values()})
+        body.append([f"``{name}``", _esc(r["description"]), f"{r['stuck']} of {r['n_seeds']}", *cells,
+                     ", ".join(f"{s:,}" for s in steps)])
+    return _rst_table(["variant", "what", "seeds stuck", "position error (m)", "force error (N)", "contact ratio",
+                       "return", "steps"], body) + (
+        f"\nSeeds {', '.join(sorted({s for r in data['variants'].values() for s in r['seeds']}))}; mean of the "
+        f"per-seed means over 30 greedy episodes with its 95 % bootstrap interval; a seed is stuck when its "
+        f"steady-state height error exceeds {data['stuck_threshold_m'] * 1000:.0f} mm. Trained on: {data['cpu']}.\n")
+
+
 def scenario_table() -> str:
     """The shipped scenarios, read from fpctl/scenarios/*.toml."""
     from fpctl.scenario import load_scenario, scenario_names
@@ -376,13 +397,15 @@ def generate(dest: Path) -> None:
             (MPCSettings, "mpc"), (SACSettings, "sac (rl/sac.toml)"))),
         "cli.rst": cli_reference(),
         "pareto.rst": pareto_tables(root / "rl" / "pareto" / "pareto.json"),
+        "ablation.rst": ablation_table(root / "rl" / "ablation" / "summary.json"),
         "scenarios.rst": scenario_table(),
         "scenario_results.rst": scenario_results(root / "docs" / "scenario_runs"),
         "robustness_results.rst": robustness_results(root / "docs" / "robustness_run" / "robustness.json", dest),
     }
-    fig = root / "rl" / "pareto" / "fig9.png"
-    if fig.is_file():
-        (dest / "fig9.png").write_bytes(fig.read_bytes())
+    for fig, name in ((root / "rl" / "pareto" / "fig9.png", "fig9.png"),
+                      (root / "rl" / "ablation" / "diagnosis" / "diagnosis.png", "diagnosis.png")):
+        if fig.is_file():
+            (dest / name).write_bytes(fig.read_bytes())
     for name, text in files.items():
         path = dest / name
         if not path.is_file() or path.read_text() != text:
