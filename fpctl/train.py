@@ -38,7 +38,7 @@ import numpy as np
 
 from fpctl._io import check_output, folder_lock, recover_folder, swap_in, write_atomic
 from fpctl.config import Config
-from fpctl.env import ForcePositionEnv, WeightConditioned
+from fpctl.env import ForcePositionEnv, RewardScale, WeightConditioned
 from fpctl.errors import FpctlError
 from fpctl.learn.settings import SACSettings, load_sac_settings
 from fpctl.metrics import OFFSET_HEIGHT, episode_metrics, height_offsets
@@ -273,6 +273,7 @@ class _Run:
         """One environment step: the episode's log at its end, the greedy evaluation, the progress bar."""
         if self.episode is None:
             self.episode = Recorder(self.config.task.dt)
+        reward = float(info.get("task_reward", reward))  # the task's reward, not the one scaled for learning
         self.episode.add(reward, info)
         if done:
             ep = self.episode
@@ -354,8 +355,13 @@ def _training_env(config: Config, s: SACSettings, scenario: Scenario | None = No
     given), weight-conditioned if asked, monitored."""
     from stable_baselines3.common.monitor import Monitor
 
-    base = ForcePositionEnv(config, curriculum=s.curriculum, scenario=scenario)
-    return Monitor(_ResetSnapshot(WeightConditioned(base, (s.w_p_low, s.w_p_high)) if s.conditioned else base))
+    env = ForcePositionEnv(config, curriculum=s.curriculum, scenario=scenario)
+    if s.conditioned:
+        env = WeightConditioned(env, (s.w_p_low, s.w_p_high))
+    # SAC learns from the scaled reward; the logs take info["task_reward"], the task's own in full precision (the
+    # reward stable-baselines3 hands its callbacks is float32), so a run's logs are the same with any scale.
+    env = RewardScale(env, s.reward_scale)
+    return Monitor(_ResetSnapshot(env))
 
 
 def _progress(show: bool) -> Any:

@@ -10,7 +10,7 @@ from gymnasium import spaces
 
 from fpctl.config import ConfigError
 
-__all__ = ["WeightConditioned"]
+__all__ = ["RewardScale", "WeightConditioned"]
 
 
 class WeightConditioned(gym.Wrapper):
@@ -62,3 +62,33 @@ class WeightConditioned(gym.Wrapper):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         obs, r, term, trunc, info = self.env.step(action)
         return np.append(obs, self.w_p), r, term, trunc, info
+
+
+class RewardScale(gym.Wrapper):
+    """The task's reward times a positive ``scale``, for learning from; the task's own in ``info["task_reward"]``.
+
+    A positive scale leaves the unregularised optimum unchanged; in SAC it changes how
+    the reward weighs against the entropy bonus. The reward's derivative with
+    respect to the position weight (``info["dR_dw_p"]``, which relabelling uses) is
+    scaled alike.
+
+    >>> from fpctl.env import ForcePositionEnv
+    >>> env = RewardScale(ForcePositionEnv(), 10.0)
+    >>> _ = env.reset(seed=0)
+    >>> _, r, _, _, info = env.step([0.0, 0.0])
+    >>> bool(abs(r - 10.0 * info["task_reward"]) < 1e-12)
+    True
+    """
+
+    def __init__(self, env: gym.Env, scale: float) -> None:
+        super().__init__(env)
+        if not (np.isfinite(scale) and scale > 0):
+            raise ConfigError(f"reward_scale: must be a finite number > 0, got {scale!r}")
+        self.scale = float(scale)
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        obs, r, term, trunc, info = self.env.step(action)
+        info = dict(info, task_reward=float(r))
+        if "dR_dw_p" in info:
+            info["dR_dw_p"] = self.scale * info["dR_dw_p"]
+        return obs, self.scale * r, term, trunc, info

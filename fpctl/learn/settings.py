@@ -34,6 +34,10 @@ class SACSettings(Settings):
     batch_size: int = param(256, "", "Minibatch size.", lo=1, hi=65536)
     tau: float = param(0.005, "", "Polyak coefficient of the target critics.", lo=0.0, hi=1.0)
     gamma: float = param(0.99, "", "Discount factor.", lo=0.0, hi=1.0)
+    reward_scale: float = param(1.0, "", "Factor on the reward SAC learns from (fpctl.env.RewardScale; the logs and "
+                                "evaluations keep the task's): positive, so the unregularised optimum is the "
+                                "paper's; it weighs the reward against the entropy bonus.", lo=0.0, lo_open=True,
+                                hi=1e6)
     n_steps: int = param(1, "steps", "Steps of reward in the critics' target: 1 is the paper's one-step target; "
                          "n > 1 the n-step return (stable-baselines3's NStepReplayBuffer), which carries the "
                          "height term n times faster along the wall.", lo=1, hi=100)
