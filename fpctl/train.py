@@ -38,7 +38,7 @@ import numpy as np
 
 from fpctl._io import check_output, folder_lock, recover_folder, swap_in, write_atomic
 from fpctl.config import Config
-from fpctl.env import ForcePositionEnv, RewardScale, WeightConditioned
+from fpctl.env import ForcePositionEnv, InputScale, RewardScale, WeightConditioned
 from fpctl.errors import FpctlError
 from fpctl.learn.settings import SACSettings, load_sac_settings
 from fpctl.metrics import OFFSET_HEIGHT, episode_metrics, height_offsets
@@ -97,11 +97,12 @@ def evaluate_greedy(actor_fn: Any, config: Config, episodes: int, seed: int = 10
 def _greedy(model: Any, settings: SACSettings, config: Config) -> Any:
     """The model's deterministic policy, ``obs -> action``; a conditioned one gets the config's ``w_p``."""
     w_p = config.reward.w_p
+    scale = settings.input_scale(model.observation_space.shape[0])
 
     def act(obs: np.ndarray) -> np.ndarray:
         if settings.conditioned:
             obs = np.append(obs, w_p)
-        return model.predict(obs, deterministic=True)[0]
+        return model.predict(obs * scale, deterministic=True)[0]
 
     return act
 
@@ -361,6 +362,8 @@ def _training_env(config: Config, s: SACSettings, scenario: Scenario | None = No
     # SAC learns from the scaled reward; the logs take info["task_reward"], the task's own in full precision (the
     # reward stable-baselines3 hands its callbacks is float32), so a run's logs are the same with any scale.
     env = RewardScale(env, s.reward_scale)
+    if s.y_err_gain != 1.0:
+        env = InputScale(env, s.input_scale(env.observation_space.shape[0]))  # what the networks read
     return Monitor(_ResetSnapshot(env))
 
 

@@ -707,3 +707,31 @@ def test_reward_scale_scales_what_sac_learns_from_not_the_logs(tmp_path):
     assert runs[10.0][1] == runs[1.0][1] and len(runs[1.0][1].splitlines()) == 4  # 3 episodes of 100 steps
     with pytest.raises(ValueError, match="reward_scale"):
         SACSettings(reward_scale=0.0)
+
+
+def test_y_err_gain_scales_what_the_networks_read_and_the_policy_records_it(tmp_path):
+    """y_err_gain = 10: the networks read the height error ten times larger, in training, in its greedy
+    evaluations and in the exported policy (input_scale), while the environment's observation is the task's."""
+    from fpctl.learn.policy import PolicyError, load_policy
+
+    s = SACSettings(**dict(TINY, learning_starts=100, eval_every=200, checkpoint_every=200, bf16=False),
+                    y_err_gain=10.0)
+    out = tmp_path / "run"
+    train(out, seed=4, steps=200, config=SHORT, settings=s, progress=False)
+    net, desc = load_policy(out / "policy")
+    assert desc["input_scale"] == [1.0] * 6 + [10.0, 1.0, 1.0] and net.input_scale[6] == 10.0
+    from fpctl.learn import checkpoint
+
+    from fpctl.train import _training_env
+
+    model, _ = checkpoint.load(out / "checkpoint", lambda st: _training_env(SHORT, st))
+    assert float(model.observation_space.high[6]) == 10.0  # the agent's space is the scaled one
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        obs = rng.uniform(-1, 1, size=9)
+        expected, _ = model.predict(obs * s.input_scale(9), deterministic=True)
+        np.testing.assert_allclose(net.act(obs), expected, atol=1e-6)
+    bad = json.loads((out / "policy.json").read_text()) | {"input_scale": [1.0] * 8}
+    (out / "policy.json").write_text(json.dumps(bad))
+    with pytest.raises(PolicyError, match="input_scale must be 9 numbers"):
+        load_policy(out / "policy")

@@ -10,7 +10,7 @@ from gymnasium import spaces
 
 from fpctl.config import ConfigError
 
-__all__ = ["RewardScale", "WeightConditioned"]
+__all__ = ["InputScale", "RewardScale", "WeightConditioned"]
 
 
 class WeightConditioned(gym.Wrapper):
@@ -92,3 +92,27 @@ class RewardScale(gym.Wrapper):
         if "dR_dw_p" in info:
             info["dR_dw_p"] = self.scale * info["dR_dw_p"]
         return obs, self.scale * r, term, trunc, info
+
+
+class InputScale(gym.ObservationWrapper):
+    """The observation times fixed factors, as an agent's networks read it (an input normalisation of the
+    agent; the task's observation is unchanged). The space's finite bounds are scaled alike.
+
+    >>> import numpy as np
+    >>> from fpctl.env import ForcePositionEnv
+    >>> env = InputScale(ForcePositionEnv(), np.array([1, 1, 1, 1, 1, 1, 10, 1, 1.0]))
+    >>> float(env.observation_space.high[6])
+    10.0
+    """
+
+    def __init__(self, env: gym.Env, scale: np.ndarray) -> None:
+        super().__init__(env)
+        scale = np.asarray(scale, dtype=np.float64)
+        base = env.observation_space
+        if scale.shape != base.shape or not np.all(np.isfinite(scale) & (scale > 0)):
+            raise ConfigError(f"input scale: {base.shape[0]} finite factors > 0, got {scale.tolist()!r}")
+        self.scale = scale
+        self.observation_space = spaces.Box(base.low * scale, base.high * scale, dtype=base.dtype)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        return observation * self.scale

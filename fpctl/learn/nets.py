@@ -45,6 +45,8 @@ class PolicyNet(nn.Module):
         self.latent = trunk(obs_dim, hidden)
         self.mu = nn.Linear(hidden[2], act_dim)
         self.obs_dim, self.act_dim, self.hidden = obs_dim, act_dim, tuple(hidden)
+        #: Factors on the observation before the trunk (the policy description's ``input_scale``; ones).
+        self.input_scale = np.ones(obs_dim)
 
     def forward(self, obs: th.Tensor) -> th.Tensor:
         return th.tanh(self.mu(self.latent(obs)))
@@ -52,5 +54,5 @@ class PolicyNet(nn.Module):
     @th.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Deterministic action in ``[-1, 1]`` for one observation (numpy in, numpy out)."""
-        x = th.as_tensor(np.asarray(obs, dtype=np.float32)).reshape(1, -1)
+        x = th.as_tensor(np.asarray(obs * self.input_scale, dtype=np.float32)).reshape(1, -1)
         return self.forward(x)[0].numpy().astype(np.float64)

@@ -29,6 +29,7 @@ import re
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch as th
 
 from fpctl._io import write_atomic
@@ -112,6 +113,10 @@ def export_policy(model: Any, path: str | Path, meta: dict[str, Any], *, arm: st
         desc["observation"] = (f"the environment's {net.obs_dim - 1} numbers, as is (task §4), then the reward's "
                                "position weight w_p (fpctl.env.WeightConditioned)")
         desc["conditioned"] = {"w_p_range": [s.w_p_low, s.w_p_high]}
+    scale = s.input_scale(net.obs_dim)
+    if not np.all(scale == 1.0):  # the networks read the observation times these factors (fpctl.env.InputScale)
+        desc["input_scale"] = scale.tolist()
+        desc["observation"] += ", each times input_scale"
     write_atomic(j_path, json.dumps(desc, indent=2, default=str))
     return w_path, j_path
 
@@ -171,8 +176,24 @@ def load_policy(path: str | Path, arm: str | None = None) -> tuple[PolicyNet, di
         raise PolicyError(f"{w_path}: weights are not finite")
     net = PolicyNet(obs_dim, act_dim, widths)
     net.load_state_dict({k: v.float() for k, v in tensors.items()}, strict=True)  # names and shapes checked above
+    net.input_scale = _input_scale(desc, obs_dim, j_path)
     net.eval()
     return net, desc
+
+
+def _input_scale(desc: dict[str, Any], obs_dim: int, j_path: Path) -> np.ndarray:
+    """The description's ``input_scale``: ``obs_dim`` finite factors in (0, 1000]; ones when absent."""
+    if "input_scale" not in desc:
+        return np.ones(obs_dim)
+    raw = desc["input_scale"]
+    try:
+        scale = np.array(raw, dtype=np.float64)
+    except (TypeError, ValueError):
+        scale = np.array([])
+    if scale.shape != (obs_dim,) or not np.all(np.isfinite(scale) & (scale > 0) & (scale <= 1000)):
+        raise PolicyError(f"{j_path}: input_scale must be {obs_dim} numbers in (0, 1000], one per observation, "
+                          f"got {str(raw)[:60]}")
+    return scale
 
 
 def check_arm(desc: dict[str, Any], arm: str, path: str | Path) -> None:

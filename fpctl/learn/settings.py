@@ -6,6 +6,8 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any
 
+import numpy as np
+
 from fpctl.config import Settings, load_settings, param
 from fpctl.resources import shipped
 
@@ -34,6 +36,10 @@ class SACSettings(Settings):
     batch_size: int = param(256, "", "Minibatch size.", lo=1, hi=65536)
     tau: float = param(0.005, "", "Polyak coefficient of the target critics.", lo=0.0, hi=1.0)
     gamma: float = param(0.99, "", "Discount factor.", lo=0.0, hi=1.0)
+    y_err_gain: float = param(1.0, "", "Factor on the observation's height error as the agent reads it (the "
+                              "networks' input; the task's observation is unchanged, and the exported policy "
+                              "records it as input_scale): y_err is in metres, 0.05 at 5 cm off, beside inputs of "
+                              "order 1.", lo=0.0, lo_open=True, hi=1000.0)
     reward_scale: float = param(1.0, "", "Factor on the reward SAC learns from (fpctl.env.RewardScale; the logs and "
                                 "evaluations keep the task's): positive, so the unregularised optimum is the "
                                 "paper's; it weighs the reward against the entropy bonus.", lo=0.0, lo_open=True,
@@ -96,6 +102,19 @@ class SACSettings(Settings):
 
             return native_bf16()
         return bool(self.bf16)
+
+    def input_scale(self, obs_dim: int) -> np.ndarray:
+        """The factors on the ``obs_dim`` numbers the networks read: :attr:`y_err_gain` on the height
+        error (:class:`fpctl.observation.Layout`), 1 elsewhere (a conditioned policy's ``w_p`` included).
+
+        >>> SACSettings(y_err_gain=10.0).input_scale(9).tolist()
+        [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 10.0, 1.0, 1.0]
+        """
+        from fpctl.observation import Layout
+
+        scale = np.ones(obs_dim)
+        scale[Layout.of(obs_dim - int(self.conditioned)).y_err] = self.y_err_gain
+        return scale
 
     def number_format(self) -> str:
         """The format of the networks' products on this CPU, ``"bfloat16"`` or ``"float32"`` (:meth:`uses_bf16`)."""
