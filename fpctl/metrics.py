@@ -28,6 +28,7 @@ import numpy as np
 from fpctl.config import Config
 
 __all__ = [
+    "METRIC_UNITS",
     "OFFSET_CONTACT",
     "OFFSET_EVALS",
     "OFFSET_HEIGHT",
@@ -40,7 +41,6 @@ __all__ = [
     "episode_metrics",
     "height_offsets",
     "mean_interval",
-    "METRIC_UNITS",
 ]
 
 

@@ -721,7 +721,6 @@ def test_y_err_gain_scales_what_the_networks_read_and_the_policy_records_it(tmp_
     net, desc = load_policy(out / "policy")
     assert desc["input_scale"] == [1.0] * 6 + [10.0, 1.0, 1.0] and net.input_scale[6] == 10.0
     from fpctl.learn import checkpoint
-
     from fpctl.train import _training_env
 
     model, _ = checkpoint.load(out / "checkpoint", lambda st: _training_env(SHORT, st))
