@@ -70,6 +70,7 @@ def diagnose(run: Path, heights: np.ndarray, samples: int = 64) -> dict[str, Any
         f = np.array([jt_inv @ (a * tau_max - g) for a in sampled[:, k].numpy()])
         fy_greedy.append(float((jt_inv @ (greedy[k].numpy() * tau_max - g))[1]))
         fy_spread.append(float(f[:, 1].std()))
+    rests = _resting_heights(model, cfg, settings)
     c = env.unwrapped._c
     r_x = float(c.contact_bonus)  # at the target force: no force error
     r_y = [float(-c.k_height * (cfg.task.target_y - y) ** 2) for y in heights]
@@ -82,9 +83,26 @@ def diagnose(run: Path, heights: np.ndarray, samples: int = 64) -> dict[str, Any
                   "ss_y_error": [float(r["ss_y_error"]) for r in rows[first:last + 1]]}
     return {"run": str(run), "step": state["step"], "heights": heights.tolist(), "target_y": cfg.task.target_y,
             "q_greedy": q_greedy.tolist(), "q_best_sampled": q_s.max(axis=0).tolist(),
-            "fy_greedy": fy_greedy, "fy_spread": fy_spread, "r_x": r_x, "r_y": r_y,
+            "fy_greedy": fy_greedy, "fy_spread": fy_spread, "r_x": r_x, "r_y": r_y, "rests_at": rests,
             "height_offset": offset, "evals": [{k: float(v) for k, v in r.items() if v not in ("", None)}
                                                for r in rows]}
+
+
+def _resting_heights(model: Any, cfg: Any, settings: dict[str, Any], seeds: range = range(1000, 1005)) -> list[float]:
+    """Where the greedy policy rests: its mean height over the last 2 s of evaluation episodes ``seeds``."""
+    from fpctl.env import ForcePositionEnv
+    from fpctl.learn.settings import SACSettings
+    from fpctl.rollout import record
+
+    s = SACSettings(**settings["sac"])
+    env = ForcePositionEnv(cfg)
+    scale = s.input_scale(model.observation_space.shape[0])
+    tail = int(round(2.0 / cfg.task.dt))
+    out = []
+    for seed in seeds:
+        ro = record(env, lambda o: model.predict(o * scale, deterministic=True)[0], seed=seed)
+        out.append(round(float(np.mean(ro.y[-tail:])), 4))
+    return out
 
 
 def figure(results: list[dict[str, Any]], path: Path) -> None:
@@ -139,7 +157,7 @@ def main() -> None:
         i_best = int(np.argmax(r["q_greedy"]))
         print(f"{r['run']} at step {r['step']}: Q(y*={r['target_y']}) = {r['q_greedy'][i_star]:.1f}, highest Q "
               f"{r['q_greedy'][i_best]:.1f} at y = {r['heights'][i_best]}; F_y greedy at y*: "
-              f"{r['fy_greedy'][i_star]:+.1f} N; offset: {r['height_offset']}")
+              f"{r['fy_greedy'][i_star]:+.1f} N; rests at y = {r['rests_at']} m (starts 1000..)")
     print(f"wrote {out / 'diagnosis.json'}, {out / 'diagnosis.png'}")
 
 
