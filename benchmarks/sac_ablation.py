@@ -173,7 +173,7 @@ def report(out: Path, write: Path | None) -> dict[str, Any]:
         for e in evals:
             d = json.loads(e.read_text())
             per_seed[d["seed"]] = {m: float(np.nanmean([ep[m] for ep in d["episodes"]])) for m in METRICS} | {
-                "steps": d["steps"], "steps_per_second": d.get("speed")}
+                "steps": d["steps"], "steps_per_second": _speed(e.parent)}
         row: dict[str, Any] = {"description": table[n].get("description", ""), "overrides": {
             k: table[n].get(k, {}) for k in ("sac", "task")}, "seeds": per_seed,
             "stuck": sum(v["ss_y_error"] > STUCK for v in per_seed.values()), "n_seeds": len(per_seed)}
