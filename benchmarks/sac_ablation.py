@@ -196,6 +196,8 @@ def report(out: Path, write: Path | None) -> dict[str, Any]:
         (write / "table.md").write_text(text)
         for n in summary["variants"]:  # the learning curves beside the summary
             for log in sorted((out / n).glob("seed*/evals.csv")):
+                if not (log.parent / "eval.json").is_file():
+                    continue  # not finished: not in the summary either
                 dest = write / n / log.parent.name
                 dest.mkdir(parents=True, exist_ok=True)
                 shutil.copy(log, dest / "evals.csv")
