@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _cli import one_line_error
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -19,25 +20,14 @@ from fpctl.cli import main
 from fpctl.config import Config, describe_fields
 from fpctl.env import ForcePositionEnv, ResetOptionError, SimulationDiverged
 
-
-def _one_line_error(capsys, argv: list[str], *needles: str) -> str:
-    """``fpctl ARGV`` exits 2 with one line on stderr that holds every needle."""
-    assert main(argv) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "Traceback" not in err, err
-    for n in needles:
-        assert n in err, err
-    return err
-
-
 # -- files given as input ------------------------------------------------------------
 
 
 def test_config_that_is_binary_or_a_folder(tmp_path, capsys):
     binary = tmp_path / "bin.toml"
     binary.write_bytes(bytes(range(128, 256)))
-    _one_line_error(capsys, ["episode", "--config", str(binary)], "bin.toml", "not a text file")
-    _one_line_error(capsys, ["episode", "--config", str(tmp_path)], "is a folder")
+    one_line_error(capsys, ["episode", "--config", str(binary)], "bin.toml", "not a text file")
+    one_line_error(capsys, ["episode", "--config", str(tmp_path)], "is a folder")
 
 
 def test_config_loads_on_python_310_through_tomli(monkeypatch):
@@ -109,37 +99,37 @@ def test_run_folder_state_errors_name_the_file(tmp_path, capsys):
     good = json.loads(state.read_text())
     for change, needle in [({"seed": None}, "'seed' must be a whole number"), ({"step": "abc"}, "'step' must be")]:
         state.write_text(json.dumps(good | change))
-        _one_line_error(capsys, ["export", str(run), "--out", str(tmp_path / "p")], "state.json", needle)
+        one_line_error(capsys, ["export", str(run), "--out", str(tmp_path / "p")], "state.json", needle)
     state.write_text(json.dumps(good))
     (run / "settings.json").write_text("{}")
-    _one_line_error(capsys, ["export", str(run), "--out", str(tmp_path / "p")], "settings.json", "no 'config' entry")
+    one_line_error(capsys, ["export", str(run), "--out", str(tmp_path / "p")], "settings.json", "no 'config' entry")
 
 
 # -- options ------------------------------------------------------------------------
 
 
 def test_options_that_were_tracebacks(tmp_path, capsys):
-    _one_line_error(capsys, ["rollout", "--controller", "pid,hybrid"], "--controller: one controller per rollout")
-    _one_line_error(capsys, ["episode", "--set", "init.x_range=[5,6]"], "init.x_range, init.y_range",
+    one_line_error(capsys, ["rollout", "--controller", "pid,hybrid"], "--controller: one controller per rollout")
+    one_line_error(capsys, ["episode", "--set", "init.x_range=[5,6]"], "init.x_range, init.y_range",
                     "cannot be reached")
-    _one_line_error(capsys, ["tune", "pid", "--train-episodes", "0"], "--train-episodes: must be >= 1")
-    _one_line_error(capsys, ["model", "--v", "1e200,1e200", "--json"], "not finite")
+    one_line_error(capsys, ["tune", "pid", "--train-episodes", "0"], "--train-episodes: must be >= 1")
+    one_line_error(capsys, ["model", "--v", "1e200,1e200", "--json"], "not finite")
     run = tmp_path / "nothing"
     for n in ("-1", "0"):
-        _one_line_error(capsys, ["export", str(run), "--out", str(tmp_path / "p"), "--episodes", n],
+        one_line_error(capsys, ["export", str(run), "--out", str(tmp_path / "p"), "--episodes", n],
                         "--episodes: must be >= 1")
 
 
 def test_joint_vectors_have_one_number_per_joint_of_the_arm(capsys):
     three = ["--set", "arm.urdf=planar_3dof"]
     for option in ("--q", "--v", "--tau"):
-        _one_line_error(capsys, ["model", *three, option, "0.1,0.2"], f"{option}: expected 3 finite numbers",
+        one_line_error(capsys, ["model", *three, option, "0.1,0.2"], f"{option}: expected 3 finite numbers",
                         "one per joint of the 3-joint arm", "'0.1,0.2'")
-        _one_line_error(capsys, ["model", *three, option, "0.1,0.2,0.3,0.4"], f"{option}: expected 3 finite")
-        _one_line_error(capsys, ["model", option, "0.1,0.2,0.3"], f"{option}: expected 2 finite numbers",
+        one_line_error(capsys, ["model", *three, option, "0.1,0.2,0.3,0.4"], f"{option}: expected 3 finite")
+        one_line_error(capsys, ["model", option, "0.1,0.2,0.3"], f"{option}: expected 2 finite numbers",
                         "one per joint of the 2-joint arm")
-    _one_line_error(capsys, ["model", *three, "--q", "0.1,x,0.3"], "--q: expected 3 numbers separated by commas")
-    _one_line_error(capsys, ["model", *three, "--f-ext", "1,2,3"], "--f-ext: expected 2 finite numbers (Fx,Fy)")
+    one_line_error(capsys, ["model", *three, "--q", "0.1,x,0.3"], "--q: expected 3 numbers separated by commas")
+    one_line_error(capsys, ["model", *three, "--f-ext", "1,2,3"], "--f-ext: expected 2 finite numbers (Fx,Fy)")
 
 
 def test_outputs_are_checked_before_any_work(tmp_path, capsys):
@@ -149,13 +139,13 @@ def test_outputs_are_checked_before_any_work(tmp_path, capsys):
                  ["train", "--steps", "10"], ["train", "--seeds", "1,2", "--steps", "10"],
                  ["sweep", "pareto", "--controller", "mpc"], ["robustness", "--controllers", "pid"],
                  ["plot", "training", "rl/logs/seed42"]):
-        _one_line_error(capsys, [*argv, "--out", str(afile)], "--out", "is not a folder")
-        _one_line_error(capsys, [*argv, "--out", str(afile / "sub")], "--out", "is a file")
-    _one_line_error(capsys, ["tune", "pid", "--out", str(tmp_path)], "--out", "is a folder")
+        one_line_error(capsys, [*argv, "--out", str(afile)], "--out", "is not a folder")
+        one_line_error(capsys, [*argv, "--out", str(afile / "sub")], "--out", "is a file")
+    one_line_error(capsys, ["tune", "pid", "--out", str(tmp_path)], "--out", "is a folder")
     if os.geteuid() != 0:  # root writes anywhere
         ro = tmp_path / "ro"
         ro.mkdir(mode=0o555)
-        _one_line_error(capsys, ["compare", "--controllers", "pid", "--episodes", "1", "--out", str(ro / "x")],
+        one_line_error(capsys, ["compare", "--controllers", "pid", "--episodes", "1", "--out", str(ro / "x")],
                         "cannot write into")
 
 
@@ -189,7 +179,7 @@ def test_diverging_physics_stops_with_a_clear_error(capsys):
     with pytest.raises(SimulationDiverged, match=r"diverged at step \d+ \(q = .*q_dot = .*sub-step is 1000 ms"):
         for _ in range(5):
             env.step(np.ones(2))
-    _one_line_error(capsys, ["episode", "--set", "task.dt=1.0", "--set", "task.substeps=1"], "diverged at step")
+    one_line_error(capsys, ["episode", "--set", "task.dt=1.0", "--set", "task.substeps=1"], "diverged at step")
 
 
 @pytest.mark.parametrize(("options", "match"), [({"v": [1e6, 1e6]}, r"v must be 2 numbers in \[-100, 100\]"),
@@ -315,17 +305,17 @@ def test_fuzzed_paths_and_counts_exit_0_or_2(config, out, episodes, seed, tmp_pa
 
 
 def test_tune_search_bounds_are_checked(capsys):
-    _one_line_error(capsys, ["tune", "impedance", "--search", "k_z=1:2"], "--search: k_z is not a number")
-    _one_line_error(capsys, ["tune", "impedance", "--search", "k_x=1"], "must be FIELD=LOW:HIGH")
-    _one_line_error(capsys, ["tune", "impedance", "--search", "k_x=-1:2"], "leaves the allowed range of k_x")
-    _one_line_error(capsys, ["tune", "impedance", "--search", "k_x=5:2"], "low < high")
-    _one_line_error(capsys, ["tune", "impedance", "--search", "k_x=1:nan"], "low < high")
-    _one_line_error(capsys, ["tune", "pid", "--search", "kp_x=1:2"], "fixed grid")
+    one_line_error(capsys, ["tune", "impedance", "--search", "k_z=1:2"], "--search: k_z is not a number")
+    one_line_error(capsys, ["tune", "impedance", "--search", "k_x=1"], "must be FIELD=LOW:HIGH")
+    one_line_error(capsys, ["tune", "impedance", "--search", "k_x=-1:2"], "leaves the allowed range of k_x")
+    one_line_error(capsys, ["tune", "impedance", "--search", "k_x=5:2"], "low < high")
+    one_line_error(capsys, ["tune", "impedance", "--search", "k_x=1:nan"], "low < high")
+    one_line_error(capsys, ["tune", "pid", "--search", "kp_x=1:2"], "fixed grid")
 
 
 def test_tune_requirements_are_checked(capsys):
-    _one_line_error(capsys, ["tune", "hybrid", "--require", "contact_ratio=0.9"], "must be METRIC>=VALUE")
-    _one_line_error(capsys, ["tune", "hybrid", "--require", "ret>=3000"], "METRIC one of pos_error")
-    _one_line_error(capsys, ["tune", "hybrid", "--require", "contact_ratio>=x"], "'x' is not a number")
-    _one_line_error(capsys, ["tune", "hybrid", "--require", "force_error<=inf"], "must be finite")
-    _one_line_error(capsys, ["tune", "pid", "--require", "contact_ratio>=0.9"], "fixed grid")
+    one_line_error(capsys, ["tune", "hybrid", "--require", "contact_ratio=0.9"], "must be METRIC>=VALUE")
+    one_line_error(capsys, ["tune", "hybrid", "--require", "ret>=3000"], "METRIC one of pos_error")
+    one_line_error(capsys, ["tune", "hybrid", "--require", "contact_ratio>=x"], "'x' is not a number")
+    one_line_error(capsys, ["tune", "hybrid", "--require", "force_error<=inf"], "must be finite")
+    one_line_error(capsys, ["tune", "pid", "--require", "contact_ratio>=0.9"], "fixed grid")

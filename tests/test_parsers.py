@@ -20,11 +20,11 @@ from dataclasses import asdict, fields
 from pathlib import Path
 
 import pytest
+from _cli import one_line_error
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from fpctl import scenario as fpctl_scenario
-from fpctl.cli import main
 from fpctl.config import (
     MAX_DEPTH,
     MAX_INT,
@@ -264,14 +264,6 @@ def test_sac_set_values_are_bounded_too():
 # -- through the command line ----------------------------------------------------------------
 
 
-def _cli_refuses(capsys, argv: list[str], *needles: str) -> None:
-    assert main(argv) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "Traceback" not in err, err
-    for n in needles:
-        assert n in err, err
-
-
 def test_the_command_line_gives_one_line_for_each_row(tmp_path, capsys):
     compare = ["compare", "--controllers", "pid", "--episodes", "1", "--out", str(tmp_path / "out")]
     rows = {"deep.toml": "[wall]\nx = " + _deep("array", 2000) + "\n",
@@ -280,17 +272,17 @@ def test_the_command_line_gives_one_line_for_each_row(tmp_path, capsys):
             "choice.toml": "[wall]\nx = {choice = [" + ", ".join(["0.7"] * 5000) + "]}\n"}
     for name, text in rows.items():
         path = _toml(tmp_path, text, name)
-        _cli_refuses(capsys, [*compare, "--scenario", str(path)], f"fpctl compare: error: {path}")
-        _cli_refuses(capsys, ["episode", "--config", str(path)], f"fpctl episode: error: {path}")
+        one_line_error(capsys, [*compare, "--scenario", str(path)], f"fpctl compare: error: {path}")
+        one_line_error(capsys, ["episode", "--config", str(path)], f"fpctl episode: error: {path}")
     if hasattr(os, "mkfifo"):
         os.mkfifo(tmp_path / "fifo")
-        _cli_refuses(capsys, [*compare, "--scenario", str(tmp_path / "fifo")], "not a regular file (a FIFO)")
-        _cli_refuses(capsys, ["episode", "--config", str(tmp_path / "fifo")], "not a regular file (a FIFO)")
-        _cli_refuses(capsys, ["train", "--steps", "10", "--out", str(tmp_path / "run"), "--sac-settings",
+        one_line_error(capsys, [*compare, "--scenario", str(tmp_path / "fifo")], "not a regular file (a FIFO)")
+        one_line_error(capsys, ["episode", "--config", str(tmp_path / "fifo")], "not a regular file (a FIFO)")
+        one_line_error(capsys, ["train", "--steps", "10", "--out", str(tmp_path / "run"), "--sac-settings",
                               str(tmp_path / "fifo")], "not a regular file (a FIFO)")
-    _cli_refuses(capsys, ["episode", "--set", "wall.x=" + _deep("table", 50)], "nested deeper than 32 levels")
-    _cli_refuses(capsys, ["episode", "--plant-set", f"wall.x={10**400}"], "wall.x: must be a finite number")
-    _cli_refuses(capsys, ["train", "--steps", "10", "--out", str(tmp_path / "run"), "--sac-set",
+    one_line_error(capsys, ["episode", "--set", "wall.x=" + _deep("table", 50)], "nested deeper than 32 levels")
+    one_line_error(capsys, ["episode", "--plant-set", f"wall.x={10**400}"], "wall.x: must be a finite number")
+    one_line_error(capsys, ["train", "--steps", "10", "--out", str(tmp_path / "run"), "--sac-set",
                           "batch_size=" + _deep("array", 40)], "nested deeper than 32 levels")
 
 

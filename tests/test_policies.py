@@ -10,8 +10,8 @@ import shutil
 from pathlib import Path
 
 import pytest
+from _cli import one_line_error
 
-from fpctl.cli import main
 from fpctl.config import Config
 from fpctl.controllers import ControllerError, make
 from fpctl.controllers.sac import shipped_policy
@@ -48,16 +48,6 @@ def _pair(tmp_path: Path, name: str, description: Path, weights: Path, **changes
     (tmp_path / f"{name}.json").write_text(json.dumps(desc, indent=2))
     shutil.copyfile(weights, tmp_path / f"{name}.safetensors")
     return tmp_path / name
-
-
-def _cli_error(capsys, argv: list[str], *needles: str) -> str:
-    """``fpctl ARGV`` exits 2 with one line on stderr holding every needle."""
-    assert main(argv) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "Traceback" not in err, err
-    for n in needles:
-        assert n in err, err
-    return err
 
 
 # -- the shipped policies ------------------------------------------------------------------------
@@ -143,7 +133,7 @@ def test_cli_refuses_swapped_weights(tmp_path, capsys):
     p = _pair(tmp_path, "p", policy_paths(shipped_policy(42, conditioned=True))[1],
               policy_paths(shipped_policy(43, conditioned=True))[0])
     w, j = policy_paths(p)
-    _cli_error(capsys, ["sweep", "pareto", "--conditioned", str(p), "--weights", "0.5", "--episodes", "1",
+    one_line_error(capsys, ["sweep", "pareto", "--conditioned", str(p), "--weights", "0.5", "--episodes", "1",
                         "--out", str(tmp_path / "sweep"), "--quiet"], str(w), str(j), "not the weights")
 
 
@@ -183,7 +173,7 @@ def test_cli_refuses_the_papers_policy_on_another_two_joint_arm(tmp_path, capsys
     """An arm with no policy of its own used to get the paper's when the sizes agreed; now it is refused."""
     urdf = tmp_path / "my_arm.urdf"
     shutil.copyfile(default_urdf(), urdf)
-    _cli_error(capsys, ["compare", "--controllers", "sac", "--episodes", "1", "--workers", "1", "--quiet",
+    one_line_error(capsys, ["compare", "--controllers", "sac", "--episodes", "1", "--workers", "1", "--quiet",
                         "--out", str(tmp_path / "out"), "--set", f'arm.urdf="{urdf}"'],
                "fpctl compare: error: sac: ", str(policy_paths(shipped_policy(42))[1]),
                "trained on the paper's arm ('')", "the task's arm is the arm 'my_arm'")
