@@ -4,6 +4,7 @@ output folders checked before any work, finding a job's earlier result, and one 
 from __future__ import annotations
 
 import contextlib
+import glob
 import json
 import os
 import shutil
@@ -129,24 +130,17 @@ def recover_folder(target: Path, partial: tuple[str, ...] = (),
     restored = None
     if not target.exists():
         candidates = [parent / n for n in partial if (parent / n).is_dir()]
-        candidates += sorted(parent.glob(f".{glob_escape(target.name)}.*.old.tmp"), key=_mtime, reverse=True)
+        candidates += sorted(parent.glob(f".{glob.escape(target.name)}.*.old.tmp"), key=_mtime, reverse=True)
         for c in candidates:
             if c.is_dir() and (complete is None or complete(c)):
                 os.replace(c, target)
                 _fsync_dir(parent)
                 restored = c
                 break
-    for stale in [*parent.glob(f".{glob_escape(target.name)}.*.tmp"), *(parent / n for n in partial)]:
+    for stale in [*parent.glob(f".{glob.escape(target.name)}.*.tmp"), *(parent / n for n in partial)]:
         if stale.is_dir():
             shutil.rmtree(stale, ignore_errors=True)
     return restored
-
-
-def glob_escape(name: str) -> str:
-    """``name`` with the glob's special characters taken literally."""
-    import glob
-
-    return glob.escape(name)
 
 
 def _mtime(p: Path) -> float:
