@@ -709,6 +709,53 @@ def test_reward_scale_scales_what_sac_learns_from_not_the_logs(tmp_path):
         SACSettings(reward_scale=0.0)
 
 
+def test_height_potential_is_potential_based_and_leaves_the_logs_the_task_s(tmp_path):
+    """height_potential = 1: each shaped reward is the task's plus γΦ(s') − Φ(s), with Φ = −w_p 15 y_err² / (1 − γ)
+    computed here from the plant's height; the discounted shaped return telescopes to the task's plus
+    γ^T Φ(s_T) − Φ(s_0); dR/dw_p gives the shaped reward of another weight exactly (relabelling); training logs
+    the task's returns, the same as without shaping over the random steps."""
+    from fpctl.env import HeightPotential, RewardScale
+    from fpctl.learn import checkpoint
+
+    gamma = 0.99
+
+    def phi(info, w):
+        return -w * 15.0 * (info["target_y"] - info["y"]) ** 2 / (1.0 - gamma)
+
+    actions = np.random.default_rng(3).uniform(-1, 1, size=(100, 2))
+    rewards = {}
+    for w in (0.5, 0.8):
+        env = RewardScale(HeightPotential(ForcePositionEnv(SHORT), 1.0, gamma), 2.0)
+        _, info = env.reset(seed=11, options={"w_p": w})
+        first, shaped, task, dr, prev = phi(info, w), 0.0, 0.0, [], info
+        rewards[w] = []
+        for t, a in enumerate(actions):
+            _, r, term, trunc, info = env.step(a)
+            assert r == pytest.approx(2.0 * (info["task_reward"] + gamma * phi(info, w) - phi(prev, w)), abs=1e-9)
+            shaped += gamma**t * r / 2.0
+            task += gamma**t * info["task_reward"]
+            rewards[w].append(r)
+            dr.append(info["dR_dw_p"])
+            prev = info
+        assert trunc and not term
+        assert shaped == pytest.approx(task + gamma**100 * phi(info, w) - first, rel=1e-9)
+        if w == 0.5:
+            derivative = np.array(dr)
+    np.testing.assert_allclose(np.array(rewards[0.5]) + 0.3 * derivative, rewards[0.8], rtol=1e-9, atol=1e-9)
+
+    s = dict(TINY, learning_starts=300, eval_every=300, checkpoint_every=300, bf16=False)
+    runs = {}
+    for k in (0.0, 1.0):
+        out = tmp_path / f"phi{k:g}"
+        train(out, seed=5, steps=300, config=SHORT, settings=SACSettings(**s, height_potential=k), progress=False)
+        model, _ = checkpoint.load(out / "checkpoint", lambda st: ForcePositionEnv(SHORT, curriculum=True))
+        runs[k] = (model.replay_buffer.rewards[:300, 0].copy(), (out / "episodes.csv").read_text())
+    assert not np.allclose(runs[1.0][0], runs[0.0][0])
+    assert runs[1.0][1] == runs[0.0][1]
+    with pytest.raises(ValueError, match="height_potential"):
+        SACSettings(height_potential=1.0, gamma=1.0)
+
+
 def test_y_err_gain_scales_what_the_networks_read_and_the_policy_records_it(tmp_path):
     """y_err_gain = 10: the networks read the height error ten times larger, in training, in its greedy
     evaluations and in the exported policy (input_scale), while the environment's observation is the task's."""

@@ -88,10 +88,65 @@ class RewardScale(gym.Wrapper):
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         obs, r, term, trunc, info = self.env.step(action)
-        info = dict(info, task_reward=float(r))
+        info = {"task_reward": float(r)} | info  # an inner HeightPotential's record of the task's reward stays
         if "dR_dw_p" in info:
             info["dR_dw_p"] = self.scale * info["dR_dw_p"]
         return obs, self.scale * r, term, trunc, info
+
+
+class HeightPotential(gym.Wrapper):
+    """Potential-based shaping of the height term (Ng, Harada and Russell, 1999): the reward to learn from
+    is ``R + γ Φ(s') − Φ(s)``, the task's own in ``info["task_reward"]``.
+
+    ``Φ(s) = factor · r_y(s) / (1 − γ)``, with ``r_y = −w_p c y_err²`` the task's height term (``c`` is
+    ``reward.height``): at ``factor = 1``, the discounted value of holding the current height for ever, the
+    part of the value a critic would otherwise have to learn from a term a fraction of a percent of the
+    contact bonus. A potential-based term changes no policy's ranking: every policy's return from a state
+    differs from the task's by ``−Φ`` of that state, so the optimal policy is the task's. Episodes end only
+    by truncation here, which bootstraps, so no terminal potential is needed.
+
+    The reward's derivative with respect to the position weight (``info["dR_dw_p"]``, which relabelling
+    uses) gets the shaping's, which is linear in ``w_p`` too.
+
+    >>> from fpctl.env import ForcePositionEnv
+    >>> env = HeightPotential(ForcePositionEnv(), 1.0, gamma=0.99)
+    >>> _, info = env.reset(seed=0)
+    >>> phi0 = env.potential
+    >>> _, r, _, _, info = env.step([0.0, 0.0])
+    >>> bool(abs(r - (info["task_reward"] + 0.99 * env.potential - phi0)) < 1e-12)
+    True
+    """
+
+    def __init__(self, env: gym.Env, factor: float, gamma: float) -> None:
+        super().__init__(env)
+        if not (np.isfinite(factor) and factor >= 0):
+            raise ConfigError(f"height_potential: must be a finite number >= 0, got {factor!r}")
+        if not 0.0 <= gamma < 1.0:
+            raise ConfigError(f"gamma: height_potential needs a discount below 1, got {gamma!r}")
+        self.factor, self.gamma = float(factor), float(gamma)
+        self._coef = float(env.unwrapped.config.reward.height)
+        self.potential = 0.0  # Φ of the current state
+
+    def _phi(self, info: dict[str, Any]) -> tuple[float, float]:
+        """Φ of the state ``info`` describes, and its derivative with respect to ``w_p``."""
+        e = float(info["target_y"]) - float(info["y"])
+        d = -self.factor * self._coef * e * e / (1.0 - self.gamma)
+        return float(info["w_p"]) * d, d
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.potential, self._dphi = self._phi(info)
+        return obs, info
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        obs, r, term, trunc, info = self.env.step(action)
+        phi, dphi = (0.0, 0.0) if term else self._phi(info)
+        info = {"task_reward": float(r)} | info
+        shaping = self.gamma * phi - self.potential
+        if "dR_dw_p" in info:
+            info["dR_dw_p"] = info["dR_dw_p"] + self.gamma * dphi - self._dphi
+        self.potential, self._dphi = phi, dphi
+        return obs, float(r) + shaping, term, trunc, info
 
 
 class InputScale(gym.ObservationWrapper):

@@ -44,6 +44,11 @@ class SACSettings(Settings):
                                 "evaluations keep the task's): positive, so the unregularised optimum is the "
                                 "paper's; it weighs the reward against the entropy bonus.", lo=0.0, lo_open=True,
                                 hi=1e6)
+    height_potential: float = param(0.0, "", "Potential-based shaping of the height term (fpctl.env.HeightPotential; "
+                                    "the logs and evaluations keep the task's reward): SAC learns from R + γΦ(s') − Φ(s), "
+                                    "Φ = height_potential · r_y / (1 − γ), the value of holding the current height. "
+                                    "0 is the paper's reward; any value leaves the optimal policy the paper's.",
+                                    lo=0.0, hi=1000.0)
     n_steps: int = param(1, "steps", "Steps of reward in the critics' target: 1 is the paper's one-step target; "
                          "n > 1 the n-step return (stable-baselines3's NStepReplayBuffer), which carries the "
                          "height term n times faster along the wall.", lo=1, hi=100)
@@ -158,6 +163,9 @@ class SACSettings(Settings):
             self._fail("w_p_high", f"must be >= w_p_low ({self.w_p_low:g}), got {self.w_p_high:g}")
         if self.relabel > 0 and not self.conditioned:
             self._fail("relabel", f"needs conditioned = true (w_p must be in the observation), got {self.relabel:g}")
+        if self.height_potential > 0 and self.gamma >= 1.0:
+            self._fail("height_potential", f"needs a discount below 1 (Φ is the discounted value of the height term), "
+                                           f"got gamma = {self.gamma:g}")
         if self.n_steps > 1 and self.relabel > 0:
             self._fail("n_steps", f"n-step returns cannot be relabelled with new weights: give relabel = 0, or "
                                   f"n_steps = 1 (got {self.n_steps})")
