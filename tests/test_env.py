@@ -258,7 +258,7 @@ def test_bad_reset_options(options, needle):
 
 def test_bad_constructor_arguments():
     with pytest.raises(ConfigError):
-        ForcePositionEnv(config={"wall": {}})  # type: ignore[arg-type]
+        ForcePositionEnv(config=3.0)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="render_mode"):
         ForcePositionEnv(render_mode="human")
     with pytest.raises(ValueError, match="backend"):

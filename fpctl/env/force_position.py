@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 from collections import deque
 from dataclasses import dataclass
 from typing import Any
@@ -17,14 +18,75 @@ from fpctl.errors import FpctlError
 from fpctl.model import ArmModel, arm_from_config
 from fpctl.observation import Layout
 from fpctl.physics import make_stepper
-from fpctl.scenario import Scenario, generator
+from fpctl.scenario import Scenario, generator, load_scenario
 
-__all__ = ["ForcePositionEnv", "ResetOptionError", "SimulationDiverged"]
+__all__ = ["ForcePositionEnv", "ResetOptionError", "SimulationDiverged", "plant_scenario", "task_config"]
 
 _OPTION_KEYS = ("q", "v", "target_y", "ee", "w_p")
 #: The largest magnitude each reset option may have (its unit): the config's own bound for the target height and
 #: the start position, a few turns for the angles, ten times the observation's velocity scale for the speeds.
 _OPTION_BOUNDS = {"q": 100.0, "v": 100.0, "target_y": 10.0, "ee": 10.0}
+
+
+def task_config(config: Config | dict[str, Any] | str | os.PathLike[str] | None) -> Config:
+    """The task of the environment's ``config`` argument, in any form ``gymnasium.make`` can pass.
+
+    Parameters
+    ----------
+    config : Config, dict, str, path or None
+        A :class:`~fpctl.config.Config` (as it is); a nested dict ``{section: {field: value}}`` of
+        overrides of the task's defaults (:meth:`Config.from_dict <fpctl.config.Config.from_dict>`, the
+        checks of ``--set``); a str or path: a TOML file of sections, read as ``--config`` reads it
+        (:meth:`Config.from_toml <fpctl.config.Config.from_toml>`); None: the task's defaults.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the field (or the file) and what is wrong, or the type given.
+
+    Examples
+    --------
+    >>> task_config({"wall": {"stiffness": 5000}}).wall.stiffness
+    5000.0
+    >>> task_config({"wall": {"stiffness": -1}})
+    Traceback (most recent call last):
+    ...
+    fpctl.config.ConfigError: wall.stiffness: must be > 0 (N/m), got -1
+    """
+    if config is None:
+        return Config()
+    if isinstance(config, Config):
+        return config
+    if isinstance(config, dict):
+        return Config.from_dict(config)
+    if isinstance(config, (str, os.PathLike)):
+        return Config.from_toml(config)
+    raise ConfigError("config must be an fpctl.config.Config, a dict of sections or the path of a TOML file, "
+                      f"got {type(config).__name__}")
+
+
+def plant_scenario(scenario: Scenario | str | os.PathLike[str] | None) -> Scenario | None:
+    """The scenario of the environment's ``scenario`` argument: as it is, by name or by file, or None.
+
+    A str or path is what ``--scenario`` takes (:func:`fpctl.scenario.load_scenario`): a shipped
+    scenario's name (``fpctl scenarios`` lists them) or the path of a scenario TOML file.
+
+    Raises
+    ------
+    ConfigError
+        An unknown name (listing the shipped ones), a bad file, or another type.
+
+    Examples
+    --------
+    >>> plant_scenario("payload").name
+    'payload'
+    """
+    if scenario is None or isinstance(scenario, Scenario):
+        return scenario
+    if isinstance(scenario, (str, os.PathLike)):
+        return load_scenario(os.fspath(scenario))
+    raise ConfigError("scenario must be an fpctl.scenario.Scenario, a shipped scenario's name or the path of a "
+                      f"scenario TOML file, got {type(scenario).__name__}")
 
 
 class ResetOptionError(FpctlError, ValueError):
@@ -125,16 +187,20 @@ class ForcePositionEnv(gym.Env):
 
     Parameters
     ----------
-    config : Config, optional
-        The task. Default: the task's defaults.
+    config : Config, dict, str or path, optional
+        The task (:func:`task_config`): a :class:`~fpctl.config.Config`, a nested dict of
+        overrides of the defaults (``{"wall": {"stiffness": 5000}}``, checked as ``--set`` is), or the path
+        of a TOML file (as ``--config`` reads it). Default: the task's defaults.
     curriculum : bool, default False
         Use the near-wall curriculum at resets (training). Evaluation leaves it off.
     render_mode : {None, "rgb_array"}
         ``"rgb_array"`` draws the arm, the wall, the target and the force.
     backend : {"auto", "compiled", "pinocchio"}
         The physics backend (:func:`fpctl.physics.make_stepper`).
-    scenario : Scenario, optional
-        How the simulated plant differs from ``config`` (:mod:`fpctl.scenario`):
+    scenario : Scenario, str or path, optional
+        How the simulated plant differs from ``config`` (:mod:`fpctl.scenario`; :func:`plant_scenario`:
+        a :class:`~fpctl.scenario.Scenario`, a shipped scenario's name or a scenario TOML file, as
+        ``--scenario`` takes them):
         its fields are drawn at every reset from a generator seeded by the reset's
         seed. ``config`` stays the nominal task (what controllers are told; the
         observation's force scale and the safety limit are its); the episode's
@@ -166,21 +232,17 @@ class ForcePositionEnv(gym.Env):
 
     def __init__(
         self,
-        config: Config | None = None,
+        config: Config | dict[str, Any] | str | os.PathLike[str] | None = None,
         *,
         curriculum: bool = False,
         render_mode: str | None = None,
         backend: str = "auto",
-        scenario: Scenario | None = None,
+        scenario: Scenario | str | os.PathLike[str] | None = None,
     ) -> None:
-        if config is None:
-            config = Config()
-        if not isinstance(config, Config):
-            raise ConfigError(f"config must be an fpctl.config.Config, got {type(config).__name__}")
+        config = task_config(config)
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        if scenario is not None and not isinstance(scenario, Scenario):
-            raise ConfigError(f"scenario must be an fpctl.scenario.Scenario, got {type(scenario).__name__}")
+        scenario = plant_scenario(scenario)
         self.config = config
         self.curriculum = bool(curriculum)
         self.render_mode = render_mode
