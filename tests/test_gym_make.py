@@ -142,3 +142,15 @@ def test_make_vec_passes_the_config_dict_to_every_copy(mode):
         assert [c.wall.stiffness for c in stiffness] == [5000.0, 5000.0]
     finally:
         envs.close()
+
+
+def test_the_task_pages_example_runs_and_prints_what_its_comments_say(capsys):
+    import re
+    import textwrap
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "task.rst").read_text()
+    section = page.split("With ``gymnasium.make`` and ``make_vec``", 1)[1]
+    block = re.search(r"\.\. code-block:: python\n\n((?:   .*\n|\n)+)", section).group(1)
+    exec(compile(textwrap.dedent(block), "docs/task.rst", "exec"), {"__name__": "__docs__"})  # noqa: S102
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("5000.0 {'arm.payload': 0.165") and lines[1] == "(4, 9) (4,) (4,)"

@@ -188,9 +188,9 @@ class ForcePositionEnv(gym.Env):
     Parameters
     ----------
     config : Config, dict, str or path, optional
-        The task (:func:`task_config`): a :class:`~fpctl.config.Config`, a nested dict of
-        overrides of the defaults (``{"wall": {"stiffness": 5000}}``, checked as ``--set`` is), or the path
-        of a TOML file (as ``--config`` reads it). Default: the task's defaults.
+        The task (:func:`~fpctl.env.force_position.task_config`): a :class:`~fpctl.config.Config`, a
+        nested dict of overrides of the defaults (``{"wall": {"stiffness": 5000}}``, checked as ``--set``
+        is), or the path of a TOML file (as ``--config`` reads it). Default: the task's defaults.
     curriculum : bool, default False
         Use the near-wall curriculum at resets (training). Evaluation leaves it off.
     render_mode : {None, "rgb_array"}
@@ -198,9 +198,9 @@ class ForcePositionEnv(gym.Env):
     backend : {"auto", "compiled", "pinocchio"}
         The physics backend (:func:`fpctl.physics.make_stepper`).
     scenario : Scenario, str or path, optional
-        How the simulated plant differs from ``config`` (:mod:`fpctl.scenario`; :func:`plant_scenario`:
-        a :class:`~fpctl.scenario.Scenario`, a shipped scenario's name or a scenario TOML file, as
-        ``--scenario`` takes them):
+        How the simulated plant differs from ``config`` (:mod:`fpctl.scenario`;
+        :func:`~fpctl.env.force_position.plant_scenario`: a :class:`~fpctl.scenario.Scenario`, a shipped
+        scenario's name or a scenario TOML file, as ``--scenario`` takes them):
         its fields are drawn at every reset from a generator seeded by the reset's
         seed. ``config`` stays the nominal task (what controllers are told; the
         observation's force scale and the safety limit are its); the episode's
