@@ -101,3 +101,23 @@ print("known controllers:", ", ".join(names()))
 pkg = compare(["jacobian_push"], Config(), episodes=5, show_progress=False)["jacobian_push"].aggregates
 print(f"jacobian_push (an installed entry point): pos err {pkg['pos_error'].mean:.4f} m, "
       f"force err {pkg['force_error'].mean:.3f} N, contact {pkg['contact_ratio'].mean:.3f}")
+
+# %%
+# From the command line, by ``module:Class``
+# ------------------------------------------
+# No package is needed to run a controller from the shell: save its class in a
+# module, and name it ``module:Class`` in ``--controllers``, from the folder the
+# module is in. That folder is searched for the module you name and for nothing
+# else. Here the same class as the package's, in a file ``my_controller.py`` of a
+# fresh folder, run by the ``fpctl`` command itself:
+import subprocess
+import sysconfig  # where this Python's scripts, ``fpctl`` among them, are installed
+
+folder = Path(tempfile.mkdtemp())
+(folder / "my_controller.py").write_text(PACKAGE)
+fpctl_exe = Path(sysconfig.get_path("scripts")) / "fpctl"
+command = [str(fpctl_exe), "compare", "--controllers", "my_controller:JacobianPush,hybrid",
+           "--episodes", "5", "--workers", "1", "--out", str(folder / "results")]
+print("$ fpctl compare --controllers my_controller:JacobianPush,hybrid --episodes 5 --workers 1")
+done = subprocess.run(command, cwd=folder, capture_output=True, text=True, check=True)
+print(done.stdout.replace(str(folder), "."))
