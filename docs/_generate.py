@@ -379,6 +379,33 @@ def robustness_results(path: Path, dest: Path) -> str:
     return "".join(parts)
 
 
+def arms_picture(dest: Path) -> None:
+    """``arms.png``: the three shipped arms at the task's contact pose, side by side, drawn by the
+    environment's own renderer (the end effector on the wall, compressed by the 15 N it pushes back with)."""
+    from PIL import Image, ImageDraw
+
+    from fpctl.config import Config
+    from fpctl.env import ForcePositionEnv
+    from fpctl.env.render import render_arm
+
+    root = Path(__file__).resolve().parent.parent
+    frames = []
+    arms = {"the paper's two links": Config(), "three links": Config().with_overrides(["arm.urdf=planar_3dof"]),
+            "a UR5's planar sub-chain": Config.from_toml(root / "fpctl" / "tasks" / "ur5.toml")}
+    for label, cfg in arms.items():
+        arm, y = ForcePositionEnv(cfg).arm, cfg.task.target_y
+        q = arm.ik(cfg.wall.x + 15.0 / cfg.wall.stiffness, y)
+        frame = Image.fromarray(render_arm(arm.points(q), -15.0, cfg.wall.x, y))
+        ImageDraw.Draw(frame).text((8, frame.height - 24), label, fill=(20, 20, 20))
+        frames.append(frame)
+    out = Image.new("RGB", (sum(f.width for f in frames), max(f.height for f in frames)), (250, 250, 250))
+    x = 0
+    for f in frames:
+        out.paste(f, (x, 0))
+        x += f.width
+    out.save(dest / "arms.png")
+
+
 def generate(dest: Path) -> None:
     from fpctl.controllers.hybrid import HybridSettings
     from fpctl.controllers.impedance import ImpedanceSettings
@@ -406,6 +433,7 @@ def generate(dest: Path) -> None:
                       (root / "rl" / "ablation" / "diagnosis" / "diagnosis.png", "diagnosis.png")):
         if fig.is_file():
             (dest / name).write_bytes(fig.read_bytes())
+    arms_picture(dest)
     for name, text in files.items():
         path = dest / name
         if not path.is_file() or path.read_text() != text:
