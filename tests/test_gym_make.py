@@ -153,4 +153,4 @@ def test_the_task_pages_example_runs_and_prints_what_its_comments_say(capsys):
     block = re.search(r"\.\. code-block:: python\n\n((?:   .*\n|\n)+)", section).group(1)
     exec(compile(textwrap.dedent(block), "docs/task.rst", "exec"), {"__name__": "__docs__"})  # noqa: S102
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0].startswith("5000.0 {'arm.payload': 0.165") and lines[1] == "(4, 9) (4,) (4,)"
+    assert lines[0] == "5000.0" and lines[1].startswith("{'arm.payload': 0.165") and lines[2] == "(4, 9) (4,) (4,)"
