@@ -10,18 +10,30 @@ from __future__ import annotations
 
 import io
 from pathlib import Path
-from typing import TYPE_CHECKING
+from types import SimpleNamespace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from fpctl._io import write_atomic
+from fpctl.errors import FpctlError
 
 if TYPE_CHECKING:  # pragma: no cover
     from collections.abc import Mapping, Sequence
 
     from matplotlib.axes import Axes
 
-__all__ = ["fig6", "fig7", "fig8", "fig9", "gif", "robustness_figure", "training_figures"]
+__all__ = ["FIG8_METRICS", "NotAResultsFolder", "fig6", "fig7", "fig8", "fig9", "gif", "read_compare_folder",
+           "read_robustness_folder", "robustness_figure", "robustness_figures", "training_figures"]
+
+#: Fig. 8's panels: the metric (an :class:`~fpctl.metrics.EpisodeMetrics` field, a column of ``episodes.csv``),
+#: its axis label and its scale (``log``, or ``zoom`` on the controllers that reach the wall).
+FIG8_METRICS = (("pos_error", "position error (m)", "log"), ("force_error", "force error (N)", "log"),
+                ("contact_ratio", "contact ratio", "zoom"), ("ret", "return", "zoom"))
+
+
+class NotAResultsFolder(FpctlError, ValueError):
+    """A folder that does not hold what a figure is drawn from; the message names the folder and what is missing."""
 
 
 def _plt():
@@ -49,11 +61,9 @@ def fig8(results, path) -> None:
     with its median.
     """
     plt = _plt()
-    metrics = [("pos_error", "position error (m)", "log"), ("force_error", "force error (N)", "log"),
-               ("contact_ratio", "contact ratio", "zoom"), ("ret", "return", "zoom")]
     fig, axes = plt.subplots(1, 4, figsize=(15, 4.0), layout="constrained")
     names = list(results)
-    for ax, (m, label, scale) in zip(axes, metrics):
+    for ax, (m, label, scale) in zip(axes, FIG8_METRICS):
         data = [np.array([getattr(e, m) for e in results[n].episodes], dtype=float) for n in names]
         data = [d[np.isfinite(d)] for d in data]
         if scale == "log":
@@ -73,6 +83,59 @@ def fig8(results, path) -> None:
     fig.suptitle(f"Evaluation over {base} episodes per controller (task §7)"
                  + (f"; {more} (the policies of several training seeds)" if more else ""))
     _save(fig, path)
+
+
+def read_compare_folder(folder: str | Path) -> dict[str, SimpleNamespace]:
+    """What :func:`fig8` draws, from the results folder that ``fpctl compare --out FOLDER`` wrote.
+
+    Returns
+    -------
+    dict
+        ``{controller: namespace(episodes=[namespace(pos_error=..., ...), ...])}``: the
+        :data:`FIG8_METRICS` of every row of ``episodes.csv``, the controllers in the file's order.
+        The file holds each float's ``repr``, so the values are the episodes' own and
+        ``fig8(read_compare_folder(folder), path)`` draws the compare's ``fig8.png`` again.
+
+    Raises
+    ------
+    NotAResultsFolder
+        ``folder`` is missing, lacks ``episodes.csv`` or ``summary.json``, or its ``episodes.csv``
+        is not a CSV file, lacks a column Fig. 8 draws, has a row that is not numbers or has no row:
+        one line naming which.
+    """
+    import csv
+
+    folder = Path(folder)
+    _require(folder, ("episodes.csv", "summary.json"), "fpctl compare --out")
+    path = folder / "episodes.csv"
+    try:
+        rows = list(csv.DictReader(io.StringIO(path.read_text(encoding="utf-8"), newline="")))
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise NotAResultsFolder(f"{path}: not a CSV file ({type(exc).__name__})") from None
+    needed = ["controller", *(m for m, _, _ in FIG8_METRICS)]
+    missing = [c for c in needed if rows and c not in rows[0]]
+    if missing:
+        raise NotAResultsFolder(f"{path}: no column {', '.join(missing)} (is it the episodes.csv of "
+                                "fpctl compare --out?)")
+    results: dict[str, SimpleNamespace] = {}
+    for line, row in enumerate(rows, start=2):
+        try:
+            values = {m: float(row[m]) for m, _, _ in FIG8_METRICS}
+        except (TypeError, ValueError):
+            raise NotAResultsFolder(f"{path}: line {line} is not a row of numbers") from None
+        results.setdefault(row["controller"], SimpleNamespace(episodes=[])).episodes.append(SimpleNamespace(**values))
+    if not results:
+        raise NotAResultsFolder(f"{path}: no episodes")
+    return results
+
+
+def _require(folder: Path, files: Sequence[str], writer: str) -> None:
+    """Raise :class:`NotAResultsFolder` naming what of ``files`` ``folder`` lacks (``writer`` writes them)."""
+    if not folder.is_dir():
+        raise NotAResultsFolder(f"{folder}: no such folder (give a results folder of {writer})")
+    missing = [f for f in files if not (folder / f).is_file()]
+    if missing:
+        raise NotAResultsFolder(f"{folder}: no {', '.join(missing)} (is it a results folder of {writer}?)")
 
 
 def _plain_log_ticks(axis) -> None:
@@ -430,3 +493,65 @@ def robustness_figure(report: Mapping, metric: str, label: str, path) -> None:
                  "95 % bootstrap band)", y=1.06)
     fig.tight_layout()
     _save(fig, path)
+
+
+def robustness_figures(report: Mapping, labels: Mapping[str, str], out: str | Path) -> list[Path]:
+    """One :func:`robustness_figure` per metric of ``labels`` (``{metric: axis label}``), as
+    ``out/robustness_<metric>.png``; their paths."""
+    paths = []
+    for metric, label in labels.items():
+        path = Path(out) / f"robustness_{metric}.png"
+        robustness_figure(report, metric, label, path)
+        paths.append(path)
+    return paths
+
+
+def read_robustness_folder(folder: str | Path, metrics: Sequence[str]) -> dict[str, Any]:
+    """What :func:`robustness_figures` draws, from the results folder that ``fpctl robustness --out FOLDER``
+    wrote: its ``robustness.json`` (the report of :func:`fpctl.robustness.collect`), checked for every entry
+    the figures of ``metrics`` read.
+
+    Raises
+    ------
+    NotAResultsFolder
+        ``folder`` is missing or lacks ``robustness.json``, or the file is not JSON or lacks an entry
+        the figures read (naming the first such): one line.
+    """
+    import json
+
+    folder = Path(folder)
+    _require(folder, ("robustness.json",), "fpctl robustness --out")
+    path = folder / "robustness.json"
+    try:
+        report = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise NotAResultsFolder(f"{path}: not JSON ({type(exc).__name__})") from None
+    what = _robustness_gap(report, metrics)
+    if what:
+        raise NotAResultsFolder(f"{path}: {what} (is it the robustness.json of fpctl robustness --out?)")
+    return report
+
+
+def _robustness_gap(report: Any, metrics: Sequence[str]) -> str:
+    """What of a robustness report :func:`robustness_figure` would miss (``""``: nothing)."""
+    if not isinstance(report, dict):
+        return "not a JSON object"
+    for key, kind in (("controllers", list), ("families", dict), ("rows", list)):
+        if not isinstance(report.get(key), kind):
+            return f"no {key} ({kind.__name__})"
+    if not report["rows"]:
+        return "no rows"
+    for name, fam in report["families"].items():
+        if not isinstance(fam, dict) or not isinstance(fam.get("magnitudes"), list):
+            return f"family {name!r} has no magnitudes"
+        gaps = [k for k in ("label", "nominal") if k not in fam]
+        if gaps:
+            return f"family {name!r} has no {', '.join(gaps)}"
+    for i, row in enumerate(report["rows"]):
+        if not isinstance(row, dict) or not isinstance(row.get("metrics"), dict):
+            return f"row {i} has no metrics"
+        gaps = [k for k in ("controller", "family", "magnitude") if k not in row]
+        gaps += [m for m in metrics if not isinstance(row["metrics"].get(m), dict)]
+        if gaps:
+            return f"row {i} has no {', '.join(gaps)}"
+    return ""
