@@ -31,7 +31,8 @@ extensions = [
 exclude_patterns = ["_build", "examples/README.rst", "changes"]
 html_theme = "furo"
 html_title = f"fpctl {release}"
-html_static_path: list[str] = []
+html_static_path = ["_static"]
+html_css_files = ["fpctl.css"]  # tables within the content column (docs/check_widths.py)
 
 autodoc_member_order = "bysource"
 autodoc_typehints = "none"
