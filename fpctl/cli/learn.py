@@ -134,20 +134,53 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
+    """``fpctl plot training RUN...`` (Figs. 1-5), ``compare FOLDER`` (Fig. 8), ``robustness FOLDER``."""
+    folders = [Path(f) for f in args.folders]
+    if args.what == "training":
+        paths = _plot_training(folders, args.out)
+    else:
+        paths = _plot_results(args.what, folders, args.out)
+    for p in paths:
+        print(p)
+    return 0
+
+
+def _plot_training(runs: list[Path], out_arg: str | None) -> list[Path]:
+    """Figs. 1-5 from training run folders, into ``--out`` (default results/training)."""
+    from fpctl._io import check_output, output_lock
     from fpctl.plots import training_figures
 
-    runs = [Path(r) for r in args.runs]
     for r in runs:
         for f in ("episodes.csv", "evals.csv"):
             if not (r / f).is_file():
                 raise CLIError(f"{r}: no {f} (is it a run folder of fpctl train, or rl/logs/seedN?)")
+    out = check_output(Path(out_arg) if out_arg else Path("results") / "training")
+    with output_lock(out):
+        return training_figures(runs, out)
+
+
+def _plot_results(what: str, folders: list[Path], out_arg: str | None) -> list[Path]:
+    """Fig. 8 (``compare``) or the robustness figures from one results folder, into ``--out`` (default: the
+    folder itself, under the lock its writer holds)."""
+    from fpctl import plots
     from fpctl._io import check_output, output_lock
 
-    out = check_output(Path(args.out) if args.out else Path("results") / "training")
+    if len(folders) != 1:
+        raise CLIError(f"{what}: give one results folder, got {len(folders)}")
+    folder = folders[0]
+    if what == "compare":  # read, and checked, before anything is written
+        results = plots.read_compare_folder(folder)
+    else:
+        from fpctl import robustness
+
+        labels = {m: robustness.LABELS[m] for m in robustness.METRICS}
+        report = plots.read_robustness_folder(folder, list(labels))
+    out = check_output(Path(out_arg) if out_arg else folder)
     with output_lock(out):
-        for p in training_figures(runs, out):
-            print(p)
-    return 0
+        if what == "compare":
+            plots.fig8(results, out / "fig8.png")
+            return [out / "fig8.png"]
+        return plots.robustness_figures(report, labels, out)
 
 
 def add_parsers(sub: Any) -> None:
@@ -208,8 +241,19 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--episodes", type=int, help="greedy evaluation episodes recorded in the JSON")
     p.set_defaults(func=_cmd_export)
 
-    p = sub.add_parser("plot", help="figures from logs: `fpctl plot training RUN [RUN ...]` draws Figs. 1-5")
-    p.add_argument("what", choices=("training",), help="training: Figs. 1-5 from training logs")
-    p.add_argument("runs", nargs="+", help="run folders (episodes.csv and evals.csv)")
-    p.add_argument("--out", help="output folder (default results/training)")
+    p = sub.add_parser("plot", help="figures from logs and results: `fpctl plot training RUN [RUN ...]` (Figs. "
+                                    "1-5), `fpctl plot compare DIR` (Fig. 8), `fpctl plot robustness DIR`",
+                       description="Draw figures again from what a command wrote: training, Figs. 1-5 from "
+                                   "training logs (into results/training by default); compare, Fig. 8 from a "
+                                   "results folder of fpctl compare --out (its episodes.csv; fig8.png); "
+                                   "robustness, the robustness_<metric>.png figures from a results folder of "
+                                   "fpctl robustness --out (its robustness.json). Without --out, compare and "
+                                   "robustness redraw into the results folder itself.")
+    p.add_argument("what", choices=("training", "compare", "robustness"),
+                   help="training: Figs. 1-5 from training logs; compare: Fig. 8; robustness: one figure per metric")
+    p.add_argument("folders", nargs="+", metavar="FOLDER",
+                   help="training: run folders (episodes.csv and evals.csv); compare, robustness: one results "
+                        "folder")
+    p.add_argument("--out", help="output folder (default: results/training for training, the results folder "
+                                 "itself for compare and robustness)")
     p.set_defaults(func=_cmd_plot)
