@@ -243,7 +243,7 @@ def cli_reference() -> str:
 
     parser = build_parser()
     parser.prog = "fpctl"
-    out = ["``fpctl``", "=========", "", ".. code-block:: text", ""]
+    out = [".. code-block:: text", ""]  # under the page's own title: a heading here would be a second one
     out += ["   " + line for line in parser.format_help().splitlines()]
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     for name, p in sub.choices.items():
@@ -269,10 +269,11 @@ def pareto_tables(pareto: Path) -> str:
         for i, r in enumerate(rows):
             w = f"**{r['w_p']:g} (knee)**" if i == k else f"{r['w_p']:g}"
             body.append([w, f"{r['pos_error']:.4f}", f"{r['force_error']:.3f}", f"{r['contact_ratio']:.4f}",
-                         f"{r['ret']:.1f}", "—" if family == "mpc" else str(r["train_steps"])])
+                         f"{r['ret']:.1f}",
+                         "—" if family == "mpc" else f"{r['train_steps'] // max(len(r['seeds']), 1):,}"])
         parts.append(f"**{LABELS[family]}**\n\n")
         parts.append(_rst_table(["w_p", "position error (m)", "force error (N)", "contact ratio", "return",
-                                 "training steps"], body))
+                                 "training steps per seed"], body))
         parts.append("\n")
     if data.get("comparison"):
         body = [[f"{r['w_p']:g}", f"{r['pos_sac']:.4f}", f"{r['pos_cond']:.4f}", f"{r['pos_ratio']:.2f}",
@@ -338,9 +339,11 @@ def scenario_results(folder: Path) -> str:
     for metric, label, fmt in (("force_error", "Force error (N)", "{:.3f}"), ("contact_ratio", "Contact ratio", "{:.3f}"),
                                ("pos_error", "Position error (m)", "{:.4f}"), ("safety_steps", "Safety steps per episode",
                                                                               "{:.2f}")):
-        rows = [[f"``{c}``"] + [fmt.format(runs[n]["controllers"][c]["aggregates"][metric]["mean"]) for n in names]
-                for c in controllers]
-        parts.append(f"**{label}**\n\n" + _rst_table(["controller", *(f"``{n}``" for n in names)], rows) + "\n")
+        # A scenario per row, so that the table is as wide as the controllers, not the scenarios, are many.
+        rows = [[f"**{n}**" if n == "randomized" else f"``{n}``"]
+                + [fmt.format(runs[n]["controllers"][c]["aggregates"][metric]["mean"]) for c in controllers]
+                for n in names]
+        parts.append(f"**{label}**\n\n" + _rst_table(["scenario", *(f"``{c}``" for c in controllers)], rows) + "\n")
     return "".join(parts)
 
 

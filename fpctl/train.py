@@ -380,8 +380,20 @@ def _progress(show: bool) -> Any:
         TimeRemainingColumn,
     )
 
-    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                    TimeRemainingColumn(), TextColumn("{task.fields[info]}"), disable=not show)
+    from rich.text import Text
+
+    class TrainingProgress(Progress):
+        """The bars in one table, each seed's last episode and evaluation on a line of its own below them: a
+        terminal of 80 columns shows every bar's count and times whole, and cuts only these lines."""
+
+        def get_renderables(self) -> Any:
+            yield self.make_tasks_table(self.tasks)
+            for task in self.tasks:
+                if task.fields.get("info"):
+                    yield Text(f"  {task.description}: {task.fields['info']}", no_wrap=True, overflow="ellipsis")
+
+    return TrainingProgress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                            TimeElapsedColumn(), TimeRemainingColumn(), disable=not show)
 
 
 def _learn(run: _Run, model: Any, total: int, done_steps: int, resume: bool, progress: bool) -> None:

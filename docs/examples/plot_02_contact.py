@@ -16,7 +16,7 @@ from fpctl.env import ForcePositionEnv
 
 paper, hc = ContactLaw(), ContactLaw(WallConfig(model="hunt_crossley"))
 delta = np.linspace(-0.005, 0.04, 400)
-fig, ax = plt.subplots(figsize=(7, 4))
+fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
 for vn in (0.0, 0.3):
     ax.plot(delta * 1e3, [-paper.force(0.72 + d, 0, vn, 0)[0] for d in delta], label=f"paper, v_n = {vn} m/s")
     ax.plot(delta * 1e3, [-hc.force(0.72 + d, 0, vn, 0)[0] for d in delta], "--", label=f"Hunt–Crossley, v_n = {vn}")
@@ -45,7 +45,7 @@ for _ in range(150):
     t.append(info["t"])
     fx.append(info["F_x"])
     depth.append(info["x"] - env.config.wall.x)
-fig, ax = plt.subplots(figsize=(7, 3.5))
+fig, ax = plt.subplots(figsize=(7, 3.5), layout="constrained")
 ax.plot(t, fx, label="F_x (N)")
 ax.axhline(env.config.task.target_force, color="k", ls=":", lw=1, label="−15 N")
 ax.set_xlabel("t (s)")
