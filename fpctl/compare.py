@@ -6,7 +6,7 @@ one controller;
 :func:`compare` does it for several and writes the results:
 
 - ``episodes.csv`` — per-episode metrics of every controller;
-- ``summary.json`` — aggregates, the resolved config, the seeds, the package version;
+- ``summary.json`` — aggregates, the resolved config, the seeds, the package's version and git commit;
 - ``table1.md`` — the comparison table beside the paper's values;
 - ``fig8.png`` — box plots of position error, force error, contact ratio, return.
 
@@ -34,6 +34,7 @@ from fpctl.controllers import Controller, get_spec, make
 from fpctl.env import ForcePositionEnv
 from fpctl.metrics import Aggregate, EpisodeMetrics, aggregate, aggregate_seeds, episode_metrics
 from fpctl.plots import fig8
+from fpctl.resources import source_commit
 from fpctl.rollout import run_episode
 from fpctl.scenario import Scenario
 
@@ -299,7 +300,9 @@ def write_results(results: dict[str, ControllerResult], config: Config, out: Pat
     """Write episodes.csv, summary.json, table1.md and fig8.png under ``out``.
 
     With a scenario, ``episodes.csv`` has a ``plant.<field>`` column per drawn field
-    and ``summary.json`` the scenario and each episode's plant.
+    and ``summary.json`` the scenario and each episode's plant. ``summary.json`` has
+    the package's version and git commit
+    (:func:`fpctl.resources.source_commit`).
     """
     from fpctl import __version__
 
@@ -316,6 +319,7 @@ def write_results(results: dict[str, ControllerResult], config: Config, out: Pat
     write_atomic(out / "episodes.csv", buf.getvalue())
     summary = {
         "fpctl_version": __version__,
+        "fpctl_commit": source_commit(),
         "protocol": {"episodes": len(next(iter(results.values())).seeds), "seeds": next(iter(results.values())).seeds,
                      "first_seed": seed, "curriculum": False},
         "config": config.to_dict(),

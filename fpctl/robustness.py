@@ -45,6 +45,7 @@ from fpctl.config import Config, ConfigError
 from fpctl.controllers import fingerprint, get_spec
 from fpctl.metrics import mean_interval
 from fpctl.plots import robustness_figure
+from fpctl.resources import source_commit
 from fpctl.scenario import FAMILIES, Scenario
 
 __all__ = ["METRICS", "Plan", "Point", "Row", "collect", "fmt", "make_plan", "markdown", "parse_families",
@@ -204,8 +205,10 @@ def run_point(point: Point) -> dict[str, Any]:
         mean, low, high = mean_interval(values)
         finite = [v for v in values if math.isfinite(v)]
         metrics[m] = {"mean": _finite(mean), "low": _finite(low), "high": _finite(high), "n": len(finite)}
+    from fpctl import __version__
+
     result = {"job": point.key(), "controller": point.controller, "plant": point.slug, "metrics": metrics,
-              "seconds": time.perf_counter() - t0}
+              "seconds": time.perf_counter() - t0, "fpctl_version": __version__, "fpctl_commit": source_commit()}
     report = {k: v for k, v in res.info.items() if k.startswith("count_")}
     if report:
         result["report"] = report
@@ -264,8 +267,8 @@ def collect(plan: Plan, results: Sequence[dict[str, Any]]) -> dict[str, Any]:
                      **({"report": res["report"]} if "report" in res else {})})
     from fpctl import __version__
 
-    return {"fpctl_version": __version__, "protocol": {"episodes": plan.episodes, "first_seed": plan.seed,
-                                                       "curriculum": False},
+    return {"fpctl_version": __version__, "fpctl_commit": source_commit(),
+            "protocol": {"episodes": plan.episodes, "first_seed": plan.seed, "curriculum": False},
             "controllers": list(dict.fromkeys(r.controller for r in plan.rows)), "families": families,
             "scenarios": [s.to_plain() for s in plan.scenarios], "config": cfg.to_dict(),
             "plant_set": plan.base.to_plain()["fields"] if plan.base else {}, "rows": rows}

@@ -51,6 +51,7 @@ from fpctl.controllers import Controller, fingerprint, make
 from fpctl.errors import FpctlError
 from fpctl.learn.settings import SACSettings
 from fpctl.plots import fig9
+from fpctl.resources import source_commit
 
 __all__ = [
     "FAMILIES",
@@ -312,9 +313,12 @@ def run_job(job: Job) -> dict[str, Any]:
 
 def _evaluate_point(job: Job, cfg: Config, ctrl: Controller, extra: dict[str, Any], t0: float) -> dict[str, Any]:
     """Evaluate a point's controller, write its ``result.json`` and return it."""
+    from fpctl import __version__
+
     res = evaluate(job.family, cfg, episodes=job.episodes, seed=job.eval_seed, controller=ctrl)
     result = {"job": job.key(), "family": job.family, "w_p": job.w_p, "seed": job.seed,
-              "metrics": _summary(res), "seconds": time.perf_counter() - t0} | extra
+              "metrics": _summary(res), "seconds": time.perf_counter() - t0, "fpctl_version": __version__,
+              "fpctl_commit": source_commit()} | extra
     report = {k: v for k, v in ctrl.report().items()
               if isinstance(v, str) or (isinstance(v, (int, float)) and math.isfinite(v))}
     if report:
@@ -613,7 +617,10 @@ def write_report(out: str | Path) -> dict[str, list[dict[str, Any]]]:
     if not fronts:
         raise SweepError(f"no sweep results under {out}")
     knees = {f: knee(r) for f, r in fronts.items()}
-    write_atomic(out / "pareto.json", json.dumps({"fronts": fronts, "knees": knees,
+    from fpctl import __version__
+
+    write_atomic(out / "pareto.json", json.dumps({"fpctl_version": __version__, "fpctl_commit": source_commit(),
+                                                  "fronts": fronts, "knees": knees,
                                                   "comparison": comparison_rows(fronts),
                                                   "paper_range": PAPER_RANGE}, indent=2))
     write_atomic(out / "pareto.md", markdown(fronts))

@@ -265,9 +265,14 @@ class _Run:
     def write_settings(self, steps: int, scenario: dict[str, Any] | None, machine: dict[str, Any],
                        **extra: Any) -> None:
         """``settings.json``: the SAC settings, task config, seed, steps, what the settings resolve to on
-        this machine (:func:`_machine`) (and the scenario, if any)."""
+        this machine (:func:`_machine`) (and the scenario, if any), fpctl's version and commit
+        (:func:`fpctl.resources.source_commit`)."""
+        from fpctl import __version__
+        from fpctl.resources import source_commit
+
         write_atomic(self.out / "settings.json", json.dumps(
-            {"sac": self.settings.__dict__, "config": self.config.to_dict(), "seed": self.seed, "steps": steps,
+            {"fpctl_version": __version__, "fpctl_commit": source_commit(), "sac": self.settings.__dict__,
+             "config": self.config.to_dict(), "seed": self.seed, "steps": steps,
              "machine": machine} | extra | ({"scenario": scenario} if scenario else {}), indent=2))
 
     def record_step(self, step: int, reward: float, info: dict[str, Any], done: bool) -> None:

@@ -37,7 +37,7 @@ from fpctl.controllers import ControllerError, get_spec
 from fpctl.controllers._taskspace import TaskSpaceController
 from fpctl.controllers.base import State
 from fpctl.model import arm_name
-from fpctl.resources import shipped
+from fpctl.resources import shipped, source_commit
 
 __all__ = ["design_force_loop", "design_y_loop", "nominal_Lambda", "tune"]
 
@@ -211,6 +211,9 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
             prov["command"] += " --search " + ",".join(f"{k}={lo:g}:{hi:g}" for k, (lo, hi) in search.items())
         if require:
             prov["command"] += " --require " + ",".join(f"{k}{op}{v:g}" for k, (op, v) in require.items())
+    from fpctl import __version__
+
+    prov["fpctl_version"], prov["fpctl_commit"] = __version__, source_commit()
     arm = arm_name(cfg)  # each arm its own settings: baselines/<arm>/<name>.toml (the paper's arm: baselines/)
     path = out or (shipped("baselines", arm, f"{name}.toml") if arm else shipped("baselines", f"{name}.toml"))
     write_settings(path, settings, prov)
