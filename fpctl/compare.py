@@ -38,7 +38,7 @@ from fpctl.resources import source_commit
 from fpctl.rollout import run_episode
 from fpctl.scenario import Scenario
 
-__all__ = ["PAPER", "ControllerResult", "compare", "evaluate", "markdown_table", "solve_time_lines"]
+__all__ = ["PAPER", "ControllerResult", "compare", "evaluate", "markdown_table", "md_table", "solve_time_lines"]
 
 #: The paper's reported greedy results (task §9).
 PAPER = {
@@ -286,11 +286,32 @@ def solve_time_lines(results: dict[str, ControllerResult]) -> list[str]:
             for n, r in results.items() if r.aggregates["solve_time_median"].n]
 
 
+def md_table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> list[str]:
+    """The lines of a Markdown (GFM) table: the header, the delimiter row, a line per row.
+
+    A pipe in a cell is escaped (``\\|``) and a line break becomes a space, so that every
+    cell stays one cell; every row must have one cell per column.
+
+    >>> md_table(["controller", "peak |F| (N)"], [["pid", 1.5]])
+    ['| controller | peak \\\\|F\\\\| (N) |', '|---|---|', '| pid | 1.5 |']
+
+    Raises
+    ------
+    ValueError
+        A row with more or fewer cells than ``headers``.
+    """
+    def line(cells: Sequence[Any]) -> str:
+        return "| " + " | ".join(" ".join(str(c).splitlines()).replace("|", "\\|") for c in cells) + " |"
+
+    for row in rows:
+        if len(row) != len(headers):
+            raise ValueError(f"a Markdown table row of {len(row)} cells under {len(headers)} columns: {row!r}")
+    return [line(headers), "|" + "---|" * len(headers), *(line(r) for r in rows)]
+
+
 def markdown_table(results: dict[str, ControllerResult]) -> str:
     """Table 1 as Markdown, with the solve-time lines below it."""
-    rows = table_rows(results)
-    lines = ["| " + " | ".join(HEADERS) + " |", "|" + "---|" * len(HEADERS)]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    lines = md_table(HEADERS, table_rows(results))
     extra = [f"- {line}" for line in solve_time_lines(results)]
     return "\n".join(lines + ([""] + extra if extra else [])) + "\n"
 

@@ -40,7 +40,7 @@ from typing import Any
 
 from fpctl import executors
 from fpctl._io import finished_result, write_atomic
-from fpctl.compare import evaluate
+from fpctl.compare import evaluate, md_table
 from fpctl.config import Config, ConfigError
 from fpctl.controllers import fingerprint, get_spec
 from fpctl.metrics import mean_interval
@@ -292,8 +292,7 @@ def markdown(report: dict[str, Any]) -> str:
               "every controller told the nominal task. Cells: force error (N) / contact ratio; "
               "**bold**: the nominal plant."), ""]
     for name, fam in report["families"].items():
-        lines += [f"### {name}: {fam['label']}", "",
-                  "| " + " | ".join([fam["label"], *ctrls]) + " |", "|" + "---|" * (len(ctrls) + 1)]
+        rows = []
         for mag in fam["magnitudes"]:
             label = f"**{mag}**" if mag == fam["nominal"] else f"{mag}"
             cells = []
@@ -301,15 +300,12 @@ def markdown(report: dict[str, Any]) -> str:
                 m = by.get((c, name, str(mag))) or {}
                 cells.append(f"{fmt(m.get('force_error'), 'force_error')} / "
                              f"{fmt(m.get('contact_ratio'), 'contact_ratio')}")
-            lines.append("| " + " | ".join([label, *cells]) + " |")
-        lines.append("")
+            rows.append([label, *cells])
+        lines += [f"### {name}: {fam['label']}", "", *md_table([fam["label"], *ctrls], rows), ""]
     for s in report["scenarios"]:
+        rows = [[c, *(fmt(by.get((c, SCENARIO, s["name"]), {}).get(k), k) for k in METRICS)] for c in ctrls]
         lines += [f"### scenario {s['name']}: {s['description']}", "",
-                  "| controller | " + " | ".join(LABELS[m] for m in METRICS) + " |", "|" + "---|" * (len(METRICS) + 1)]
-        for c in ctrls:
-            m = by.get((c, SCENARIO, s["name"]), {})
-            lines.append("| " + " | ".join([c, *(fmt(m.get(k), k) for k in METRICS)]) + " |")
-        lines.append("")
+                  *md_table(["controller", *(LABELS[m] for m in METRICS)], rows), ""]
     return "\n".join(lines)
 
 

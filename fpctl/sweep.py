@@ -45,7 +45,7 @@ import numpy as np
 
 from fpctl import executors
 from fpctl._io import finished_result, write_atomic
-from fpctl.compare import evaluate
+from fpctl.compare import evaluate, md_table
 from fpctl.config import Config, ConfigError, load_settings
 from fpctl.controllers import Controller, fingerprint, make
 from fpctl.errors import FpctlError
@@ -576,15 +576,15 @@ def markdown(fronts: dict[str, list[dict[str, Any]]]) -> str:
         lines += [f"### {LABELS[family]}", ""]
         if any(r.get("ci") for r in rows):
             lines += ["Means over the training seeds, with 95 % bootstrap intervals over seeds in brackets.", ""]
-        lines += [("| w_p | pos err (m) | force err (N) | contact | return | safety steps | training seeds "
-                   "| train steps |"), "|---|---|---|---|---|---|---|---|"]
+        cells = []
         for i, r in enumerate(rows):
             w = f"**{r['w_p']:g} (knee)**" if i == k else f"{r['w_p']:g}"
             seeds = "—" if family == "mpc" else ",".join(map(str, r["seeds"]))
             steps = "—" if family == "mpc" else str(r["train_steps"])
-            lines.append(f"| {w} | {_cell(r, 'pos_error', '.4f')} | {_cell(r, 'force_error', '.3f')} | "
-                         f"{r['contact_ratio']:.4f} | {r['ret']:.1f} | {r['safety_steps']:.2f} | {seeds} | "
-                         f"{steps} |")
+            cells.append([w, _cell(r, "pos_error", ".4f"), _cell(r, "force_error", ".3f"), f"{r['contact_ratio']:.4f}",
+                          f"{r['ret']:.1f}", f"{r['safety_steps']:.2f}", seeds, steps])
+        lines += md_table(["w_p", "pos err (m)", "force err (N)", "contact", "return", "safety steps",
+                           "training seeds", "train steps"], cells)
         lines.append("")
     comp = comparison_rows(fronts)
     if comp:
@@ -595,15 +595,13 @@ def markdown(fronts: dict[str, list[dict[str, Any]]]) -> str:
         lines += ["### Conditioned policy vs one SAC per weight", "",
                   (f"Training steps: {cond_steps} (the conditioned runs) vs {total} (the per-weight sweep). "
                    f"Within 10 % on both errors at {ok} of {len(comp)} weights; no worse than the per-weight "
-                   f"95 % interval's top (or 10 % above its mean) on both errors at {match} of {len(comp)}."), "",
-                  ("| w_p | pos per-weight | pos conditioned | ratio | force per-weight | force conditioned | ratio "
-                   "| within 10 % | within interval or 10 % |"), "|---|---|---|---|---|---|---|---|---|"]
-        for r in comp:
-            lines.append(f"| {r['w_p']:g} | {_ci(r['pos_sac'], r['pos_sac_ci'], '.4f')} | "
-                         f"{_ci(r['pos_cond'], r['pos_cond_ci'], '.4f')} | "
-                         f"{r['pos_ratio']:.2f} | {_ci(r['force_sac'], r['force_sac_ci'], '.3f')} | "
-                         f"{_ci(r['force_cond'], r['force_cond_ci'], '.3f')} | {r['force_ratio']:.2f} | {'yes' if r['within_10pct'] else 'no'} | "
-                         f"{'yes' if r['matches'] else 'no'} |")
+                   f"95 % interval's top (or 10 % above its mean) on both errors at {match} of {len(comp)}."), ""]
+        cells = [[f"{r['w_p']:g}", _ci(r["pos_sac"], r["pos_sac_ci"], ".4f"), _ci(r["pos_cond"], r["pos_cond_ci"], ".4f"),
+                  f"{r['pos_ratio']:.2f}", _ci(r["force_sac"], r["force_sac_ci"], ".3f"),
+                  _ci(r["force_cond"], r["force_cond_ci"], ".3f"), f"{r['force_ratio']:.2f}",
+                  "yes" if r["within_10pct"] else "no", "yes" if r["matches"] else "no"] for r in comp]
+        lines += md_table(["w_p", "pos per-weight", "pos conditioned", "ratio", "force per-weight",
+                           "force conditioned", "ratio", "within 10 %", "within interval or 10 %"], cells)
         lines.append("")
     lines.append(f"Paper's reported range: position {PAPER_RANGE['pos_error'][0]}–{PAPER_RANGE['pos_error'][1]} m, "
                  f"force {PAPER_RANGE['force_error'][0]}–{PAPER_RANGE['force_error'][1]} N.")
