@@ -7,7 +7,8 @@ one controller;
 
 - ``episodes.csv`` — per-episode metrics of every controller;
 - ``summary.json`` — aggregates, the resolved config, the seeds, the package's version and git commit;
-- ``table1.md`` — the comparison table beside the paper's values;
+- ``table1.md`` — the comparison table, beside the paper's values where the run is the paper's protocol
+  (:func:`paper_rows_absent`);
 - ``fig8.png`` — box plots of position error, force error, contact ratio, return.
 
 Files are written atomically (to a temporary name, then renamed).
@@ -38,13 +39,19 @@ from fpctl.resources import source_commit
 from fpctl.rollout import run_episode
 from fpctl.scenario import Scenario
 
-__all__ = ["PAPER", "ControllerResult", "compare", "evaluate", "markdown_table", "md_table", "solve_time_lines"]
+__all__ = ["PAPER", "ControllerResult", "compare", "evaluate", "markdown_table", "md_table", "paper_rows_absent",
+           "recorded_absent", "solve_time_lines"]
 
 #: The paper's reported greedy results (task §9).
 PAPER = {
     "sac": {"pos_error": 0.0494, "force_error": 0.4689, "contact_ratio": 0.9657, "ret": 3845.1},
     "pid": {"pos_error": 0.4473, "force_error": 17.3194, "contact_ratio": 0.0031, "ret": -7218.7},
 }
+
+#: The protocol of the paper's values (task §7): so many episodes, the first reset with this seed, on the
+#: nominal plant of the paper's task. Table 1 shows them beside a run of that protocol only.
+PAPER_EPISODES = 30
+PAPER_SEED = 1000
 
 TABLE_METRICS = ("pos_error", "force_error", "contact_ratio", "ret", "first_contact_time", "peak_force",
                  "safety_steps", "ss_y_error", "ss_force_rms", "mean_torque")
@@ -234,19 +241,68 @@ def _over_seeds(name: str, per_seed: dict[int, ControllerResult]) -> ControllerR
     return ControllerResult(name, pooled, seeds, info=info, plants=plants)
 
 
-def table_rows(results: dict[str, ControllerResult], wide: bool = True) -> list[list[str]]:
-    """Rows of Table 1: each metric's mean ± std, and the paper's value where it reports one.
+def paper_rows_absent(config: Config, episodes: int, seed: int, scenario: Scenario | None = None) -> str:
+    """Why the paper's values do not belong beside a comparison's, in words; ``""`` where they do.
+
+    They do where the comparison is the protocol they were measured with: the
+    paper's task (``config`` the defaults), the nominal plant (no scenario, or one
+    that changes no field: not ``--plant-set``), :data:`PAPER_EPISODES` episodes from
+    seed :data:`PAPER_SEED`.
+
+    >>> paper_rows_absent(Config(), 30, 1000)
+    ''
+    >>> paper_rows_absent(Config(), 10, 1000)
+    "the paper's values are for 30 episodes from seed 1000 on its task's nominal plant; this run: 10 episodes"
+    """
+    differs = []
+    if scenario is not None and scenario.fields:
+        differs.append(f"a plant other than the nominal ({scenario.name})")
+    if config != Config():
+        differs.append("a task other than the paper's (--config, --set)")
+    if episodes != PAPER_EPISODES:
+        differs.append(f"{episodes} episode{'s' if episodes != 1 else ''}")
+    if seed != PAPER_SEED:
+        differs.append(f"from seed {seed}")
+    if not differs:
+        return ""
+    return (f"the paper's values are for {PAPER_EPISODES} episodes from seed {PAPER_SEED} on its task's nominal "
+            f"plant; this run: {', '.join(differs)}")
+
+
+def table_rows(results: dict[str, ControllerResult], wide: bool = True, paper: bool = True) -> list[list[str]]:
+    """Rows of Table 1: each metric's mean ± std, and (``paper``) the paper's value where it reports one.
 
     ``wide=False``: the columns of :data:`COMPACT_METRICS` only (``fpctl compare`` without ``--wide``;
-    its header is :data:`COMPACT_HEADERS`), in fewer digits.
+    its header is :data:`COMPACT_HEADERS`), in fewer digits. ``paper=False`` (a run that is not the
+    paper's protocol, :func:`paper_rows_absent`): no rows of the paper's.
     """
     metrics = TABLE_METRICS if wide else COMPACT_METRICS
     rows = []
     for name, res in results.items():
         rows.append([name] + [_pm(res.aggregates[m]) if wide else _short(res.aggregates[m], m) for m in metrics])
-        if name in PAPER:
+        if paper and name in PAPER:
             rows.append([f"{name} (paper)"] + [_num(PAPER[name].get(m, math.nan)) for m in metrics])
     return rows
+
+
+def recorded_absent(results: dict[str, ControllerResult]) -> str:
+    """:func:`paper_rows_absent` of the protocol that ``results`` record: their episodes and first seed, and a plant
+    other than the nominal where an episode's drawn plant changes a field; the task they do not record is taken to
+    be the paper's."""
+    first = next(iter(results.values()))
+    drawn = next((p for r in results.values() for p in r.plants if p), None)
+    plant = Scenario("as drawn", dict(drawn)) if drawn else None
+    return paper_rows_absent(Config(), len(set(first.seeds)), min(first.seeds), plant)
+
+
+def paper_note(results: dict[str, ControllerResult], absent: str) -> str:
+    """The line under Table 1 that says why the paper's rows are left out (``absent``, :func:`paper_rows_absent`);
+    ``""`` where they are not (the protocol is the paper's, or no controller of the paper's is in ``results``)."""
+    left_out = [n for n in results if n in PAPER]
+    if not absent or not left_out:
+        return ""
+    rows = " and ".join(f"{n} (paper)" for n in left_out)
+    return f"No {rows} row{'s' if len(left_out) > 1 else ''}: {absent}."
 
 
 def _num(v: float) -> str:
@@ -309,9 +365,18 @@ def md_table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> list[str]
     return [line(headers), "|" + "---|" * len(headers), *(line(r) for r in rows)]
 
 
-def markdown_table(results: dict[str, ControllerResult]) -> str:
-    """Table 1 as Markdown, with the solve-time lines below it."""
-    lines = md_table(HEADERS, table_rows(results))
+def markdown_table(results: dict[str, ControllerResult], absent: str | None = None) -> str:
+    """Table 1 as Markdown, with the solve-time lines below it.
+
+    ``absent`` (:func:`paper_rows_absent`): why the paper's rows are left out, said below the table; ``""``:
+    they are in it; ``None``: as far as ``results`` tell (:func:`recorded_absent`).
+    """
+    if absent is None:
+        absent = recorded_absent(results)
+    lines = md_table(HEADERS, table_rows(results, paper=not absent))
+    note = paper_note(results, absent)
+    if note:
+        lines += ["", note]
     extra = [f"- {line}" for line in solve_time_lines(results)]
     return "\n".join(lines + ([""] + extra if extra else [])) + "\n"
 
@@ -323,7 +388,8 @@ def write_results(results: dict[str, ControllerResult], config: Config, out: Pat
     With a scenario, ``episodes.csv`` has a ``plant.<field>`` column per drawn field
     and ``summary.json`` the scenario and each episode's plant. ``summary.json`` has
     the package's version and git commit
-    (:func:`fpctl.resources.source_commit`).
+    (:func:`fpctl.resources.source_commit`), and whether the paper's rows are shown
+    (``paper_rows``: ``shown``, and ``why_not`` where they are not, :func:`paper_rows_absent`).
     """
     from fpctl import __version__
 
@@ -338,10 +404,12 @@ def write_results(results: dict[str, ControllerResult], config: Config, out: Pat
         for s, e, p in zip(res.seeds, res.episodes, plants):
             w.writerow([name, s, *[repr(getattr(e, f)) for f in fields_], *[p.get(k, "") for k in plant_keys]])
     write_atomic(out / "episodes.csv", buf.getvalue())
+    episodes = len(next(iter(results.values())).seeds)
+    absent = paper_rows_absent(config, episodes, seed, scenario)
     summary = {
         "fpctl_version": __version__,
         "fpctl_commit": source_commit(),
-        "protocol": {"episodes": len(next(iter(results.values())).seeds), "seeds": next(iter(results.values())).seeds,
+        "protocol": {"episodes": episodes, "seeds": next(iter(results.values())).seeds,
                      "first_seed": seed, "curriculum": False},
         "config": config.to_dict(),
         "controllers": {
@@ -352,13 +420,14 @@ def write_results(results: dict[str, ControllerResult], config: Config, out: Pat
             for name, res in results.items()
         },
         "paper": PAPER,
+        "paper_rows": {"shown": not absent} | ({"why_not": absent} if absent else {}),
     }
     if scenario is not None:
         first = next(iter(results.values()))
         summary["scenario"] = scenario.to_plain() | {
             "episodes": [{"seed": s, "plant": p} for s, p in zip(first.seeds, first.plants)]}
     write_atomic(out / "summary.json", json.dumps(_no_nan(summary), indent=2, default=_json_default, allow_nan=False))
-    write_atomic(out / "table1.md", markdown_table(results))
+    write_atomic(out / "table1.md", markdown_table(results, absent))
     fig8(results, out / "fig8.png")
 
 

@@ -96,8 +96,8 @@ def test_table1_renders_with_and_without_the_papers_rows(tmp_path, capsys):
                  str(out), *SHORT]) == 0
     text = (out / "table1.md").read_text()
     (t,) = check(text, [TABLE1])
-    assert [r[0] for r in t["rows"]] == ["pid", "pid (paper)", "mpc"]
-    assert "- mpc: solve time per step" in text
+    assert [r[0] for r in t["rows"]] == ["pid", "mpc"]
+    assert "No pid (paper) row:" in text and "- mpc: solve time per step" in text
 
 
 def test_robustness_md_renders(tmp_path, capsys):

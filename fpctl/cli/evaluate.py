@@ -27,7 +27,15 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from fpctl.compare import COMPACT_HEADERS, HEADERS, compare, solve_time_lines, table_rows
+    from fpctl.compare import (
+        COMPACT_HEADERS,
+        HEADERS,
+        compare,
+        paper_note,
+        paper_rows_absent,
+        solve_time_lines,
+        table_rows,
+    )
 
     cfg = config_from(args)
     names = controller_names(args.controllers)
@@ -40,19 +48,24 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             sac_seeds = [int(t) for t in args.sac_seeds.split(",") if t.strip()]
         except ValueError:
             raise CLIError(f"--sac-seeds: expected comma-separated integers, got {args.sac_seeds!r}") from None
+    scenario = scenario_from(args)
     results = compare(names, cfg, episodes=args.episodes, seed=args.seed, out=out, show_progress=not args.quiet,
-                      sac_seeds=sac_seeds, scenario=scenario_from(args), workers=args.workers,
+                      sac_seeds=sac_seeds, scenario=scenario, workers=args.workers,
                       executor=args.executor, address=args.address)
+    absent = paper_rows_absent(cfg, args.episodes, args.seed, scenario)
+    paper = "" if absent else "; the paper's values in their own rows"
     table = Table(title=f"{args.episodes} episodes, seeds {args.seed}..{args.seed + args.episodes - 1} "
-                        "(mean ± std; the paper's values in their own rows)")
+                        f"(mean ± std{paper})")
     for h in HEADERS if args.wide else COMPACT_HEADERS:
         table.add_column(h, justify="right", no_wrap=True)
-    for row in table_rows(results, wide=args.wide):
+    for row in table_rows(results, wide=args.wide, paper=not absent):
         table.add_row(*row, style="dim" if row[0].endswith("(paper)") else None)
     con = Console()
     if not con.is_terminal:
         con = Console(width=180)  # a pipe or a log: do not squeeze the table into 80 columns
     con.print(table)
+    if note := paper_note(results, absent):
+        con.print(note)
     if not args.wide:
         con.print(f"mean ± std over episodes; all columns: --wide; full precision: {out}/episodes.csv, "
                   "summary.json")
