@@ -6,23 +6,36 @@ one controller;
 :func:`compare` does it for several and writes the results:
 
 - ``episodes.csv`` — per-episode metrics of every controller;
-- ``summary.json`` — aggregates, the resolved config, the seeds, the package's version and git commit;
+- ``summary.json`` — aggregates, the resolved config, the seeds, the controllers' settings (and the
+  ``--ctrl-set`` overrides of them), the package's version and git commit;
 - ``table1.md`` — the comparison table, beside the paper's values where the run is the paper's protocol
   (:func:`paper_rows_absent`);
 - ``fig8.png`` — box plots of position error, force error, contact ratio, return.
 
 Files are written atomically (to a temporary name, then renamed).
+
+A controller's settings can be changed for one run, field by field, checked as
+the task config's ``--set`` is (:func:`settings_with`):
+
+>>> settings, provenance = settings_with("impedance", Config(), {"k_x": 800})
+>>> settings.k_x, provenance["ctrl_set"]
+(800.0, {'k_x': 800.0})
+>>> settings_with("impedance", Config(), {"k_x": -1})
+Traceback (most recent call last):
+...
+fpctl.config.ConfigError: --ctrl-set impedance.k_x: must be > 0 (N/m), got -1
 """
 
 from __future__ import annotations
 
 import csv
 import functools
+import hashlib
 import io
 import json
 import math
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -30,17 +43,18 @@ import numpy as np
 
 from fpctl import executors
 from fpctl._io import check_output, output_lock, whole_folder, write_atomic
-from fpctl.config import Config
-from fpctl.controllers import Controller, get_spec, make
+from fpctl.config import Config, ConfigError, Settings, check_keys, load_settings
+from fpctl.controllers import Controller, _data_files, fingerprint, get_spec, make
 from fpctl.env import ForcePositionEnv
 from fpctl.metrics import Aggregate, EpisodeMetrics, aggregate, aggregate_seeds, episode_metrics
+from fpctl.model import arm_name
 from fpctl.plots import fig8
 from fpctl.resources import source_commit
 from fpctl.rollout import run_episode
 from fpctl.scenario import Scenario
 
-__all__ = ["PAPER", "ControllerResult", "compare", "evaluate", "markdown_table", "md_table", "paper_rows_absent",
-           "recorded_absent", "solve_time_lines"]
+__all__ = ["PAPER", "ControllerResult", "checked_ctrl_set", "compare", "evaluate", "markdown_table", "md_table",
+           "overridden", "paper_rows_absent", "recorded_absent", "settings_fingerprint", "settings_with", "solve_time_lines"]
 
 #: The paper's reported greedy results (task §9).
 PAPER = {
@@ -75,15 +89,21 @@ class ControllerResult:
 
 def evaluate(name: str, config: Config, episodes: int = 30, seed: int = 1000,
              settings: Any = None, controller: Controller | None = None,
-             progress: Callable[[], None] | None = None, scenario: Scenario | None = None) -> ControllerResult:
+             progress: Callable[[], None] | None = None, scenario: Scenario | None = None,
+             overrides: Mapping[str, Any] | None = None) -> ControllerResult:
     """The task §7 protocol for one controller: ``episodes`` resets with seeds ``seed + i``.
 
     The controller is built for the nominal task ``config``; the simulated plant is
     ``config`` with ``scenario``'s draws for each episode (:mod:`fpctl.scenario`),
     and the metrics are measured against that plant (its wall, its forces).
-    ``controller``, when given, is evaluated instead of a new ``make(name, config, settings)``.
+    ``controller``, when given, is evaluated instead of a new ``make(name, config, settings)``;
+    ``overrides`` (``{field: value}``, ``--ctrl-set``) change fields of ``settings``
+    (:func:`settings_with`), and the result's provenance names them.
     """
     env = ForcePositionEnv(config, curriculum=False, scenario=scenario)
+    provenance = None
+    if controller is None and overrides:
+        settings, provenance = settings_with(name, config, overrides, settings)
     ctrl = controller if controller is not None else make(name, config, settings=settings)
     seeds = [seed + i for i in range(episodes)]
     eps, plants = [], []
@@ -93,8 +113,87 @@ def evaluate(name: str, config: Config, episodes: int = 30, seed: int = 1000,
         plants.append(ro.extra["drawn"])
         if progress is not None:
             progress()
-    info = {"settings": _plain(ctrl.settings), "provenance": ctrl.provenance} | ctrl.report()
+    info = {"settings": _plain(ctrl.settings), "provenance": ctrl.provenance if provenance is None else provenance}
+    info |= ctrl.report()
     return ControllerResult(name, eps, seeds, info=info, plants=plants if scenario is not None else [])
+
+
+def settings_with(name: str, config: Config, overrides: Mapping[str, Any] | None, source: Any = None
+                  ) -> tuple[Settings, dict[str, Any]]:
+    """The settings controller ``name`` is built with for ``config``, with ``overrides`` on top; and their provenance.
+
+    ``source`` is what :func:`fpctl.controllers.make` takes (``None``: the shipped
+    settings for the task's arm). Each override is checked as its settings field
+    (type, range, the class's own checks across fields), as ``--set`` checks the
+    task config's; the provenance has them, as taken, under ``ctrl_set``.
+
+    Raises
+    ------
+    ConfigError
+        ``--ctrl-set NAME.FIELD: ...``: an unknown field (listing the known ones), a value of the wrong type or
+        out of range, or a controller without settings.
+    """
+    cls = get_spec(name).load()
+    base, provenance = load_settings(cls.Settings, source, cls.name, arm=arm_name(config))
+    if not overrides:
+        return base, provenance
+    settings = overridden(name, base, overrides)
+    return settings, provenance | {"ctrl_set": {k: getattr(settings, k) for k in overrides}}
+
+
+def overridden(name: str, base: Settings, overrides: Mapping[str, Any]) -> Settings:
+    """``base`` (settings of controller ``name``) with ``overrides``' fields, checked as :func:`settings_with` says."""
+    known = [f.name for f in fields(base)]
+    if not known:
+        raise ConfigError(f"--ctrl-set {name}.{next(iter(overrides))}: {name} has no settings to override (its "
+                          "class declares no Settings fields)")
+    prefix = f"{type(base)._name}."
+    try:
+        check_keys(name, overrides, known, what="setting")
+        return replace(base, **overrides)
+    except ConfigError as exc:
+        message = str(exc)
+        if message.startswith(prefix):  # the settings class's own prefix, as the command line names it
+            message = f"{name}.{message[len(prefix):]}"
+        raise ConfigError(f"--ctrl-set {message}") from None
+
+
+def checked_ctrl_set(ctrl_set: Mapping[str, Mapping[str, Any]] | None, names: Sequence[str], config: Config,
+                     option: str = "--controllers") -> dict[str, dict[str, Any]]:
+    """``--ctrl-set`` overrides ``{controller: {field: value}}``, checked (:func:`settings_with`) and as taken.
+
+    Every controller must be one of ``names``, the run's (``option`` names where they were given).
+
+    Raises
+    ------
+    ConfigError
+        A controller not in ``names``; a field or value its settings refuse.
+    """
+    out: dict[str, dict[str, Any]] = {}
+    for name, items in (ctrl_set or {}).items():
+        if not items:
+            continue
+        if name not in names:
+            raise ConfigError(f"--ctrl-set {name}.{next(iter(items))}: {name} is not in {option} "
+                              f"({', '.join(names)})")
+        out[name] = settings_with(name, config, items)[1]["ctrl_set"]
+    return out
+
+
+def settings_fingerprint(name: str, config: Config, overrides: Mapping[str, Any] | None = None) -> str:
+    """:func:`fpctl.controllers.fingerprint` of controller ``name``, and with ``overrides`` (``--ctrl-set``) a digest
+    of it, of them and of the files the overridden settings load (a policy they name): what keys a kept result.
+
+    Without overrides it is the controller's fingerprint itself (results kept before overrides existed match).
+    """
+    digest = fingerprint(name, config)
+    if not overrides:
+        return digest
+    settings, provenance = settings_with(name, config, overrides)
+    h = hashlib.sha256(digest.encode() + json.dumps(provenance["ctrl_set"], sort_keys=True, default=str).encode())
+    for path in _data_files(get_spec(name).load(), settings, arm_name(config)):
+        h.update(path.read_bytes() if path.is_file() else b"missing:" + str(path).encode())
+    return h.hexdigest()[:16]
 
 
 def _plain(settings: Any) -> Any:
@@ -108,8 +207,8 @@ def _plain(settings: Any) -> Any:
 def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int = 1000,
             out: Path | None = None, show_progress: bool = True,
             sac_seeds: Sequence[int] | None = None, scenario: Scenario | None = None,
-            workers: int | None = 1, executor: str = "local", address: str | None = None
-            ) -> dict[str, ControllerResult]:
+            workers: int | None = 1, executor: str = "local", address: str | None = None,
+            ctrl_set: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, ControllerResult]:
     """Evaluate each controller and (with ``out``) write CSV, JSON, Markdown and Fig. 8.
 
     Every controller is told the nominal task ``config``; with ``scenario`` the
@@ -127,14 +226,23 @@ def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int 
     chunks of consecutive seeds; each chunk builds its own controller and resets
     it per episode, so the results are the serial run's.
 
+    ``ctrl_set`` (``{controller: {field: value}}``, ``--ctrl-set``) changes fields of
+    the named controllers' settings (:func:`settings_with`); ``summary.json`` records it.
+
     ``out`` has one writer: the run holds its :func:`~fpctl._io.output_lock` from
     start to end, so a second run into the same folder stops at once
     (:class:`~fpctl._io.FolderInUse`).
     """
     for n in names:
         get_spec(n)  # unknown names fail before any work
+    overrides = checked_ctrl_set(ctrl_set, names, config)  # so do overrides the settings refuse
+    for n, items in overrides.items():
+        chosen = sorted({"seed", "policy"} & set(items))
+        if sac_seeds and chosen and get_spec(n).load().trained:
+            raise ConfigError(f"--ctrl-set {n}.{chosen[0]}: --sac-seeds chooses {n}'s policies; give one or the "
+                              "other")
     run = functools.partial(_compare, names, config, episodes, seed, out, show_progress, sac_seeds, scenario,
-                            workers, executor, address)
+                            workers, executor, address, overrides)
     if out is None:
         return run()
     check_output(out)  # so does an output folder that cannot be written
@@ -144,7 +252,8 @@ def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int 
 
 def _compare(names: Sequence[str], config: Config, episodes: int, seed: int, out: Path | None,
              show_progress: bool, sac_seeds: Sequence[int] | None, scenario: Scenario | None,
-             workers: int | None, executor: str, address: str | None) -> dict[str, ControllerResult]:
+             workers: int | None, executor: str, address: str | None,
+             overrides: dict[str, dict[str, Any]]) -> dict[str, ControllerResult]:
     """:func:`compare`'s work, with ``out``'s lock held."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -155,11 +264,12 @@ def _compare(names: Sequence[str], config: Config, episodes: int, seed: int, out
         tasks = {n: bar.add_task(n, total=episodes * sum(1 for m, _ in units if m == n)) for n in names}
         if workers == 1 and executor == "local":
             per_unit = {(n, s): evaluate(n, config, episodes, seed, settings=None if s is None else {"seed": s},
-                                         progress=lambda t=tasks[n]: bar.advance(t), scenario=scenario)
+                                         progress=lambda t=tasks[n]: bar.advance(t), scenario=scenario,
+                                         overrides=overrides.get(n))
                         for n, s in units}
         else:
             per_unit = _evaluate_in_chunks(units, config, episodes, seed, scenario, workers, executor, address,
-                                           lambda n, k: bar.advance(tasks[n], k))
+                                           lambda n, k: bar.advance(tasks[n], k), overrides)
     results: dict[str, ControllerResult] = {}
     for n in names:
         if n in seeded:
@@ -168,7 +278,7 @@ def _compare(names: Sequence[str], config: Config, episodes: int, seed: int, out
             results[n] = per_unit[(n, None)]
     if out is not None:
         with whole_folder(out) as tmp:  # the old result or the new one, never a mix
-            write_results(results, config, tmp, seed, scenario)
+            write_results(results, config, tmp, seed, scenario, overrides)
     return results
 
 
@@ -182,16 +292,18 @@ class _Chunk:
     first_seed: int
     episodes: int
     scenario: Scenario | None
+    overrides: dict[str, Any] | None = None
 
 
 def _run_chunk(chunk: _Chunk) -> ControllerResult:
     return evaluate(chunk.name, chunk.config, chunk.episodes, chunk.first_seed, settings=chunk.settings,
-                    scenario=chunk.scenario)
+                    scenario=chunk.scenario, overrides=chunk.overrides)
 
 
 def _evaluate_in_chunks(units: list, config: Config, episodes: int, seed: int, scenario: Scenario | None,
                         workers: int | None, executor: str, address: str | None,
-                        advance: Callable[[str, int], None]) -> dict[Any, ControllerResult]:
+                        advance: Callable[[str, int], None],
+                        overrides: Mapping[str, dict[str, Any]] | None = None) -> dict[Any, ControllerResult]:
     """Every unit's episodes as chunks on the executor; the chunks of a unit merged in seed order."""
     import os
 
@@ -202,7 +314,7 @@ def _evaluate_in_chunks(units: list, config: Config, episodes: int, seed: int, s
         name, train_seed = unit
         for start in range(0, episodes, size):
             jobs.append(_Chunk(name, config, None if train_seed is None else {"seed": train_seed}, seed + start,
-                               min(size, episodes - start), scenario))
+                               min(size, episodes - start), scenario, (overrides or {}).get(name)))
             owners.append(unit)
     # The controllers that optimise are the long poles: start them first.
     order = sorted(range(len(jobs)), key=lambda i: not get_spec(jobs[i].name).load().optimises)
@@ -382,12 +494,12 @@ def markdown_table(results: dict[str, ControllerResult], absent: str | None = No
 
 
 def write_results(results: dict[str, ControllerResult], config: Config, out: Path, seed: int,
-                  scenario: Scenario | None = None) -> None:
+                  scenario: Scenario | None = None, ctrl_set: Mapping[str, Mapping[str, Any]] | None = None) -> None:
     """Write episodes.csv, summary.json, table1.md and fig8.png under ``out``.
 
     With a scenario, ``episodes.csv`` has a ``plant.<field>`` column per drawn field
     and ``summary.json`` the scenario and each episode's plant. ``summary.json`` has
-    the package's version and git commit
+    the ``--ctrl-set`` overrides (``ctrl_set``), the package's version and git commit
     (:func:`fpctl.resources.source_commit`), and whether the paper's rows are shown
     (``paper_rows``: ``shown``, and ``why_not`` where they are not, :func:`paper_rows_absent`).
     """
@@ -412,6 +524,7 @@ def write_results(results: dict[str, ControllerResult], config: Config, out: Pat
         "protocol": {"episodes": episodes, "seeds": next(iter(results.values())).seeds,
                      "first_seed": seed, "curriculum": False},
         "config": config.to_dict(),
+        "ctrl_set": {n: dict(items) for n, items in (ctrl_set or {}).items()},
         "controllers": {
             name: {
                 "aggregates": {m: a.__dict__ for m, a in res.aggregates.items()},

@@ -10,7 +10,8 @@ every controller, each controller told the nominal task only.
 Points are independent jobs run by :mod:`fpctl.executors` (local processes or
 Ray). Each writes ``OUT/points/<controller>/<plant>.json`` atomically; a sweep
 run again with the same folder reuses the points made by the same job (same
-task, episodes, seeds, controller settings, policy files and code) and runs the rest.
+task, episodes, seeds, controller settings and their ``--ctrl-set`` overrides, policy
+files and code) and runs the rest.
 The magnitude at which a family's plant is the nominal task is one point,
 shared by every family.
 
@@ -40,9 +41,9 @@ from typing import Any
 
 from fpctl import executors
 from fpctl._io import finished_result, write_atomic
-from fpctl.compare import evaluate, md_table
+from fpctl.compare import checked_ctrl_set, evaluate, md_table, settings_fingerprint
 from fpctl.config import Config, ConfigError
-from fpctl.controllers import fingerprint, get_spec
+from fpctl.controllers import get_spec
 from fpctl.metrics import mean_interval
 from fpctl.plots import robustness_figure
 from fpctl.resources import source_commit
@@ -65,7 +66,8 @@ class Point:
 
     ``plant`` is the plant's scenario as :meth:`fpctl.scenario.Scenario.to_plain`
     (no fields: the nominal task); ``fingerprint`` identifies the controller's
-    settings and data files.
+    settings and data files (:func:`fpctl.compare.settings_fingerprint`), with
+    ``ctrl_set``, the ``--ctrl-set`` overrides of its settings.
     """
 
     controller: str
@@ -76,15 +78,19 @@ class Point:
     episodes: int
     seed: int
     fingerprint: str
+    ctrl_set: dict[str, Any] = field(default_factory=dict)
 
     @property
     def path(self) -> Path:
         return Path(self.out) / "points" / self.controller / f"{self.slug}.json"
 
     def key(self) -> dict[str, Any]:
-        """What a finished result must match to be reused."""
+        """What a finished result must match to be reused (``ctrl_set`` where there are overrides: a point
+        without is the one made before overrides existed)."""
         d = asdict(self)
         d.pop("out")
+        if not d["ctrl_set"]:
+            d.pop("ctrl_set")
         return d
 
 
@@ -110,6 +116,7 @@ class Plan:
     episodes: int = 30
     seed: int = 1000
     base: Scenario | None = None
+    ctrl_set: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 def parse_families(names: str, values: Sequence[str] = ()) -> dict[str, tuple[Any, ...]]:
@@ -148,16 +155,19 @@ def _slug(scenario: Scenario, config: Config, whole: bool) -> str:
 
 def make_plan(controllers: Sequence[str], config: Config, families: Mapping[str, Sequence[Any]],
               scenarios: Sequence[Scenario], out: str | Path, *, episodes: int = 30, seed: int = 1000,
-              base: Scenario | None = None) -> Plan:
+              base: Scenario | None = None, ctrl_set: Mapping[str, Mapping[str, Any]] | None = None) -> Plan:
     """The jobs and rows of a sweep: every controller at every magnitude of every family, and every scenario.
 
     ``base`` (``--plant-set``) changes the plant of every point: a family's field is
-    set on top of it, and it is set on top of a whole scenario's.
+    set on top of it, and it is set on top of a whole scenario's. ``ctrl_set``
+    (``{controller: {field: value}}``, ``--ctrl-set``) changes fields of the named
+    controllers' settings at every point (:func:`fpctl.compare.settings_with`).
 
     Raises
     ------
     ConfigError
-        Fewer than one episode, a negative seed, an unknown controller, a magnitude outside its field's range.
+        Fewer than one episode, a negative seed, an unknown controller, a magnitude outside its field's range,
+        an override its controller's settings refuse.
     """
     if episodes < 1:
         raise ConfigError(f"--episodes: must be >= 1, got {episodes}")
@@ -167,6 +177,9 @@ def make_plan(controllers: Sequence[str], config: Config, families: Mapping[str,
         raise ConfigError("--controllers: give at least one name")
     if not families and not scenarios:
         raise ConfigError("--families / --scenarios: nothing to sweep")
+    for ctrl in controllers:
+        get_spec(ctrl)  # an unknown name is told before the overrides of a known one
+    overrides = checked_ctrl_set(ctrl_set, controllers, config)
     plants: list[tuple[str, Any, Scenario]] = []
     for name, mags in families.items():
         for m in mags:
@@ -178,16 +191,17 @@ def make_plan(controllers: Sequence[str], config: Config, families: Mapping[str,
     index: dict[tuple[str, str], int] = {}
     rows: list[Row] = []
     for ctrl in controllers:
-        digest = fingerprint(ctrl, config)  # as loaded for the task's arm
+        own = overrides.get(ctrl, {})
+        digest = settings_fingerprint(ctrl, config, own)  # as loaded for the task's arm, with the overrides
         for family, magnitude, scenario in plants:
             slug = _slug(scenario, config, family == SCENARIO)
             if (ctrl, slug) not in index:
                 plain = Scenario("nominal").to_plain() if slug == "nominal" else scenario.to_plain()
                 index[(ctrl, slug)] = len(points)
-                points.append(Point(ctrl, slug, plain, str(out), cfg, int(episodes), int(seed), digest))
+                points.append(Point(ctrl, slug, plain, str(out), cfg, int(episodes), int(seed), digest, dict(own)))
             rows.append(Row(ctrl, family, magnitude, index[(ctrl, slug)]))
     return Plan(points, rows, config, {k: tuple(v) for k, v in families.items()}, list(scenarios), episodes, seed,
-                base)
+                base, overrides)
 
 
 def run_point(point: Point) -> dict[str, Any]:
@@ -198,7 +212,7 @@ def run_point(point: Point) -> dict[str, Any]:
     t0 = time.perf_counter()
     scenario = Scenario.from_plain(point.plant)
     res = evaluate(point.controller, Config.from_dict(point.config), episodes=point.episodes, seed=point.seed,
-                   scenario=scenario if scenario.fields else None)
+                   scenario=scenario if scenario.fields else None, overrides=point.ctrl_set or None)
     metrics = {}
     for m in METRICS:
         values = [getattr(e, m) for e in res.episodes]
@@ -271,7 +285,8 @@ def collect(plan: Plan, results: Sequence[dict[str, Any]]) -> dict[str, Any]:
             "protocol": {"episodes": plan.episodes, "first_seed": plan.seed, "curriculum": False},
             "controllers": list(dict.fromkeys(r.controller for r in plan.rows)), "families": families,
             "scenarios": [s.to_plain() for s in plan.scenarios], "config": cfg.to_dict(),
-            "plant_set": plan.base.to_plain()["fields"] if plan.base else {}, "rows": rows}
+            "plant_set": plan.base.to_plain()["fields"] if plan.base else {}, "ctrl_set": plan.ctrl_set,
+            "rows": rows}
 
 
 def fmt(m: dict[str, Any] | None, metric: str) -> str:
@@ -291,6 +306,9 @@ def markdown(report: dict[str, Any]) -> str:
     lines = [(f"{p['episodes']} episodes a point, seeds {p['first_seed']}..{p['first_seed'] + p['episodes'] - 1}; "
               "every controller told the nominal task. Cells: force error (N) / contact ratio; "
               "**bold**: the nominal plant."), ""]
+    changed = [f"{c}.{k}={v}" for c, items in report.get("ctrl_set", {}).items() for k, v in items.items()]
+    if changed:
+        lines += [f"Controller settings changed (--ctrl-set): {', '.join(changed)}.", ""]
     for name, fam in report["families"].items():
         rows = []
         for mag in fam["magnitudes"]:

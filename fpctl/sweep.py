@@ -11,7 +11,8 @@ A sweep evaluates one *family* of controllers at a set of position weights
     evaluated at every weight with no retraining.
 ``mpc``
     The MPC with its tuned cost weights rescaled: ``w_y ← w_y · w_p / 0.5`` and
-    ``w_F ← w_F · (1 - w_p) / 0.5``, so that ``w_p = 0.5`` is the shipped tuning.
+    ``w_F ← w_F · (1 - w_p) / 0.5``, so that ``w_p = 0.5`` is the shipped tuning
+    (with ``--ctrl-set mpc.FIELD=VALUE`` overrides on top of it, before the rescaling).
 
 Every point is an independent job whose result is written atomically to
 ``OUT/<family>/wp<w>_seed<s>/result.json``; a sweep that is run again skips the
@@ -45,9 +46,9 @@ import numpy as np
 
 from fpctl import executors
 from fpctl._io import finished_result, write_atomic
-from fpctl.compare import evaluate, md_table
-from fpctl.config import Config, ConfigError, load_settings
-from fpctl.controllers import Controller, fingerprint, make
+from fpctl.compare import checked_ctrl_set, evaluate, md_table, settings_fingerprint, settings_with
+from fpctl.config import Config, ConfigError
+from fpctl.controllers import Controller, make
 from fpctl.errors import FpctlError
 from fpctl.learn.settings import SACSettings
 from fpctl.plots import fig9
@@ -146,7 +147,8 @@ class Job:
     policy_sha256: str = ""
     episodes: int = 30
     eval_seed: int = 1000
-    fingerprint: str = ""  # the MPC's (fpctl.controllers.fingerprint): a retuned or edited MPC runs again
+    fingerprint: str = ""  # the MPC's (fpctl.compare.settings_fingerprint): a retuned or edited MPC runs again
+    ctrl_set: dict[str, Any] = field(default_factory=dict)  # the MPC's --ctrl-set overrides
 
     @property
     def dir(self) -> Path:
@@ -162,13 +164,20 @@ class Job:
 def make_jobs(family: str, weights: Sequence[float], out: str | Path, *, seeds: Sequence[int] = (42,),
               steps: int = 0, config: Config | None = None, settings: dict[str, Any] | None = None,
               policy: str | Path | Sequence[str | Path] = "", episodes: int = 30,
-              eval_seed: int = 1000) -> list[Job]:
+              eval_seed: int = 1000, ctrl_set: dict[str, dict[str, Any]] | None = None) -> list[Job]:
     """The jobs of a sweep of ``family`` over ``weights`` (and ``seeds`` for ``sac``; for ``conditioned``,
-    ``policy`` may be several policies, one per training seed)."""
+    ``policy`` may be several policies, one per training seed).
+
+    ``ctrl_set`` (``{"mpc": {field: value}}``, ``--ctrl-set``): overrides of the MPC's settings, for the
+    ``mpc`` family only (the SAC's settings are the sweep's own: its policies and weights).
+    """
     if family not in FAMILIES:
         raise SweepError(f"family must be one of {', '.join(FAMILIES)}, got {family!r}")
     if episodes < 1:
         raise SweepError(f"--episodes: must be >= 1, got {episodes}")
+    if any(ctrl_set.values() if ctrl_set else ()) and family != "mpc":
+        raise SweepError("--ctrl-set: only with --controller mpc (a SAC's settings in the sweep are its own: the "
+                         "policy it trains or is given, and the weight)")
     cfg = (config or Config()).to_dict()
     if family == "sac":
         if steps < 1:
@@ -178,10 +187,11 @@ def make_jobs(family: str, weights: Sequence[float], out: str | Path, *, seeds: 
     if family == "conditioned":
         return _conditioned_jobs(weights, out, policy, cfg, settings, episodes, eval_seed)
     # The MPC as loaded for the task's arm, and the paper's tuning, which _mpc_point rescales: both, so that
-    # an edit of either runs the points again.
-    mark = fingerprint("mpc", config) if family == "mpc" else ""
+    # an edit of either runs the points again; and the overrides.
+    own = checked_ctrl_set(ctrl_set, ["mpc"], config or Config(), "--controller").get("mpc", {})
+    mark = settings_fingerprint("mpc", config or Config(), own)
     return [Job(family, w, str(out), config=cfg, settings=dict(settings or {}), episodes=episodes,
-                eval_seed=eval_seed, fingerprint=mark) for w in weights]
+                eval_seed=eval_seed, fingerprint=mark, ctrl_set=dict(own)) for w in weights]
 
 
 def _conditioned_jobs(weights: Sequence[float], out: str | Path, policy: str | Path | Sequence[str | Path],
@@ -245,6 +255,7 @@ def _normalised(key: dict[str, Any]) -> dict[str, Any]:
     d = dict(key)
     d.setdefault("policy_sha256", "")
     d.setdefault("fingerprint", "")
+    d.setdefault("ctrl_set", {})
     try:
         d["config"] = Config.from_dict(d.get("config") or {}).to_dict()
         if d.get("family") == "sac" and d.get("settings"):
@@ -278,11 +289,9 @@ def _conditioned_point(job: Job, cfg: Config) -> tuple[Controller, dict[str, Any
 
 
 def _mpc_point(job: Job, cfg: Config) -> tuple[Controller, dict[str, Any]]:
-    """The MPC with its tuned cost weights rescaled to the job's weight (0.5: the shipped tuning)."""
-    from fpctl.controllers.mpc import MPCSettings
-    from fpctl.model import arm_name
-
-    base, _ = load_settings(MPCSettings, job.settings or None, "mpc", arm_name(cfg))  # the arm's own tuning
+    """The MPC with its tuned cost weights rescaled to the job's weight (0.5: the shipped tuning, with the job's
+    overrides)."""
+    base, _ = settings_with("mpc", cfg, job.ctrl_set, job.settings or None)  # the arm's own tuning
     scaled = asdict(base) | {"w_y": base.w_y * job.w_p / 0.5, "w_F": base.w_F * (1.0 - job.w_p) / 0.5}
     return make("mpc", cfg, settings=scaled), {"w_y": scaled["w_y"], "w_F": scaled["w_F"]}
 
@@ -470,7 +479,8 @@ def collect(out: str | Path) -> dict[str, list[dict[str, Any]]]:
 
     Returns ``{family: [{"w_p", "seeds", "train_steps", <metric>: mean, "ci": {<metric>: [low, high]},
     "by_seed": {<metric>: [value per seed]}, ...}, ...]}`` sorted by weight; ``ci`` (95 % bootstrap
-    interval over seeds, :func:`interval`) is empty with one seed.
+    interval over seeds, :func:`interval`) is empty with one seed. A point made with ``--ctrl-set``
+    overrides has them as ``ctrl_set``.
     """
     out = Path(out)
     fronts: dict[str, list[dict[str, Any]]] = {}
@@ -488,6 +498,9 @@ def collect(out: str | Path) -> dict[str, list[dict[str, Any]]]:
             row: dict[str, Any] = {"w_p": w, "seeds": [int(r.get("policy_seed", r["seed"])) for r in rs],
                                    "train_steps": int(sum(r.get("train_steps", 0) for r in rs))}
             row["ci"], row["by_seed"] = {}, {}
+            overrides = next((r["job"]["ctrl_set"] for r in rs if r.get("job", {}).get("ctrl_set")), None)
+            if overrides:
+                row["ctrl_set"] = overrides
             for m in METRICS:
                 vals = [r["metrics"].get(m) for r in rs]
                 row[m] = _mean(vals)
@@ -576,6 +589,9 @@ def markdown(fronts: dict[str, list[dict[str, Any]]]) -> str:
         lines += [f"### {LABELS[family]}", ""]
         if any(r.get("ci") for r in rows):
             lines += ["Means over the training seeds, with 95 % bootstrap intervals over seeds in brackets.", ""]
+        changed = sorted({f"{n}={v}" for r in rows for n, v in r.get("ctrl_set", {}).items()})
+        if changed:
+            lines += [f"Settings changed (--ctrl-set): {', '.join(changed)}.", ""]
         cells = []
         for i, r in enumerate(rows):
             w = f"**{r['w_p']:g} (knee)**" if i == k else f"{r['w_p']:g}"

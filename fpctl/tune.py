@@ -24,6 +24,7 @@ ratio 0.0031) on the same training starts.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping
 from dataclasses import asdict, fields, replace
 from pathlib import Path
 from typing import Any
@@ -31,8 +32,8 @@ from typing import Any
 import numpy as np
 
 from fpctl._io import write_atomic
-from fpctl.compare import PAPER, evaluate
-from fpctl.config import Config, in_range, range_text
+from fpctl.compare import PAPER, evaluate, overridden
+from fpctl.config import Config, ConfigError, in_range, range_text
 from fpctl.controllers import ControllerError, get_spec
 from fpctl.controllers._taskspace import TaskSpaceController
 from fpctl.controllers.base import State
@@ -146,7 +147,8 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
          out: Path | None = None, progress: bool = True,
          search: dict[str, tuple[float, float]] | None = None,
          command: str | None = None,
-         require: dict[str, tuple[str, float]] | None = None) -> tuple[Any, dict[str, Any]]:
+         require: dict[str, tuple[str, float]] | None = None,
+         overrides: Mapping[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
     """Tune ``name`` (``pid``, ``impedance``, ``hybrid`` or ``mpc``) and write ``baselines/<name>.toml``
     (``baselines/<arm>/<name>.toml`` for an arm other than the paper's, :func:`fpctl.model.arm_name`).
 
@@ -162,6 +164,10 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
         ``{metric: (">=" or "<=", bound)}`` (:func:`parse_require`): targets on the training metrics, added to
         the objective as a steep penalty (:func:`penalty`), so the search prefers settings that meet them;
         not for ``pid``.
+    overrides : dict, optional
+        ``{field: value}`` (``--ctrl-set NAME.FIELD=VALUE``): settings held at these values while the others
+        are designed and searched (checked as :func:`fpctl.compare.settings_with` does); not the fields the
+        tuning sets itself. The provenance records them.
 
     Returns
     -------
@@ -169,10 +175,11 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
     """
     cfg = config or Config()
     cls = get_spec(name).load()
-    base = cls.Settings()
+    base = overridden(name, cls.Settings(), overrides) if overrides else cls.Settings()
     space = search_space(name, search)
     if require and name == "pid":
         raise ControllerError("--require: pid is tuned to the paper's reported behaviour on a fixed grid")
+    _check_held(name, overrides, set(space) | set(_DESIGNED.get(name, ())))
     if name == "pid":
         settings, prov = _tune_pid(cfg, n_train)
     elif name == "hybrid":
@@ -211,6 +218,10 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
             prov["command"] += " --search " + ",".join(f"{k}={lo:g}:{hi:g}" for k, (lo, hi) in search.items())
         if require:
             prov["command"] += " --require " + ",".join(f"{k}{op}{v:g}" for k, (op, v) in require.items())
+        for k in overrides or {}:
+            prov["command"] += f" --ctrl-set {name}.{k}={_toml_value(getattr(settings, k))}"
+    if overrides:
+        prov["ctrl_set"] = {k: getattr(settings, k) for k in overrides}
     from fpctl import __version__
 
     prov["fpctl_version"], prov["fpctl_commit"] = __version__, source_commit()
@@ -218,6 +229,27 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
     path = out or (shipped("baselines", arm, f"{name}.toml") if arm else shipped("baselines", f"{name}.toml"))
     write_settings(path, settings, prov)
     return settings, prov
+
+
+#: The settings ``fpctl tune`` designs from the model (or, for ``pid``, takes from its grid), beside those it
+#: searches (:data:`_SEARCH_SPACE`): a ``--ctrl-set`` of any of them would be overwritten.
+_DESIGNED = {"pid": ("kp_x", "kp_y", "kd_x", "kd_y", "ki_x", "ki_y"),
+             "hybrid": ("kp_y", "kd_y", "k_fp", "k_fi", "k_fd"), "impedance": ("k_y", "d_y")}
+
+
+def _check_held(name: str, overrides: Mapping[str, Any] | None, tuned: Iterable[str]) -> None:
+    """Refuse an override of a setting that the tuning of ``name`` sets itself (``tuned``)."""
+    taken = [k for k in overrides or {} if k in set(tuned)]
+    if taken:
+        raise ConfigError(f"--ctrl-set {name}.{taken[0]}: fpctl tune {name} sets it (designs or searches it); "
+                          f"hold only settings it does not set (it sets {', '.join(sorted(set(tuned)))})")
+
+
+def _toml_value(value: Any) -> str:
+    """A setting's value as ``--ctrl-set`` reads it back (TOML: ``true``, ``0.01``, ``"daqp"``)."""
+    import tomli_w
+
+    return tomli_w.dumps({"v": value}).partition("=")[2].strip()
 
 
 _SEARCH_SPACE = {

@@ -104,7 +104,7 @@ def test_robustness_md_renders(tmp_path, capsys):
     out = tmp_path / "rb"
     assert main(["robustness", "--controllers", "pid,hybrid", "--families", "payload,delay", "--values",
                  "payload=0,0.5", "--values", "delay=0,1", "--scenarios", "wall_shift", "--episodes", "1", "--workers",
-                 "1", "--quiet", "--out", str(out), *SHORT]) == 0
+                 "1", "--quiet", "--ctrl-set", "hybrid.k_v=30", "--out", str(out), *SHORT]) == 0
     got = check((out / "robustness.md").read_text(), [["payload (kg)", "pid", "hybrid"],
                                                       ["actuator delay (control steps of 10 ms)", "pid", "hybrid"],
                                                       SCENARIO])

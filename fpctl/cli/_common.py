@@ -1,4 +1,5 @@
-"""What every command shares: user errors, the task config from the command line, name lists."""
+"""What every command shares: user errors, the task config and controller settings from the command line,
+name lists."""
 
 from __future__ import annotations
 
@@ -7,11 +8,23 @@ from typing import Any
 
 import numpy as np
 
-from fpctl.config import Config, split_override
+from fpctl.config import Config, ConfigError, shown, shown_name, split_override
 from fpctl.errors import FpctlError
 
-__all__ = ["CLIError", "add_config_args", "check_shared_options", "add_executor_args", "add_plant_args", "config_from", "controller_names", "floats",
-           "sac_settings", "scenario_from"]
+__all__ = [
+    "CLIError",
+    "add_config_args",
+    "add_ctrl_args",
+    "add_executor_args",
+    "add_plant_args",
+    "check_shared_options",
+    "config_from",
+    "controller_names",
+    "ctrl_set_from",
+    "floats",
+    "sac_settings",
+    "scenario_from",
+]
 
 
 class CLIError(FpctlError):
@@ -47,6 +60,36 @@ def add_config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", metavar="FILE", help="task configuration (TOML); default: the task's defaults")
     p.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", default=[],
                    help="override one config field, e.g. --set wall.stiffness=5000 (repeatable)")
+
+
+def add_ctrl_args(p: argparse.ArgumentParser, names: str = "one of --controllers") -> None:
+    """``--ctrl-set NAME.FIELD=VALUE``: one field of a controller's settings (``names`` says which NAME may be)."""
+    p.add_argument("--ctrl-set", action="append", metavar="NAME.FIELD=VALUE", default=[],
+                   help=f"override one setting of a controller ({names}), checked like --set against its "
+                        "settings' fields and ranges, e.g. --ctrl-set mpc.time_budget=0.01 or --ctrl-set "
+                        "impedance.k_x=800 (repeatable)")
+
+
+def ctrl_set_from(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
+    """``--ctrl-set NAME.FIELD=VALUE`` items as ``{name: {field: value}}`` (the value parsed as ``--set`` parses it).
+
+    NAME is everything before the last dot (``mypkg.ctl:JointPD.gain`` sets ``gain``
+    of ``mypkg.ctl:JointPD``). Whether the controller is in the run, and the field
+    and value in its settings, are checked where they are used
+    (:func:`fpctl.compare.checked_ctrl_set`).
+    """
+    out: dict[str, dict[str, Any]] = {}
+    for item in getattr(args, "ctrl_set", None) or []:
+        key = str(item).partition("=")[0].strip()
+        name, _, field = key.rpartition(".")
+        if "=" not in str(item) or not name or not field or ":" in field:
+            raise CLIError(f"--ctrl-set {shown(item, 60)}: expected NAME.FIELD=VALUE, e.g. mpc.time_budget=0.01")
+        try:
+            _, value = split_override(item)
+        except ConfigError as exc:
+            raise CLIError(f"--ctrl-set {shown_name(key)}: {str(exc).partition(': ')[2]}") from None
+        out.setdefault(name, {})[field] = value
+    return out
 
 
 def add_plant_args(p: argparse.ArgumentParser) -> None:

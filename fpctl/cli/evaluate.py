@@ -13,10 +13,12 @@ from fpctl._io import check_output, output_lock, whole_folder
 from fpctl.cli._common import (
     CLIError,
     add_config_args,
+    add_ctrl_args,
     add_executor_args,
     add_plant_args,
     config_from,
     controller_names,
+    ctrl_set_from,
     scenario_from,
 )
 
@@ -51,7 +53,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     scenario = scenario_from(args)
     results = compare(names, cfg, episodes=args.episodes, seed=args.seed, out=out, show_progress=not args.quiet,
                       sac_seeds=sac_seeds, scenario=scenario, workers=args.workers,
-                      executor=args.executor, address=args.address)
+                      executor=args.executor, address=args.address, ctrl_set=ctrl_set_from(args))
     absent = paper_rows_absent(cfg, args.episodes, args.seed, scenario)
     paper = "" if absent else "; the paper's values in their own rows"
     table = Table(title=f"{args.episodes} episodes, seeds {args.seed}..{args.seed + args.episodes - 1} "
@@ -101,7 +103,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     out = check_output(args.out)
     base = plant_overrides(args.plant_set) if args.plant_set else None
     plan = robustness.make_plan(names, cfg, families, scenarios, out, episodes=args.episodes, seed=args.seed,
-                                base=base)
+                                base=base, ctrl_set=ctrl_set_from(args))
     with output_lock(out), Progress(TextColumn("robustness {task.description}"), BarColumn(),
                                     MofNCompleteColumn(), TimeElapsedColumn(), disable=args.quiet) as bar:
         task = bar.add_task("", total=len(plan.points))
@@ -130,6 +132,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
 
 
 def _cmd_rollout(args: argparse.Namespace) -> int:
+    from fpctl.compare import checked_ctrl_set, settings_with
     from fpctl.controllers import make
     from fpctl.env import ForcePositionEnv
     from fpctl.metrics import episode_metrics
@@ -142,9 +145,11 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
         raise CLIError(f"--controller: one controller per rollout, got {len(names)} ({args.controller}); "
                        "fpctl compare runs several")
     name = names[0]
+    overrides = checked_ctrl_set(ctrl_set_from(args), names, cfg, "--controller").get(name)
     out = check_output(Path(args.out) if args.out else Path("results") / f"rollout__{name}__seed{args.seed}")
     env = ForcePositionEnv(cfg, scenario=scenario_from(args))
-    ctrl = make(name, cfg)  # told the nominal task only
+    settings = settings_with(name, cfg, overrides)[0] if overrides else None
+    ctrl = make(name, cfg, settings=settings)  # told the nominal task only
     with output_lock(out):
         ro = run_episode(env, ctrl, args.seed)
         plant = ro.extra["plant"]
@@ -186,6 +191,8 @@ def _tune_command(args: argparse.Namespace) -> str:
         words += ["--config", args.config]
     for s in args.set:
         words += ["--set", s]
+    for s in args.ctrl_set:
+        words += ["--ctrl-set", s]
     from fpctl.tune import MAXITER, TRAIN_SEEDS
 
     if args.train_episodes != TRAIN_SEEDS:
@@ -211,10 +218,14 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     search = _search_bounds(args.search) if args.search else None
     require = parse_require(args.require) if args.require else None
     cfg = config_from(args)
+    ctrl_set = ctrl_set_from(args)
+    for name, items in ctrl_set.items():
+        if name != args.name:
+            raise CLIError(f"--ctrl-set {name}.{next(iter(items))}: fpctl tune {args.name} tunes {args.name} only")
     with output_lock(args.out) if args.out else contextlib.nullcontext():
         settings, prov = tune(args.name, cfg, n_train=args.train_episodes, maxiter=args.maxiter,
                               out=Path(args.out) if args.out else None, search=search,
-                              command=_tune_command(args), require=require)
+                              command=_tune_command(args), require=require, overrides=ctrl_set.get(args.name))
     print(settings)
     print(json.dumps(prov.get("training_metrics", {}), indent=2))
     return 0
@@ -242,6 +253,7 @@ def add_parsers(sub: Any) -> None:
     add_executor_args(p, "the episodes, in chunks of consecutive seeds (results identical to --workers 1)")
     add_config_args(p)
     add_plant_args(p)
+    add_ctrl_args(p)
     p.set_defaults(func=_cmd_compare)
 
     from fpctl.scenario import FAMILIES
@@ -269,6 +281,7 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_executor_args(p, "the points")
     add_config_args(p)
+    add_ctrl_args(p)
     p.set_defaults(func=_cmd_robustness)
 
     p = sub.add_parser("rollout", help="run one episode of a controller and draw Figs. 6 and 7")
@@ -278,6 +291,7 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--gif", action="store_true", help="also write an animation of the arm")
     add_config_args(p)
     add_plant_args(p)
+    add_ctrl_args(p, "the --controller")
     p.set_defaults(func=_cmd_rollout)
 
     p = sub.add_parser("tune", help="derive a classical controller's gains and write baselines/NAME.toml")
@@ -293,4 +307,5 @@ def add_parsers(sub: Any) -> None:
                         "contact_ratio>=0.955,force_error<=0.09 (metrics: pos_error, force_error, contact_ratio, "
                         "safety_steps, ss_y_error); recorded in the provenance")
     add_config_args(p)
+    add_ctrl_args(p, "the tuned NAME; held while the rest is tuned, not a setting the tuning designs or searches")
     p.set_defaults(func=_cmd_tune)

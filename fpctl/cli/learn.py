@@ -10,9 +10,11 @@ from typing import Any
 from fpctl.cli._common import (
     CLIError,
     add_config_args,
+    add_ctrl_args,
     add_executor_args,
     add_plant_args,
     config_from,
+    ctrl_set_from,
     sac_settings,
     scenario_from,
 )
@@ -76,18 +78,19 @@ def _sweep_jobs(args: argparse.Namespace) -> list[Any]:
         raise CLIError("--conditioned and --controller: give one of them (or neither, to train one SAC "
                        "per weight)")
     out = _sweep_out(args)
+    ctrl_set = ctrl_set_from(args)
     if args.conditioned:
         policies = [p.strip() for p in args.conditioned.split(",")]
         return sweep.make_jobs("conditioned", weights, out, policy=policies, config=cfg,
-                               episodes=args.episodes)
+                               episodes=args.episodes, ctrl_set=ctrl_set)
     if args.controller:
         if args.controller != "mpc":
             raise CLIError(f"--controller: only mpc has a weighted front so far, got {args.controller!r}")
-        return sweep.make_jobs("mpc", weights, out, config=cfg, episodes=args.episodes)
+        return sweep.make_jobs("mpc", weights, out, config=cfg, episodes=args.episodes, ctrl_set=ctrl_set)
     settings = sac_settings(args)
     steps = args.steps if args.steps is not None else settings.steps
     return sweep.make_jobs("sac", weights, out, seeds=seeds, steps=steps, config=cfg,
-                           settings=asdict(settings), episodes=args.episodes)
+                           settings=asdict(settings), episodes=args.episodes, ctrl_set=ctrl_set)
 
 
 def _sweep_out(args: argparse.Namespace) -> Path:
@@ -233,6 +236,7 @@ def add_parsers(sub: Any) -> None:
                    help="override one SAC hyperparameter")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_config_args(p)
+    add_ctrl_args(p, "mpc, with --controller mpc: the tuning the weights rescale")
     p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("export", help="export the policy of a training run's latest checkpoint")
