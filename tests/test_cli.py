@@ -111,7 +111,9 @@ def test_compare_end_to_end(tmp_path, capsys):
     out = tmp_path / "cmp"
     assert main(["compare", "--controllers", "pid,hybrid", "--episodes", "2", "--out", str(out), "--quiet"]) == 0
     printed = capsys.readouterr().out
-    assert "pid (paper)" in printed and "hybrid" in printed
+    # 2 episodes are not the paper's protocol: no paper rows, and a line that says why.
+    assert "hybrid" in printed and "No pid (paper) row:" in printed
+    assert [line for line in printed.splitlines() if "(paper)" in line and "No pid (paper) row:" not in line] == []
     rows = list(csv.DictReader(io.StringIO((out / "episodes.csv").read_text())))
     assert [(r["controller"], r["seed"]) for r in rows] == [("pid", "1000"), ("pid", "1001"), ("hybrid", "1000"),
                                                             ("hybrid", "1001")]
@@ -120,7 +122,8 @@ def test_compare_end_to_end(tmp_path, capsys):
     agg = summary["controllers"]["hybrid"]["aggregates"]["contact_ratio"]
     mean = np.mean([float(r["contact_ratio"]) for r in rows if r["controller"] == "hybrid"])
     assert agg["mean"] == mean
-    assert "| pid (paper) |" in (out / "table1.md").read_text()
+    md = (out / "table1.md").read_text()
+    assert "| pid (paper) |" not in md and "No pid (paper) row:" in md
     assert (out / "fig8.png").stat().st_size > 10_000
     # The same arguments give the same numbers.
     out2 = tmp_path / "cmp2"
