@@ -9,17 +9,39 @@ actor's weights load into the policy one to one:
 >>> net = PolicyNet(9, 2, (256, 256, 128))
 >>> sorted(net.state_dict())[:2]
 ['latent.0.bias', 'latent.0.weight']
+
+One action is a batch of one: a few small products, fastest on one thread.
+:meth:`PolicyNet.act` computes on :data:`INFERENCE_THREADS` torch threads and
+puts the process's setting back after, so code beside it that uses torch keeps
+its own:
+
+>>> import numpy as np, torch
+>>> before = torch.get_num_threads()
+>>> net.act(np.zeros(9)).shape
+(2,)
+>>> torch.get_num_threads() == before
+True
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
 import torch as th
 from torch import nn
 
-__all__ = ["PolicyNet", "hidden", "trunk"]
+__all__ = ["INFERENCE_THREADS", "LAYER_NORM_EPS", "PolicyNet", "hidden", "torch_threads", "trunk"]
+
+#: The LayerNorm's epsilon (torch's default), recorded in every exported policy's description.
+LAYER_NORM_EPS = 1e-5
+#: Torch threads for one action of :meth:`PolicyNet.act` and for reading a policy's weights
+#: (:func:`fpctl.learn.policy.load_policy`); ``None``: the process's setting. On a machine whose cores are
+#: busy, torch's default of one thread per core made each action wait for threads that were not running
+#: (measured: SAC episodes 6-31x slower, ``benchmarks/sac_inference.py``).
+INFERENCE_THREADS: int | None = 1
 
 
 def hidden(settings: Any) -> tuple[int, int, int]:
@@ -27,12 +49,31 @@ def hidden(settings: Any) -> tuple[int, int, int]:
     return (settings.hidden1, settings.hidden2, settings.hidden3)
 
 
+@contextmanager
+def torch_threads(n: int | None) -> Iterator[None]:
+    """Within the block torch computes on ``n`` threads; the process's setting is put back after.
+
+    ``None``, or the number already set, changes nothing. Setting the number costs
+    a fraction of a microsecond; the setting is the process's, so a thread of the
+    same process that runs torch meanwhile computes on ``n`` threads too.
+    """
+    before = th.get_num_threads()
+    if n is None or n == before:
+        yield
+        return
+    th.set_num_threads(n)
+    try:
+        yield
+    finally:
+        th.set_num_threads(before)
+
+
 def trunk(in_dim: int, widths: tuple[int, int, int]) -> nn.Sequential:
     """The paper's trunk: two LayerNorm-ReLU layers and a ReLU layer, of ``widths``."""
     h1, h2, h3 = widths
     return nn.Sequential(
-        nn.Linear(in_dim, h1), nn.LayerNorm(h1), nn.ReLU(),
-        nn.Linear(h1, h2), nn.LayerNorm(h2), nn.ReLU(),
+        nn.Linear(in_dim, h1), nn.LayerNorm(h1, eps=LAYER_NORM_EPS), nn.ReLU(),
+        nn.Linear(h1, h2), nn.LayerNorm(h2, eps=LAYER_NORM_EPS), nn.ReLU(),
         nn.Linear(h2, h3), nn.ReLU(),
     )
 
@@ -53,6 +94,8 @@ class PolicyNet(nn.Module):
 
     @th.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """Deterministic action in ``[-1, 1]`` for one observation (numpy in, numpy out)."""
+        """Deterministic action in ``[-1, 1]`` for one observation (numpy in, numpy out), computed on
+        :data:`INFERENCE_THREADS` torch threads (:func:`torch_threads`)."""
         x = th.as_tensor(np.asarray(obs * self.input_scale, dtype=np.float32)).reshape(1, -1)
-        return self.forward(x)[0].numpy().astype(np.float64)
+        with torch_threads(INFERENCE_THREADS):
+            return self.forward(x)[0].numpy().astype(np.float64)

@@ -34,7 +34,8 @@ import torch as th
 
 from fpctl._io import write_atomic
 from fpctl.errors import FpctlError
-from fpctl.learn.nets import PolicyNet, hidden
+from fpctl.learn import nets
+from fpctl.learn.nets import PolicyNet, hidden, torch_threads
 
 __all__ = ["FORMAT", "PolicyError", "check_arm", "export_policy", "load_policy", "policy_paths"]
 
@@ -139,9 +140,6 @@ def load_policy(path: str | Path, arm: str | None = None) -> tuple[PolicyNet, di
         arm's name, corrupt weights, weights that do not match the described architecture or are not
         the ones described (their SHA-256 differs), or a policy trained on another arm than ``arm``.
     """
-    from safetensors import SafetensorError
-    from safetensors.torch import load_file
-
     w_path, j_path = policy_paths(path)
     for p in (w_path, j_path):
         if not p.is_file():
@@ -168,17 +166,26 @@ def load_policy(path: str | Path, arm: str | None = None) -> tuple[PolicyNet, di
     if found != digest:
         raise PolicyError(f"{w_path}: not the weights that {j_path} describes (their SHA-256 is {found[:16]}..., "
                           f"its weights_sha256 {digest[:16]}...); keep each policy's two files together")
+    with torch_threads(nets.INFERENCE_THREADS):  # small tensors too: on two busy cores 3-5 ms against 8-53 ms
+        net = _read_weights(w_path, PolicyNet(obs_dim, act_dim, widths))
+    net.input_scale = _input_scale(desc, obs_dim, j_path)
+    net.eval()
+    return net, desc
+
+
+def _read_weights(w_path: Path, net: PolicyNet) -> PolicyNet:
+    """``net`` with the weights of ``w_path`` (their names and shapes checked already): finite, as float32."""
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
     try:
         tensors = load_file(str(w_path))
     except (SafetensorError, OSError, ValueError) as exc:
         raise PolicyError(f"{w_path}: corrupt safetensors file ({exc})") from None
     if not all(th.isfinite(t).all() for t in tensors.values()):
         raise PolicyError(f"{w_path}: weights are not finite")
-    net = PolicyNet(obs_dim, act_dim, widths)
-    net.load_state_dict({k: v.float() for k, v in tensors.items()}, strict=True)  # names and shapes checked above
-    net.input_scale = _input_scale(desc, obs_dim, j_path)
-    net.eval()
-    return net, desc
+    net.load_state_dict({k: v.float() for k, v in tensors.items()}, strict=True)
+    return net
 
 
 def _input_scale(desc: dict[str, Any], obs_dim: int, j_path: Path) -> np.ndarray:
