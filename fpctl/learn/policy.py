@@ -19,6 +19,14 @@ together are never run. Loading runs
 no pickle and no code from either file; a corrupt or mismatched file is a
 :class:`PolicyError` that says what is wrong. The network is
 :class:`~fpctl.learn.nets.PolicyNet`.
+
+Its ``network`` entry (:func:`network_description`) holds every constant needed
+to rebuild the network and use it without fpctl: the number format, the
+observation's layout and the factors on it, each layer in order with its
+tensors' names, sizes and the LayerNorm's epsilon, the output's squashing and
+the torque it stands for. Loading checks that it describes the network
+:class:`~fpctl.learn.nets.PolicyNet` computes; a description written before it
+was recorded has none and loads the same (:func:`refresh_description` adds it).
 """
 
 from __future__ import annotations
@@ -33,11 +41,14 @@ import numpy as np
 import torch as th
 
 from fpctl._io import write_atomic
+from fpctl.config import Config
 from fpctl.errors import FpctlError
 from fpctl.learn import nets
 from fpctl.learn.nets import PolicyNet, hidden, torch_threads
+from fpctl.observation import Layout
 
-__all__ = ["FORMAT", "PolicyError", "check_arm", "export_policy", "load_policy", "policy_paths"]
+__all__ = ["FORMAT", "PolicyError", "check_arm", "export_policy", "load_policy", "network_description",
+           "policy_paths", "refresh_description"]
 
 FORMAT = "fpctl-sac-actor"
 VERSION = 1
@@ -51,6 +62,14 @@ MAX_JSON = 1_000_000
 MAX_ARM_NAME = 200
 _FLOATS = {"F16": th.float16, "BF16": th.bfloat16, "F32": th.float32, "F64": th.float64}
 _HEX64 = re.compile(r"[0-9a-fA-F]{64}")
+#: What each operation of a description's ``network.layers`` computes, in torch's conventions.
+OPERATIONS = {
+    "linear": "y = x @ weight.T + bias (weight: out x in)",
+    "layer_norm": "y = (x - mean(x)) / sqrt(var(x) + eps) * weight + bias, over the last axis, var the biased "
+                  "variance (torch.nn.LayerNorm)",
+    "relu": "y = max(x, 0)",
+    "tanh": "y = tanh(x)",
+}
 
 
 class PolicyError(FpctlError, ValueError):
@@ -118,8 +137,108 @@ def export_policy(model: Any, path: str | Path, meta: dict[str, Any], *, arm: st
     if not np.all(scale == 1.0):  # the networks read the observation times these factors (fpctl.env.InputScale)
         desc["input_scale"] = scale.tolist()
         desc["observation"] += ", each times input_scale"
+    net.input_scale = scale
+    desc["network"] = network_description(net, model.env.get_attr("config")[0], s.conditioned)
     write_atomic(j_path, json.dumps(desc, indent=2, default=str))
     return w_path, j_path
+
+
+def network_description(net: PolicyNet, config: Config, conditioned: bool) -> dict[str, Any]:
+    """The ``network`` entry of a policy's description: every constant needed to rebuild ``net`` without fpctl.
+
+    Parameters
+    ----------
+    net : PolicyNet
+        The network (its sizes, layers and ``input_scale``; on any device, ``meta`` included).
+    config : Config
+        The task it was trained on: the observation's scales and the arm's effort limits.
+    conditioned : bool
+        Whether its last input is the reward's position weight ``w_p`` (:class:`fpctl.env.WeightConditioned`).
+
+    Returns
+    -------
+    dict
+        ``dtype``; ``input`` (``size``, ``layout``: what each number is, ``scale``: the factors it is multiplied
+        by before the first layer); ``layers``, in order, each an ``op`` of :data:`OPERATIONS` with its
+        sizes, its tensors' names in the weights file and, for ``layer_norm``, ``eps``; ``output`` (``size``,
+        ``range``, ``torque_scale``: the joint torque in N m that an output of 1 commands, the arm's effort
+        limits, the environment clipping the action to ``range`` first); ``operations``: :data:`OPERATIONS`.
+
+    Examples
+    --------
+    >>> from fpctl.config import Config
+    >>> from fpctl.learn.nets import PolicyNet
+    >>> d = network_description(PolicyNet(9, 2, (256, 256, 128)), Config(), conditioned=False)
+    >>> [layer["op"] for layer in d["layers"]][:4], d["layers"][1]["eps"], d["output"]["torque_scale"]
+    (['linear', 'layer_norm', 'relu', 'linear'], 1e-05, [40.0, 20.0])
+    """
+    from fpctl.model import arm_from_config
+
+    return {
+        "dtype": "float32",
+        "input": {"size": net.obs_dim, "layout": _layout(net.obs_dim, config, conditioned),
+                  "scale": [float(x) for x in net.input_scale]},
+        "layers": _layers(net),
+        "output": {"size": net.act_dim, "range": [-1.0, 1.0],
+                   "torque_scale": [float(x) for x in arm_from_config(config).effort_limit]},
+        "operations": OPERATIONS,
+    }
+
+
+def _layers(net: PolicyNet) -> list[dict[str, Any]]:
+    """What ``net`` computes, layer by layer, read from its modules: the trunk, ``mu``, then ``tanh``."""
+    out: list[dict[str, Any]] = []
+    for name, module in [*((f"latent.{i}", m) for i, m in enumerate(net.latent)), ("mu", net.mu)]:
+        if isinstance(module, th.nn.Linear):
+            out.append({"op": "linear", "in": module.in_features, "out": module.out_features,
+                        "weight": f"{name}.weight", "bias": f"{name}.bias"})
+        elif isinstance(module, th.nn.LayerNorm):
+            out.append({"op": "layer_norm", "size": module.normalized_shape[0], "eps": module.eps,
+                        "weight": f"{name}.weight", "bias": f"{name}.bias"})
+        elif isinstance(module, th.nn.ReLU):
+            out.append({"op": "relu"})
+        else:  # pragma: no cover - PolicyNet is built of these three
+            raise TypeError(f"{name}: {type(module).__name__} is not a layer a description can record")
+    return [*out, {"op": "tanh"}]
+
+
+def _layout(size: int, config: Config, conditioned: bool) -> list[str]:
+    """What each of the ``size`` inputs is (task §4; with ``conditioned``, ``w_p`` last)."""
+    lay = Layout.of(size - int(conditioned))
+    vs, f_max, t = config.task.velocity_scale, config.wall.f_max, config.task.contact_threshold
+    names = [f"q{i + 1} (rad)" for i in range(lay.n)] + [f"q{i + 1}_dot / {vs:g} (rad/s)" for i in range(lay.n)]
+    names += [""] * (lay.size - len(names))
+    names[lay.fx] = f"F_x / {f_max:g} (N: the wall's force on the end effector, negative when pressing)"
+    names[lay.fy] = f"F_y / {f_max:g} (N)"
+    names[lay.y_err] = "clip(y* - y_ee, -1, 1) (m: target height minus the end effector's)"
+    names[lay.d_wall] = "clip(x_wall - x_ee, 0, 1) (m: the distance to the wall)"
+    names[lay.contact] = f"contact: 1 if |F_x| > {t:g} N, else 0"
+    return names + (["w_p: the reward's position weight, in [0, 1]"] if conditioned else [])
+
+
+def refresh_description(path: str | Path) -> Path:
+    """Rewrite a policy's description as :func:`export_policy` writes it now: with its ``network`` entry.
+
+    The policy must load (:func:`load_policy`: its pair intact); the entry is computed from the loaded
+    network and the training config its description records, the weights are not touched, and
+    everything else in the description is kept. Loads again after writing.
+
+    Returns
+    -------
+    Path
+        The description, rewritten atomically.
+    """
+    net, desc = load_policy(path)
+    j_path = policy_paths(path)[1]
+    try:
+        config = Config.from_dict(desc["training"]["config"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise PolicyError(f"{j_path}: no training config to read the observation's scales and the arm from "
+                          f"({exc})") from None
+    desc["network"] = network_description(net, config, bool(desc.get("conditioned")))
+    write_atomic(j_path, json.dumps(desc, indent=2, default=str))
+    load_policy(path)
+    return j_path
 
 
 def load_policy(path: str | Path, arm: str | None = None) -> tuple[PolicyNet, dict[str, Any]]:
@@ -160,7 +279,8 @@ def load_policy(path: str | Path, arm: str | None = None) -> tuple[PolicyNet, di
     if arm is not None:
         check_arm(desc, arm, j_path)
     with th.device("meta"):  # the declared network's tensors, shapes only: nothing is allocated
-        shapes = {k: tuple(v.shape) for k, v in PolicyNet(obs_dim, act_dim, widths).state_dict().items()}
+        declared = PolicyNet(obs_dim, act_dim, widths)
+        shapes = {k: tuple(v.shape) for k, v in declared.state_dict().items()}
     _check_header(w_path, shapes, j_path.name)
     found = _sha256(w_path)
     if found != digest:
@@ -169,6 +289,7 @@ def load_policy(path: str | Path, arm: str | None = None) -> tuple[PolicyNet, di
     with torch_threads(nets.INFERENCE_THREADS):  # small tensors too: on two busy cores 3-5 ms against 8-53 ms
         net = _read_weights(w_path, PolicyNet(obs_dim, act_dim, widths))
     net.input_scale = _input_scale(desc, obs_dim, j_path)
+    _check_network(desc, declared, net.input_scale, j_path)
     net.eval()
     return net, desc
 
@@ -186,6 +307,34 @@ def _read_weights(w_path: Path, net: PolicyNet) -> PolicyNet:
         raise PolicyError(f"{w_path}: weights are not finite")
     net.load_state_dict({k: v.float() for k, v in tensors.items()}, strict=True)
     return net
+
+
+def _check_network(desc: dict[str, Any], declared: PolicyNet, scale: np.ndarray, j_path: Path) -> None:
+    """The description's ``network`` entry, where there is one, describes ``declared`` read with ``scale``."""
+    if "network" not in desc:  # exported before it was recorded: PolicyNet's own constants
+        return
+    rec = desc["network"]
+    where = f"{j_path}: network"
+    if not isinstance(rec, dict):
+        raise PolicyError(f"{where} must be a table (fpctl.learn.policy.network_description)")
+    if rec.get("dtype") != "float32":
+        raise PolicyError(f"{where}.dtype must be 'float32', got {str(rec.get('dtype'))[:40]!r}")
+    expected = _layers(declared)
+    layers = rec.get("layers")
+    if not isinstance(layers, list) or len(layers) != len(expected):
+        raise PolicyError(f"{where}.layers must list the {len(expected)} layers of the architecture, "
+                          f"got {str(layers)[:60]}")
+    for i, (got, want) in enumerate(zip(layers, expected)):
+        if got != want:
+            raise PolicyError(f"{where}.layers[{i}] is {str(got)[:120]}; the architecture's is {want}")
+    inp, out = rec.get("input"), rec.get("output")
+    if not isinstance(inp, dict) or inp.get("size") != declared.obs_dim:
+        raise PolicyError(f"{where}.input.size must be obs_dim, {declared.obs_dim}")
+    if not isinstance(out, dict) or out.get("size") != declared.act_dim:
+        raise PolicyError(f"{where}.output.size must be act_dim, {declared.act_dim}")
+    if inp.get("scale") != [float(x) for x in scale]:
+        raise PolicyError(f"{where}.input.scale is {str(inp.get('scale'))[:60]}, but the policy reads its "
+                          f"observation times {scale.tolist()} (input_scale; ones where absent)")
 
 
 def _input_scale(desc: dict[str, Any], obs_dim: int, j_path: Path) -> np.ndarray:
