@@ -409,6 +409,140 @@ def arms_picture(dest: Path) -> None:
     out.save(dest / "arms.png")
 
 
+def _policy_log(root: Path, policy: Path) -> tuple[Path | None, list[dict[str, str]]]:
+    """The greedy evaluations of the run a shipped policy comes from: ``rl/logs/[<arm>/]<name>/evals.csv``,
+    the name also without its ``sac_`` (``sac_seed42``: ``seed42``); ``(None, [])`` where there is none."""
+    import csv
+
+    rel = policy.relative_to(root / "rl" / "policies").with_suffix("")
+    for name in (rel.name, rel.name.removeprefix("sac_")):
+        path = root / "rl" / "logs" / rel.parent / name / "evals.csv"
+        if path.is_file():
+            with path.open(newline="") as f:
+                return path, list(csv.DictReader(f))
+    return None, []
+
+
+def _differences(recorded: dict, reference: dict, skip: frozenset[str] = frozenset()) -> list[str]:
+    """``section.field = value`` for every recorded leaf that differs from the reference's (absent ones skipped)."""
+    out = []
+    for key, value in recorded.items():
+        if key in skip or key not in reference:
+            continue
+        ref = reference[key]
+        if isinstance(value, dict):
+            out += [f"{key}.{d}" for d in _differences(value, ref)]
+        elif value != (list(ref) if isinstance(ref, tuple) else ref):
+            out.append(f"{key} = {value!r}")
+    return out
+
+
+#: SAC settings that say how a run computed or was logged, not what it learnt: not listed as differing from the
+#: paper's (the steps are the card's own line).
+_BOOKKEEPING = frozenset({"steps", "eval_every", "eval_episodes", "checkpoint_every", "threads", "fast_update",
+                          "compile", "bf16"})
+#: A policy description's metrics: its key, the paper's key (fpctl.compare.PAPER), label, unit, whether lower is better.
+_CARD_METRICS = (("pos_error", "pos_error", "position error", " m", True),
+                 ("force_error", "force_error", "force error", " N", True),
+                 ("contact_ratio", "contact_ratio", "contact ratio", "", False),
+                 ("return", "ret", "return", "", False))
+
+
+def _height_misses(metrics: dict, evals: list[dict[str, str]]) -> str:
+    """A steady-state height error above 30 mm: at export (30 episodes) where recorded, else in the log's last
+    evaluations, else (logs before it was recorded) their position error; empty when below."""
+    from fpctl.metrics import OFFSET_EVALS, OFFSET_HEIGHT
+
+    limit, last = OFFSET_HEIGHT * 1000, evals[-OFFSET_EVALS:]
+    if "ss_y_error" in metrics:
+        e = metrics["ss_y_error"] * 1000
+        return f"steady-state height error {e:.0f} mm at export, above {limit:.0f} mm" if e > limit else ""
+    column = "ss_y_error" if last and all(r.get("ss_y_error") for r in last) else "pos_error"
+    errs = [float(r[column]) * 1000 for r in last]
+    above = sum(e > limit for e in errs)
+    if not above:
+        return ""
+    what = ("steady-state height error" if column == "ss_y_error" else
+            "no steady-state height error in its log; position error (whole episodes, the approach included)")
+    return (f"{what} above {limit:.0f} mm in {above} of its last {len(last)} evaluations "
+            f"({', '.join(f'{e:.0f}' for e in errs)} mm)")
+
+
+def _paper_misses(desc: dict) -> str:
+    """The paper's values (task §9) a policy of the paper's arm misses at export, on the paper's protocol only."""
+    from fpctl.compare import PAPER, PAPER_EPISODES, PAPER_SEED
+
+    if desc["arm"] or not desc.get("metrics_protocol", "").startswith(
+            f"greedy, {PAPER_EPISODES} episodes, seeds {PAPER_SEED}"):
+        return ""
+    m, paper = desc["metrics"], PAPER["sac"]
+    worse = [f"{label} {paper[p]:.4g}{unit} (this: {m[k]:.4g})" for k, p, label, unit, lower in _CARD_METRICS
+             if (m[k] > paper[p] if lower else m[k] < paper[p])]
+    return "the paper's " + ", ".join(worse) if worse else "none of the paper's values"
+
+
+def _policy_card(root: Path, path: Path, task: dict, paper_sac: dict) -> tuple[str, list[str]]:
+    """One policy's card (reStructuredText) and its row of the summary table."""
+    import json
+
+    desc = json.loads(path.read_text())
+    rel = path.relative_to(root).with_suffix("").as_posix()
+    t, m = desc["training"], desc["metrics"]
+    s, cfg, machine = t["settings"], t["config"], t.get("machine", {})
+    log, evals = _policy_log(root, path)
+    cond, n_in = desc.get("conditioned"), desc["architecture"]["obs_dim"]
+    plant = (f"scenario ``{t['scenario']['name']}`` ({_esc(t['scenario']['description'])})" if t.get("scenario")
+             else "the nominal plant")
+    inputs = (f"{n_in} inputs, the reward's position weight w_p last, drawn per episode from "
+              f"{cond['w_p_range']}" if cond else f"{n_in} inputs, not weight-conditioned")
+    fields = ", ".join(f"``{d}``" for d in _differences(cfg, task)) or "none"
+    settings = ", ".join(f"``{d}``" for d in _differences(s, paper_sac, _BOOKKEEPING)) or "none"
+    speed = f"{desc['steps_per_second']:.1f} steps/s" if "steps_per_second" in desc else "steps/s not recorded"
+    cpu = _esc(machine["cpu"]) if machine.get("cpu") else "not recorded"
+    fmt = machine.get("number_format") or {True: "bfloat16", False: "float32"}.get(s.get("bf16"), "not recorded")
+    reached = ", ".join(f"{label} {m[k]:.4g}{unit}" for k, _, label, unit, _ in _CARD_METRICS)
+    if "ss_y_error" in m:
+        reached += f", steady-state height error {m['ss_y_error'] * 1000:.0f} mm"
+    at = f", w_p = {cfg['reward']['w_p']:g}" if cond else ""
+    arm = f"the arm ``{desc['arm']}``" if desc["arm"] else "the paper's two-link arm"
+    lines = [
+        f"``{rel}``", "^" * (len(rel) + 4), "",
+        f":Trained on: {arm}, {plant}; {inputs}",
+        f":Task fields not the task's defaults: {fields}",
+        f":SAC settings not the paper's (task §9): {settings}",
+        f":For: {desc['steps']:,} steps (training seed {desc['seed']}); {speed}; CPU {cpu}; products in {fmt}",
+        f":Reaches: {reached} ({_esc(desc.get('metrics_protocol', 'protocol not recorded'))}{at})",
+    ]
+    if evals:
+        last = evals[-1]
+        lines.append(f":Its training log: ``{log.relative_to(root).as_posix()}``, {len(evals)} greedy evaluations; "
+                     f"the last, at step {int(last['step']):,}: position error {float(last['pos_error']):.4g} m, "
+                     f"force error {float(last['force_error']):.4g} N, contact ratio "
+                     f"{float(last['contact_ratio']):.4g}, return {float(last['return']):.4g}")
+    misses = "; ".join(x for x in (_height_misses(m, evals), _paper_misses(desc)) if x) or "nothing measured here"
+    lines += [f":Misses: {misses}", ""]
+    row = [f"``{rel.removeprefix('rl/policies/')}``", f"{desc['steps']:,}",
+           *(f"{m[k]:.4g}" for k, *_ in _CARD_METRICS)]
+    return "\n".join(lines) + "\n", row
+
+
+def policy_cards(root: Path) -> str:
+    """A card per shipped policy (``rl/policies/**/*.json``), from its description and its training log
+    (``rl/logs/**/evals.csv``): what it was trained on, for how long, what it reaches and what it misses."""
+    from fpctl.config import Config
+    from fpctl.learn.settings import SACSettings
+
+    top = root / "rl" / "policies"
+    paths = sorted(top.rglob("*.json"), key=lambda p: (p.parent != top, p.parent.name, "conditioned" in p.stem,
+                                                        "_dr_" in p.stem, p.stem))  # sac, sac_dr, conditioned
+    task, paper_sac = Config().to_dict(), SACSettings().__dict__
+    cards, rows = zip(*(_policy_card(root, p, task, paper_sac) for p in paths)) if paths else ((), ())
+    if not paths:
+        return "*No policies are shipped (rl/policies/ has no description).*\n"
+    return (_rst_table(["policy", "steps", "position error (m)", "force error (N)", "contact ratio", "return"],
+                       list(rows)) + "\n" + "".join(cards))
+
+
 def generate(dest: Path) -> None:
     from fpctl.controllers.hybrid import HybridSettings
     from fpctl.controllers.impedance import ImpedanceSettings
@@ -431,6 +565,7 @@ def generate(dest: Path) -> None:
         "scenarios.rst": scenario_table(),
         "scenario_results.rst": scenario_results(root / "docs" / "scenario_runs"),
         "robustness_results.rst": robustness_results(root / "docs" / "robustness_run" / "robustness.json", dest),
+        "policy_cards.rst": policy_cards(root),
     }
     for fig, name in ((root / "rl" / "pareto" / "fig9.png", "fig9.png"),
                       (root / "rl" / "ablation" / "diagnosis" / "diagnosis.png", "diagnosis.png")):
