@@ -127,9 +127,9 @@ class _StepConstants:
 class ForcePositionEnv(gym.Env):
     r"""A 2-DOF planar arm that must reach a wall, press it with 15 N and hold a height.
 
-    Reproduces the task of the paper (SAC for contact force regulation while
-    tracking a position) exactly as the task specification (the docs' *The task* page) defines it. Every number below is
-    a default of a :class:`fpctl.config.Config` field.
+    Reproduces the task of the paper, *Multi-Objective Force-Position Control in Collaborative Robotic
+    Systems via Model-Free Deep Policy Networks*, exactly as the task specification (the docs' *The task*
+    page) defines it. Every number below is a default of a :class:`fpctl.config.Config` field.
 
     **Description.** The arm (``urdf/planar_2dof.urdf``: ``l = (0.5, 0.4)`` m,
     ``m = (2.0, 1.5)`` kg, joint damping 0.5 N m s/rad) moves in a vertical plane
