@@ -368,7 +368,7 @@ def _training_env(config: Config, s: SACSettings, scenario: Scenario | None = No
     # reward stable-baselines3 hands its callbacks is float32), so a run's logs are the same with any scale.
     if s.height_potential > 0:  # shaped before scaling, so that the scale applies to the shaped reward
         env = HeightPotential(env, s.height_potential, s.gamma)
-    env = RewardScale(env, s.reward_scale)
+    env = RewardScale(env, s.reward_scale, s.reward_shift)
     if s.y_err_gain != 1.0:
         env = InputScale(env, s.input_scale(env.observation_space.shape[0]))  # what the networks read
     return Monitor(_ResetSnapshot(env))

@@ -692,19 +692,22 @@ def test_n_step_returns_train_checkpoint_and_resume(tmp_path, capsys):
 
 
 def test_reward_scale_scales_what_sac_learns_from_not_the_logs(tmp_path):
-    """reward_scale = 10: the buffer holds ten times the task's rewards, while the logged returns are the
-    task's (the same as a run without it, over the random steps before learning starts)."""
+    """reward_scale = 10: the buffer holds ten times the task's rewards; reward_shift = 8 with scale 2 holds
+    2 (r - 8); the logged returns are the task's in both (the same as a run without them, over the random
+    steps before learning starts)."""
     from fpctl.learn import checkpoint
 
     s = dict(TINY, learning_starts=300, eval_every=300, checkpoint_every=300, bf16=False)
     runs = {}
-    for scale in (1.0, 10.0):
-        out = tmp_path / f"scale{scale:g}"
-        train(out, seed=5, steps=300, config=SHORT, settings=SACSettings(**s, reward_scale=scale), progress=False)
+    for scale, shift in ((1.0, 0.0), (10.0, 0.0), (2.0, 8.0)):
+        out = tmp_path / f"scale{scale:g}_{shift:g}"
+        train(out, seed=5, steps=300, config=SHORT, progress=False,
+              settings=SACSettings(**s, reward_scale=scale, reward_shift=shift))
         model, _ = checkpoint.load(out / "checkpoint", lambda st: ForcePositionEnv(SHORT, curriculum=True))
         runs[scale] = (model.replay_buffer.rewards[:300, 0].copy(), (out / "episodes.csv").read_text())
     np.testing.assert_allclose(runs[10.0][0], 10.0 * runs[1.0][0], rtol=1e-6)
-    assert runs[10.0][1] == runs[1.0][1] and len(runs[1.0][1].splitlines()) == 4  # 3 episodes of 100 steps
+    np.testing.assert_allclose(runs[2.0][0], 2.0 * (runs[1.0][0] - 8.0), rtol=1e-6, atol=1e-4)  # float32 rows
+    assert runs[10.0][1] == runs[1.0][1] == runs[2.0][1] and len(runs[1.0][1].splitlines()) == 4  # 3 episodes
     with pytest.raises(ValueError, match="reward_scale"):
         SACSettings(reward_scale=0.0)
 

@@ -65,33 +65,40 @@ class WeightConditioned(gym.Wrapper):
 
 
 class RewardScale(gym.Wrapper):
-    """The task's reward times a positive ``scale``, for learning from; the task's own in ``info["task_reward"]``.
+    """The task's reward less a constant ``shift``, times a positive ``scale``, for learning from; the task's
+    own in ``info["task_reward"]``.
 
-    A positive scale leaves the unregularised optimum unchanged; in SAC it changes how
-    the reward weighs against the entropy bonus. The reward's derivative with
-    respect to the position weight (``info["dR_dw_p"]``, which relabelling uses) is
-    scaled alike.
+    Neither changes the optimum of a task whose episodes end only by truncation,
+    which bootstraps (this one's): a positive scale multiplies every policy's value,
+    and a shift moves every value by ``shift / (1 − γ)``, the entropy-regularised
+    values alike. In SAC the scale weighs the reward against the entropy bonus; the
+    shift centres the values the critics must fit (the contact bonus alone is worth
+    ``8 / (1 − γ) = 800`` at γ = 0.99). The reward's derivative with respect to the
+    position weight (``info["dR_dw_p"]``, which relabelling uses) is scaled alike;
+    the shift, a constant, has none.
 
     >>> from fpctl.env import ForcePositionEnv
-    >>> env = RewardScale(ForcePositionEnv(), 10.0)
+    >>> env = RewardScale(ForcePositionEnv(), 10.0, shift=8.0)
     >>> _ = env.reset(seed=0)
     >>> _, r, _, _, info = env.step([0.0, 0.0])
-    >>> bool(abs(r - 10.0 * info["task_reward"]) < 1e-12)
+    >>> bool(abs(r - 10.0 * (info["task_reward"] - 8.0)) < 1e-12)
     True
     """
 
-    def __init__(self, env: gym.Env, scale: float) -> None:
+    def __init__(self, env: gym.Env, scale: float, shift: float = 0.0) -> None:
         super().__init__(env)
         if not (np.isfinite(scale) and scale > 0):
             raise ConfigError(f"reward_scale: must be a finite number > 0, got {scale!r}")
-        self.scale = float(scale)
+        if not np.isfinite(shift):
+            raise ConfigError(f"reward_shift: must be a finite number, got {shift!r}")
+        self.scale, self.shift = float(scale), float(shift)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         obs, r, term, trunc, info = self.env.step(action)
         info = {"task_reward": float(r)} | info  # an inner HeightPotential's record of the task's reward stays
         if "dR_dw_p" in info:
             info["dR_dw_p"] = self.scale * info["dR_dw_p"]
-        return obs, self.scale * r, term, trunc, info
+        return obs, self.scale * (r - self.shift), term, trunc, info
 
 
 class HeightPotential(gym.Wrapper):

@@ -44,6 +44,11 @@ class SACSettings(Settings):
                                 "evaluations keep the task's): positive, so the unregularised optimum is the "
                                 "paper's; it weighs the reward against the entropy bonus.", lo=0.0, lo_open=True,
                                 hi=1e6)
+    reward_shift: float = param(0.0, "", "A constant subtracted from every reward SAC learns from, before "
+                                "reward_scale (fpctl.env.RewardScale; the logs and evaluations keep the task's): "
+                                "episodes end only by truncation, which bootstraps, so every value moves by "
+                                "reward_shift / (1 − γ) and the optimum is the paper's; 8, the contact bonus, "
+                                "centres the values the critics fit in contact.", lo=-1e6, hi=1e6)
     height_potential: float = param(0.0, "", "Potential-based shaping of the height term (fpctl.env.HeightPotential; "
                                     "the logs and evaluations keep the task's reward): SAC learns from R + γΦ(s') − Φ(s), "
                                     "Φ = height_potential · r_y / (1 − γ), the value of holding the current height. "
