@@ -45,7 +45,7 @@ from fpctl.compare import checked_ctrl_set, evaluate, md_table, settings_fingerp
 from fpctl.config import Config, ConfigError
 from fpctl.controllers import get_spec
 from fpctl.metrics import mean_interval
-from fpctl.plots import robustness_figure
+from fpctl.plots import robustness_figures
 from fpctl.resources import source_commit
 from fpctl.scenario import FAMILIES, Scenario
 
@@ -342,8 +342,4 @@ def write_report(report: dict[str, Any], out: str | Path) -> list[Path]:
     write_atomic(out / "robustness.csv", buf.getvalue())
     write_atomic(out / "robustness.md", markdown(report))
     paths = [out / "robustness.json", out / "robustness.csv", out / "robustness.md"]
-    for metric in METRICS:
-        path = out / f"robustness_{metric}.png"
-        robustness_figure(report, metric, LABELS[metric], path)
-        paths.append(path)
-    return paths
+    return paths + robustness_figures(report, {m: LABELS[m] for m in METRICS}, out)
