@@ -418,14 +418,17 @@ def _export(model: Any, out: Path, config: Config, seed: int, steps: int, episod
     ``scenario`` (plain data) is recorded with the training settings when the policy was trained on one,
     ``machine`` (:func:`_machine`, as the run's ``settings.json`` has it) where it is known.
     """
+    from fpctl import __version__
     from fpctl.learn.policy import export_policy
     from fpctl.model import arm_name
+    from fpctl.resources import source_commit
 
     s = model.settings
     final = evaluate_greedy(_greedy(model, s, config), config, episodes)
     training = ({"settings": s.__dict__, "config": config.to_dict()} | ({"machine": machine} if machine else {})
                 | ({"scenario": scenario} if scenario else {}))
-    meta = {"training": training, "seed": seed, "steps": steps,
+    meta = {"training": training, "seed": seed, "steps": steps, "fpctl_version": __version__,
+            "fpctl_commit": source_commit(),
             "metrics": final, "metrics_protocol": f"greedy, {episodes} episodes, seeds 1000.."} | (extra or {})
     export_policy(model, out, meta, arm=arm_name(config))  # with its weights' digest and the arm it was trained on
     return meta

@@ -138,3 +138,4 @@ def test_tune_and_train_record_the_commit(tmp_path):
     run = tmp_path / "run"
     assert main(["train", "--steps", "100", "--quiet", "--out", str(run), *SHORT, *tiny]) == 0
     _stamped(json.loads((run / "settings.json").read_text()))
+    _stamped(json.loads((run / "policy.json").read_text()))  # the exported policy, too
