@@ -38,7 +38,14 @@ import numpy as np
 
 from fpctl._io import check_output, folder_lock, recover_folder, swap_in, write_atomic
 from fpctl.config import Config
-from fpctl.env import ForcePositionEnv, HeightPotential, InputScale, RewardScale, WeightConditioned
+from fpctl.env import (
+    ForcePositionEnv,
+    HeightPenalty,
+    HeightPotential,
+    InputScale,
+    RewardScale,
+    WeightConditioned,
+)
 from fpctl.errors import FpctlError
 from fpctl.learn.settings import SACSettings, load_sac_settings
 from fpctl.metrics import OFFSET_HEIGHT, episode_metrics, height_offsets
@@ -366,6 +373,8 @@ def _training_env(config: Config, s: SACSettings, scenario: Scenario | None = No
         env = WeightConditioned(env, (s.w_p_low, s.w_p_high))
     # SAC learns from the scaled reward; the logs take info["task_reward"], the task's own in full precision (the
     # reward stable-baselines3 hands its callbacks is float32), so a run's logs are the same with any scale.
+    if s.height_penalty > 0:  # a departure from the paper's reward (docs/decisions.rst), in training only
+        env = HeightPenalty(env, s.height_penalty)
     if s.height_potential > 0:  # shaped before scaling, so that the scale applies to the shaped reward
         env = HeightPotential(env, s.height_potential, s.gamma)
     env = RewardScale(env, s.reward_scale, s.reward_shift)
@@ -384,7 +393,6 @@ def _progress(show: bool) -> Any:
         TimeElapsedColumn,
         TimeRemainingColumn,
     )
-
     from rich.text import Text
 
     class TrainingProgress(Progress):

@@ -759,6 +759,36 @@ def test_height_potential_is_potential_based_and_leaves_the_logs_the_task_s(tmp_
         SACSettings(height_potential=1.0, gamma=1.0)
 
 
+def test_height_penalty_adds_its_term_to_what_sac_learns_from_only(tmp_path):
+    """height_penalty = 5 (a departure from the paper's reward): each learned reward is the task's less
+    5 w_p |y_err| of the plant's height, dR/dw_p gives another weight's exactly, and the logs keep the task's."""
+    from fpctl.env import HeightPenalty
+    from fpctl.learn import checkpoint
+
+    actions = np.random.default_rng(4).uniform(-1, 1, size=(100, 2))
+    rewards = {}
+    for w in (0.5, 0.2):
+        env = HeightPenalty(ForcePositionEnv(SHORT), 5.0)
+        env.reset(seed=12, options={"w_p": w})
+        rewards[w] = []
+        for a in actions:
+            _, r, _, _, info = env.step(a)
+            assert r == pytest.approx(info["task_reward"] - 5.0 * w * abs(info["target_y"] - info["y"]), abs=1e-12)
+            rewards[w].append((r, info["dR_dw_p"]))
+    got = np.array([r + (0.2 - 0.5) * d for r, d in rewards[0.5]])
+    np.testing.assert_allclose(got, [r for r, _ in rewards[0.2]], rtol=1e-9, atol=1e-9)
+
+    s = dict(TINY, learning_starts=300, eval_every=300, checkpoint_every=300, bf16=False)
+    logs, buffers = [], []
+    for k in (0.0, 5.0):
+        out = tmp_path / f"pen{k:g}"
+        train(out, seed=6, steps=300, config=SHORT, settings=SACSettings(**s, height_penalty=k), progress=False)
+        model, _ = checkpoint.load(out / "checkpoint", lambda st: ForcePositionEnv(SHORT, curriculum=True))
+        buffers.append(model.replay_buffer.rewards[:300, 0].copy())
+        logs.append((out / "episodes.csv").read_text())
+    assert np.all(buffers[1] < buffers[0]) and logs[0] == logs[1]
+
+
 def test_y_err_gain_scales_what_the_networks_read_and_the_policy_records_it(tmp_path):
     """y_err_gain = 10: the networks read the height error ten times larger, in training, in its greedy
     evaluations and in the exported policy (input_scale), while the environment's observation is the task's."""

@@ -3,12 +3,13 @@
 - :class:`ForcePositionEnv` (:mod:`fpctl.env.force_position`): the task of task §1–6;
 - :class:`WeightConditioned` (:mod:`fpctl.env.wrappers`): the reward's position
   weight as an extra observation; :class:`RewardScale` and :class:`InputScale`: the reward and the inputs
-  scaled for learning; :class:`HeightPotential`: potential-based shaping of the height term;
+  scaled for learning; :class:`HeightPotential`: potential-based shaping of the height term; :class:`HeightPenalty`: a
+  stronger height term (a departure from the paper's reward);
 - :func:`~fpctl.env.render.render_arm` (:mod:`fpctl.env.render`): the ``rgb_array`` frame.
 """
 
 from fpctl.env.force_position import ForcePositionEnv, ResetOptionError, SimulationDiverged
-from fpctl.env.wrappers import HeightPotential, InputScale, RewardScale, WeightConditioned
+from fpctl.env.wrappers import HeightPenalty, HeightPotential, InputScale, RewardScale, WeightConditioned
 
-__all__ = ["ForcePositionEnv", "HeightPotential", "InputScale", "ResetOptionError", "RewardScale", "SimulationDiverged",
+__all__ = ["ForcePositionEnv", "HeightPenalty", "HeightPotential", "InputScale", "ResetOptionError", "RewardScale", "SimulationDiverged",
            "WeightConditioned"]

@@ -10,7 +10,7 @@ from gymnasium import spaces
 
 from fpctl.config import ConfigError
 
-__all__ = ["InputScale", "RewardScale", "WeightConditioned"]
+__all__ = ["HeightPenalty", "HeightPotential", "InputScale", "RewardScale", "WeightConditioned"]
 
 
 class WeightConditioned(gym.Wrapper):
@@ -155,6 +155,38 @@ class HeightPotential(gym.Wrapper):
         self.potential, self._dphi = phi, dphi
         return obs, float(r) + shaping, term, trunc, info
 
+
+
+class HeightPenalty(gym.Wrapper):
+    """A departure from the paper's reward, for learning from: ``−gain · w_p · |y_err|`` more per step, the
+    task's own reward in ``info["task_reward"]``.
+
+    Unlike :class:`HeightPotential` this changes the optimum, towards the target height: the paper's
+    ``−w_p c y_err²`` is −0.007 per step at 3 cm off (``c = 15``, ``w_p = 0.5``), beside a contact bonus of 8,
+    where ``gain = 5`` adds −0.075. ``info["dR_dw_p"]`` gets the term's derivative, so relabelling stays exact.
+
+    >>> from fpctl.env import ForcePositionEnv
+    >>> env = HeightPenalty(ForcePositionEnv(), 5.0)
+    >>> _ = env.reset(seed=0)
+    >>> _, r, _, _, info = env.step([0.0, 0.0])
+    >>> e = abs(info["target_y"] - info["y"])
+    >>> bool(abs(r - (info["task_reward"] - 5.0 * info["w_p"] * e)) < 1e-12)
+    True
+    """
+
+    def __init__(self, env: gym.Env, gain: float) -> None:
+        super().__init__(env)
+        if not (np.isfinite(gain) and gain >= 0):
+            raise ConfigError(f"height_penalty: must be a finite number >= 0, got {gain!r}")
+        self.gain = float(gain)
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        obs, r, term, trunc, info = self.env.step(action)
+        d = -self.gain * abs(float(info["target_y"]) - float(info["y"]))
+        info = {"task_reward": float(r)} | info
+        if "dR_dw_p" in info:
+            info["dR_dw_p"] = info["dR_dw_p"] + d
+        return obs, float(r) + float(info["w_p"]) * d, term, trunc, info
 
 class InputScale(gym.ObservationWrapper):
     """The observation times fixed factors, as an agent's networks read it (an input normalisation of the
