@@ -8,8 +8,8 @@
 - :func:`~fpctl.env.render.render_arm` (:mod:`fpctl.env.render`): the ``rgb_array`` frame.
 """
 
-from fpctl.env.force_position import ForcePositionEnv, ResetOptionError, SimulationDiverged
+from fpctl.env.force_position import ForcePositionEnv, ResetOptionError, SimulationDiverged, plant_scenario, task_config
 from fpctl.env.wrappers import HeightPenalty, HeightPotential, InputScale, RewardScale, WeightConditioned
 
 __all__ = ["ForcePositionEnv", "HeightPenalty", "HeightPotential", "InputScale", "ResetOptionError", "RewardScale", "SimulationDiverged",
-           "WeightConditioned"]
+           "WeightConditioned", "plant_scenario", "task_config"]

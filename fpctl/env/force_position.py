@@ -188,7 +188,7 @@ class ForcePositionEnv(gym.Env):
     Parameters
     ----------
     config : Config, dict, str or path, optional
-        The task (:func:`~fpctl.env.force_position.task_config`): a :class:`~fpctl.config.Config`, a
+        The task (:func:`~fpctl.env.task_config`): a :class:`~fpctl.config.Config`, a
         nested dict of overrides of the defaults (``{"wall": {"stiffness": 5000}}``, checked as ``--set``
         is), or the path of a TOML file (as ``--config`` reads it). Default: the task's defaults.
     curriculum : bool, default False
@@ -199,7 +199,7 @@ class ForcePositionEnv(gym.Env):
         The physics backend (:func:`fpctl.physics.make_stepper`).
     scenario : Scenario, str or path, optional
         How the simulated plant differs from ``config`` (:mod:`fpctl.scenario`;
-        :func:`~fpctl.env.force_position.plant_scenario`: a :class:`~fpctl.scenario.Scenario`, a shipped
+        :func:`~fpctl.env.plant_scenario`: a :class:`~fpctl.scenario.Scenario`, a shipped
         scenario's name or a scenario TOML file, as ``--scenario`` takes them):
         its fields are drawn at every reset from a generator seeded by the reset's
         seed. ``config`` stays the nominal task (what controllers are told; the
