@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import csv
 import functools
-import hashlib
 import io
 import json
 import math
@@ -44,7 +43,7 @@ import numpy as np
 from fpctl import executors
 from fpctl._io import check_output, output_lock, whole_folder, write_atomic
 from fpctl.config import Config, ConfigError, Settings, check_keys, load_settings
-from fpctl.controllers import Controller, _data_files, fingerprint, get_spec, make
+from fpctl.controllers import Controller, fingerprint, get_spec, make
 from fpctl.env import ForcePositionEnv
 from fpctl.metrics import Aggregate, EpisodeMetrics, aggregate, aggregate_seeds, episode_metrics
 from fpctl.model import arm_name
@@ -181,19 +180,14 @@ def checked_ctrl_set(ctrl_set: Mapping[str, Mapping[str, Any]] | None, names: Se
 
 
 def settings_fingerprint(name: str, config: Config, overrides: Mapping[str, Any] | None = None) -> str:
-    """:func:`fpctl.controllers.fingerprint` of controller ``name``, and with ``overrides`` (``--ctrl-set``) a digest
-    of it, of them and of the files the overridden settings load (a policy they name): what keys a kept result.
+    """:func:`fpctl.controllers.fingerprint` of controller ``name`` built with ``overrides`` (``--ctrl-set``):
+    the overridden values and the files they load (a policy they name) are hashed; what keys a kept result.
 
     Without overrides it is the controller's fingerprint itself (results kept before overrides existed match).
     """
-    digest = fingerprint(name, config)
     if not overrides:
-        return digest
-    settings, provenance = settings_with(name, config, overrides)
-    h = hashlib.sha256(digest.encode() + json.dumps(provenance["ctrl_set"], sort_keys=True, default=str).encode())
-    for path in _data_files(get_spec(name).load(), settings, arm_name(config)):
-        h.update(path.read_bytes() if path.is_file() else b"missing:" + str(path).encode())
-    return h.hexdigest()[:16]
+        return fingerprint(name, config)
+    return fingerprint(name, config, settings_with(name, config, overrides)[0])
 
 
 def _plain(settings: Any) -> Any:

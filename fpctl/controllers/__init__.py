@@ -147,7 +147,7 @@ def make(name: str, config: Any = None, settings: Any = None, **kwargs: Any) -> 
     return get_spec(name).load()(config or Config(), settings=settings, **kwargs)
 
 
-def fingerprint(controller: str, config: Config | None = None) -> str:
+def fingerprint(controller: str, config: Config | None = None, settings: Any = None) -> str:
     """A digest of a controller as it is loaded for the task ``config``'s arm.
 
     It covers what :meth:`Controller.__init__` reads for that arm
@@ -168,6 +168,9 @@ def fingerprint(controller: str, config: Config | None = None) -> str:
         A name :func:`get_spec` knows.
     config : Config, optional
         The task the controller is built for; ``None``: the task's defaults (the paper's arm).
+    settings : Settings, optional
+        The settings it is built with, where they are not the ones it loads (``--ctrl-set`` overrides):
+        their values and the files they load are hashed instead; the loaded file's bytes still are.
 
     Returns
     -------
@@ -187,7 +190,8 @@ def fingerprint(controller: str, config: Config | None = None) -> str:
     cfg = config if config is not None else Config()
     arm = arm_name(cfg)
     cls = get_spec(controller).load()
-    settings, provenance = load_settings(cls.Settings, None, cls.name, arm=arm)
+    loaded, provenance = load_settings(cls.Settings, None, cls.name, arm=arm)
+    settings = loaded if settings is None else settings
     h = hashlib.sha256(json.dumps(asdict(settings), sort_keys=True, default=str).encode())
     if "file" in provenance:  # which shipped file (the arm's own or the paper's), and its bytes
         path = Path(provenance["file"])
