@@ -1,13 +1,16 @@
 """Atomic file writes and result folders written as a whole (results are never left half-written),
-output folders checked before any work, finding a job's earlier result, and one writer per run folder."""
+output folders checked before any work, finding a job's earlier result, one writer per run folder, and what
+C libraries write to the process's standard streams, captured."""
 
 from __future__ import annotations
 
 import contextlib
 import glob
+import io
 import json
 import os
 import shutil
+import sys
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -15,8 +18,8 @@ from typing import Any
 
 from fpctl.errors import FpctlError
 
-__all__ = ["FolderInUse", "OutputError", "check_output", "deferred_signals", "finished_result", "folder_lock",
-           "output_lock", "recover_folder", "swap_in", "whole_folder", "write_atomic"]
+__all__ = ["FolderInUse", "OutputError", "captured_fd", "check_output", "deferred_signals", "finished_result",
+           "folder_lock", "output_lock", "recover_folder", "swap_in", "whole_folder", "write_atomic"]
 
 
 class OutputError(FpctlError, OSError):
@@ -177,6 +180,35 @@ def deferred_signals() -> Iterator[None]:
                 handler(n, None)
             elif handler == signal.SIG_DFL:
                 signal.raise_signal(n)
+
+
+@contextlib.contextmanager
+def captured_fd(fd: int) -> Iterator[io.StringIO]:
+    """What the process writes to file descriptor ``fd`` (1: stdout, 2: stderr) during the block, kept from it.
+
+    The descriptor itself is pointed at a temporary file (``os.dup2``), so the
+    writes of C and C++ libraries are caught too (urdfdom's parse errors,
+    qpOASES's banner), not only Python's; it is restored in a ``finally``. The
+    yielded buffer holds the text once the block has ended, raised or not.
+    Process-wide: another thread's writes during the block are caught as well.
+    """
+    stream = {1: sys.stdout, 2: sys.stderr}.get(fd)
+    caught = io.StringIO()
+    with tempfile.TemporaryFile() as tmp:
+        if stream is not None:
+            stream.flush()  # what Python wrote before the block goes where it was going
+        saved = os.dup(fd)
+        try:
+            os.dup2(tmp.fileno(), fd)
+            yield caught
+        finally:
+            if stream is not None:
+                with contextlib.suppress(OSError, ValueError):  # a closed stream must not keep fd redirected
+                    stream.flush()
+            os.dup2(saved, fd)
+            os.close(saved)
+            tmp.seek(0)
+            caught.write(tmp.read().decode(errors="replace"))
 
 
 def _umask() -> int:

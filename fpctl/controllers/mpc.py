@@ -73,6 +73,7 @@ from typing import Any
 
 import numpy as np
 
+from fpctl._io import captured_fd
 from fpctl.config import Settings, param
 from fpctl.controllers.base import Controller, WallEstimate
 
@@ -404,7 +405,7 @@ class MPC(Controller):
         else:
             opts = {"error_on_fail": False, "warm_start_primal": True,
                     "osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": cap, "polish": True}}
-        with _quiet_stdout():  # qpOASES prints its licence banner to stdout for every solver it builds
+        with captured_fd(1):  # qpOASES prints its licence banner to stdout for every solver it builds
             return ca.conic(f"mpc_qp_{plugin}", plugin, {"h": Hs, "a": As}, opts)
 
     def _ipopt(self, nlp: dict, max_iter: int) -> Any:
@@ -694,23 +695,3 @@ class _Iterate:
                 return (w if best is None else best), True, i + 1
             best = w
         return best, False, self.n
-
-
-class _quiet_stdout:
-    """Silence the process's C-level standard output (file descriptor 1) for a block."""
-
-    def __enter__(self) -> None:
-        import os
-        import sys
-
-        sys.stdout.flush()
-        self._saved = os.dup(1)
-        self._null = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(self._null, 1)
-
-    def __exit__(self, *exc: Any) -> None:
-        import os
-
-        os.dup2(self._saved, 1)
-        os.close(self._saved)
-        os.close(self._null)
