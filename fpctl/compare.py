@@ -44,7 +44,7 @@ from fpctl import executors
 from fpctl._io import check_output, output_lock, whole_folder, write_atomic
 from fpctl.config import Config, ConfigError, Settings, check_keys, load_settings
 from fpctl.controllers import Controller, fingerprint, get_spec, make
-from fpctl.env import ForcePositionEnv
+from fpctl.env import ForcePositionEnv, task_arm
 from fpctl.metrics import Aggregate, EpisodeMetrics, aggregate, aggregate_seeds, episode_metrics
 from fpctl.model import arm_name
 from fpctl.plots import fig8
@@ -229,6 +229,7 @@ def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int 
     """
     for n in names:
         get_spec(n)  # unknown names fail before any work
+    task_arm(config)  # so does an arm that cannot be loaded or cannot do the task (before the progress bar)
     overrides = checked_ctrl_set(ctrl_set, names, config)  # so do overrides the settings refuse
     for n, items in overrides.items():
         chosen = sorted({"seed", "policy"} & set(items))

@@ -351,6 +351,15 @@ class ArmModel:
         """In-plane distances joint→joint→end effector (m), from the model's placements."""
         return np.linalg.norm(np.diff(self.points(pin.neutral(self.model)), axis=0), axis=1)
 
+    @functools.cached_property
+    def reach(self) -> tuple[np.ndarray, float, float]:
+        """Where the end effector can be, joint limits aside: the shoulder's in-plane position (m, the first
+        joint's origin) and the nearest and farthest distances from it (m), ``max(0, 2 max(l) - sum(l))`` and
+        ``sum(l)`` of :attr:`link_lengths` (for two links ``|l1 - l2|`` and ``l1 + l2``)."""
+        lengths = self.link_lengths
+        far = float(np.sum(lengths))
+        return self.points(pin.neutral(self.model))[0], max(0.0, 2.0 * float(np.max(lengths)) - far), far
+
     def ik(self, x: float, y: float, elbow: str = "up") -> np.ndarray:
         """Inverse kinematics (rad): closed form for two links, numerical for more.
 
@@ -561,15 +570,25 @@ def arm_name(config: Config) -> str:
 
 
 def arm_from_config(config: Config) -> ArmModel:
-    """A fresh :class:`ArmModel` (its own ``pin.Data``) for ``config.arm``.
+    """A fresh :class:`ArmModel` (its own ``pin.Data``) for ``config.arm``, checked for the task.
 
     The URDF (:func:`resolve_urdf`), end-effector frame and gravity, with the configured
-    payload and mass and damping scales (:meth:`ArmModel.perturbed`).
+    payload and mass and damping scales (:meth:`ArmModel.perturbed`). Every user of the task's
+    arm (the environment, ``fpctl model``, the controllers) loads it here, so here it is checked
+    once for what the task needs of any arm: a positive, finite effort limit on every joint (the
+    action is the torque over it). ``ArmModel`` itself takes an arm without them (``double_pendulum``).
+
+    Raises
+    ------
+    ModelError
+        The file or robot cannot be used (:class:`ArmModel`).
+    ConfigError
+        A joint without a positive effort limit, or a malformed ``arm.posture``.
     """
+    from fpctl.config import ConfigError
+
     a = config.arm
     if a.robot:
-        from fpctl.config import ConfigError
-
         joints = _moving_joints(a.joints) or None
         posture = {}
         for item in (t.strip() for t in a.posture.split(",") if t.strip()):
@@ -586,7 +605,16 @@ def arm_from_config(config: Config) -> ArmModel:
         arm = ArmModel(robot=a.robot, gravity=g, ee_frame=frame, joints=joints, posture=posture)
     else:
         arm = ArmModel(resolve_urdf(a.urdf), gravity=(0.0, a.gravity, 0.0), ee_frame=a.ee_frame)
+    if not np.all(np.isfinite(arm.effort_limit) & (arm.effort_limit > 0)):
+        field = "arm.robot" if a.robot else "arm.urdf"
+        raise ConfigError(f"{field}: every joint needs a positive effort limit, got {_effort_limits(arm)} N m")
     return arm.perturbed(a.payload, a.mass_scale, a.damping_scale)
+
+
+def _effort_limits(arm: ArmModel) -> str:
+    """The effort limits as ``joint1=0, joint2=20`` (the joints' names from the model)."""
+    names = list(arm.model.names)[1:]
+    return ", ".join(f"{n}={v:g}" for n, v in zip(names, arm.effort_limit))
 
 
 def _moving_joints(text: str) -> list[str]:

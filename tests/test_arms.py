@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from fpctl.cli import main
 from fpctl.config import Config
 from fpctl.controllers import ControllerError, make
 from fpctl.env import ForcePositionEnv
@@ -286,3 +288,78 @@ def test_speed_limits_need_the_urdf_velocity_limits(tmp_path):
     with pytest.raises(ConfigError, match="joint_speed: every joint needs"):
         min_time_to_wall(seed=1000, config=cfg, intervals=5, joint_speed=1.0)
     np.testing.assert_array_equal(arm_from_config(Config()).speed_limits("x"), [30.0, 30.0])
+
+
+# -- an arm fpctl cannot use: one line, exit status 2, before any output -------------------------------------
+
+
+def _paper_urdf_with(tmp_path: Path, name: str, change) -> Path:
+    """A copy of the paper's URDF, ``change(tree)`` applied, written to ``tmp_path / name``."""
+    import xml.etree.ElementTree as ET
+
+    from fpctl.model import default_urdf
+
+    tree = ET.parse(default_urdf())
+    change(tree)
+    tree.write(tmp_path / name)
+    return tmp_path / name
+
+
+def _first_joint(tree):
+    return next(j for j in tree.iter("joint") if j.get("type") == "revolute")
+
+
+def test_effort_limits_are_checked_by_model_as_by_compare(tmp_path, capsys):
+    def no_effort(tree):
+        _first_joint(tree).find("limit").set("effort", "0")
+
+    path = _paper_urdf_with(tmp_path, "zero_effort.urdf", no_effort)
+    for command in (["model"], ["compare", "--controllers", "pid", "--episodes", "1", "--out", str(tmp_path / "o")]):
+        assert main([*command, "--set", f'arm.urdf="{path}"']) == 2
+        out, err = capsys.readouterr()
+        assert out == ""
+        assert err == f"fpctl {command[0]}: error: arm.urdf: every joint needs a positive effort limit, got joint1=0, " \
+                      "joint2=20 N m\n"
+
+
+def test_a_wall_out_of_reach_is_refused_before_any_output(tmp_path, capsys):
+    """A 0.95 m arm and its wall 1.02 m from the shoulder: one line naming both distances, no progress bar."""
+    def shorter(tree):
+        next(j for j in tree.iter("joint") if j.get("name") == "ee_fixed").find("origin").set("xyz", "0.45 0 0")
+
+    path = _paper_urdf_with(tmp_path, "short.urdf", shorter)
+    argv = ["compare", "--controllers", "pid", "--episodes", "1", "--out", str(tmp_path / "o"),
+            "--set", f'arm.urdf="{path}"', "--set", "wall.x=1.0", "--set", "task.target_y=0.2"]
+    assert main(argv) == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert err == ("fpctl compare: error: wall.x, task.target_y: the wall's contact point (1, 0.2) m cannot be "
+                   "reached: 1.02 m from the shoulder, beyond the arm's reach of 0.95 m\n")
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_task_is_checked_against_the_arms_reach():
+    from fpctl.config import ConfigError
+    from fpctl.env import task_arm
+
+    for cfg in (Config(), THREE, UR5_TASK):  # the shipped arms reach all of their tasks' points
+        for rand in ("false", "true"):
+            for curriculum in (False, True):
+                task_arm(cfg.with_overrides([f"task.randomize_target={rand}"]), curriculum)
+    for overrides, curriculum, message in [
+        (["init.x_range=[0.6, 0.7]"], False,
+         ("init.x_range, init.y_range: the start position (0.7, 0.7) m cannot be reached: 0.9899 m from the "
+          "shoulder, beyond the arm's reach of 0.9 m")),
+        (["init.x_range=[-0.05, 0.05]", "init.y_range=[0.02, 0.05]"], False,
+         ("init.x_range, init.y_range: the start position (0, 0.02) m cannot be reached: 0.02 m from the shoulder, "
+          "nearer than the arm can fold (0.1 m)")),
+        (["task.randomize_target=true", "task.target_y_range=[0.1, 0.6]"], False,
+         "wall.x, task.target_y_range: the wall's contact point (0.72, 0.6) m cannot be reached: 0.9372 m"),
+        (["init.near_wall_y_range=[0.2, 0.6]"], True,
+         "wall.x, init.near_wall_d_range, init.near_wall_y_range: the near-wall start position (0.715, 0.6) m"),
+    ]:
+        with pytest.raises(ConfigError, match="^" + re.escape(message)):
+            task_arm(Config().with_overrides(overrides), curriculum)
+    task_arm(Config().with_overrides(["init.near_wall_y_range=[0.2, 0.6]"]))  # no curriculum, no near-wall starts
+    with pytest.raises(ConfigError, match="the wall's contact point"):
+        ForcePositionEnv(Config().with_overrides(["wall.x=0.95"]))  # the environment loads its arm there

@@ -8,8 +8,15 @@
 - :func:`~fpctl.env.render.render_arm` (:mod:`fpctl.env.render`): the ``rgb_array`` frame.
 """
 
-from fpctl.env.force_position import ForcePositionEnv, ResetOptionError, SimulationDiverged, plant_scenario, task_config
+from fpctl.env.force_position import (
+    ForcePositionEnv,
+    ResetOptionError,
+    SimulationDiverged,
+    plant_scenario,
+    task_arm,
+    task_config,
+)
 from fpctl.env.wrappers import HeightPenalty, HeightPotential, InputScale, RewardScale, WeightConditioned
 
 __all__ = ["ForcePositionEnv", "HeightPenalty", "HeightPotential", "InputScale", "ResetOptionError", "RewardScale", "SimulationDiverged",
-           "WeightConditioned", "plant_scenario", "task_config"]
+           "WeightConditioned", "plant_scenario", "task_arm", "task_config"]

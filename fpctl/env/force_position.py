@@ -20,7 +20,7 @@ from fpctl.observation import Layout
 from fpctl.physics import make_stepper
 from fpctl.scenario import Scenario, generator, load_scenario
 
-__all__ = ["ForcePositionEnv", "ResetOptionError", "SimulationDiverged", "plant_scenario", "task_config"]
+__all__ = ["ForcePositionEnv", "ResetOptionError", "SimulationDiverged", "plant_scenario", "task_arm", "task_config"]
 
 _OPTION_KEYS = ("q", "v", "target_y", "ee", "w_p")
 #: The largest magnitude each reset option may have (its unit): the config's own bound for the target height and
@@ -87,6 +87,57 @@ def plant_scenario(scenario: Scenario | str | os.PathLike[str] | None) -> Scenar
         return load_scenario(os.fspath(scenario))
     raise ConfigError("scenario must be an fpctl.scenario.Scenario, a shipped scenario's name or the path of a "
                       f"scenario TOML file, got {type(scenario).__name__}")
+
+
+def task_arm(config: Config, curriculum: bool = False) -> ArmModel:
+    """The task's arm (:func:`~fpctl.model.arm_from_config`), checked against the task before any episode.
+
+    The arm must reach every point the task can ask of it: the wall's contact point at the target height
+    (``(wall.x, task.target_y)``, or the segment along ``task.target_y_range`` with ``task.randomize_target``),
+    the start region (``init.x_range`` by ``init.y_range``) and, with ``curriculum``, the near-wall start
+    region. Each such rectangle's farthest point from the shoulder must lie within the arm's reach and its
+    nearest must not lie nearer than the arm can fold (:attr:`ArmModel.reach <fpctl.model.ArmModel.reach>`).
+    The environment loads its arm here, and ``fpctl compare`` calls it before drawing its progress bar.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the fields, the point, its distance from the shoulder and the arm's reach; or
+        what :func:`~fpctl.model.arm_from_config` refuses (an effort limit that is not positive).
+    ModelError
+        A URDF or robot that cannot be used.
+
+    Examples
+    --------
+    >>> task_arm(Config().with_overrides(["wall.x=1.0"]))  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    fpctl.config.ConfigError: wall.x, task.target_y: ... 1.033 m from the shoulder, beyond the arm's reach of 0.9 m
+    """
+    arm = arm_from_config(config)
+    t, init, w = config.task, config.init, config.wall
+    regions = [("wall.x, task.target_y_range" if t.randomize_target else "wall.x, task.target_y",
+                "the wall's contact point", (w.x, w.x), t.target_y_range if t.randomize_target else (t.target_y,) * 2),
+               ("init.x_range, init.y_range", "the start position", init.x_range, init.y_range)]
+    if curriculum:
+        d = init.near_wall_d_range
+        regions.append(("wall.x, init.near_wall_d_range, init.near_wall_y_range", "the near-wall start position",
+                        (w.x - d[1], w.x - d[0]), init.near_wall_y_range))
+    shoulder, near, far = arm.reach
+    for fields, what, xs, ys in regions:
+        corners = np.array([(x, y) for x in xs for y in ys], dtype=float)
+        farthest = corners[np.argmax(np.linalg.norm(corners - shoulder, axis=1))]
+        nearest = np.clip(shoulder, corners.min(axis=0), corners.max(axis=0))  # the rectangle's point nearest it
+        d_far, d_near = (float(np.linalg.norm(p - shoulder)) for p in (farthest, nearest))
+        if d_far > far:
+            p, dist, limit = farthest, d_far, f"beyond the arm's reach of {far:.4g} m"
+        elif d_near < near:
+            p, dist, limit = nearest, d_near, f"nearer than the arm can fold ({near:.4g} m)"
+        else:
+            continue
+        raise ConfigError(f"{fields}: {what} ({p[0]:.4g}, {p[1]:.4g}) m cannot be reached: {dist:.4g} m from the "
+                          f"shoulder, {limit}")
+    return arm
 
 
 class ResetOptionError(FpctlError, ValueError):
@@ -251,16 +302,14 @@ class ForcePositionEnv(gym.Env):
         self.plant = config  # this episode's plant: config with the scenario's draws
         self.drawn: dict[str, Any] = {}
         self._scenario_rng = generator(None)
-        self.arm = arm_from_config(config)
+        self.arm = task_arm(config, self.curriculum)
         n = self._n = self.arm.nq
         self.layout = Layout(n)  # where each quantity sits in the observation (task §4)
         self.law = ContactLaw(config.wall)
         t = config.task
         # The stepper gets an arm (and pin.Data) of its own: ik, render and users of env.arm never touch it.
         self._stepper = make_stepper(backend, arm_from_config(config), self.law, t.dt, t.substeps)
-        self.tau_max = self.arm.effort_limit.copy()
-        if not np.all(self.tau_max > 0):
-            raise ConfigError(f"arm.urdf: every joint needs a positive effort limit, got {self.tau_max}")
+        self.tau_max = self.arm.effort_limit.copy()  # positive: arm_from_config checked them
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
         low, high = self.layout.bounds()
         self.observation_space = spaces.Box(low, high, dtype=np.float64)
