@@ -55,6 +55,8 @@ from __future__ import annotations
 
 import functools
 import os
+import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -62,6 +64,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from fpctl._io import captured_fd
 from fpctl.errors import FpctlError
 from fpctl.resources import shipped
 
@@ -104,6 +107,53 @@ def _revolute_axis(joint: Any) -> np.ndarray:
     raise ModelError(f"joint type {short} is not supported: fpctl handles serial chains of revolute joints")
 
 
+def _parse_urdf(path: Path) -> Any:
+    """``pin.buildModelFromUrdf(path)``, with urdfdom's reason for a refusal in one :class:`ModelError` line.
+
+    urdfdom, the C++ parser under Pinocchio, writes why it refuses a file to the
+    process's stderr (``Error:`` lines, each followed by an ``at line N in
+    file.cpp`` line, the first the cause, the later ones its consequences) and
+    Pinocchio then raises only "does not contain a valid URDF model". The parse
+    runs with file descriptor 2 captured (:func:`~fpctl._io.captured_fd`); none
+    of it reaches the terminal, and the error names the first ``Error:`` line's
+    text (:func:`_parser_reason`).
+    """
+    try:
+        with captured_fd(2) as said:
+            model = pin.buildModelFromUrdf(str(path))
+    except (RuntimeError, ValueError) as exc:
+        raise ModelError(f"cannot parse URDF {path}: {_parser_reason(said.getvalue()) or exc}") from None
+    # A file that parses has left urdfdom silent in every case tried (the shipped arms, an undefined material,
+    # a negative mass), but it logs warnings at its default level: what it says then is about this file, and
+    # is passed on as a Python warning (one per message, filterable, an error under the tests' settings), not
+    # dropped and not printed raw.
+    for line in _parser_lines(said.getvalue()):
+        warnings.warn(f"URDF {path}: {line}", stacklevel=3)
+    return model
+
+
+def _parser_lines(text: str) -> list[str]:
+    """urdfdom's messages as lines: ``at line N in file.cpp`` left out, spaces collapsed, ``Error:`` kept."""
+    lines = (" ".join(line.split()) for line in text.splitlines())
+    return [line for line in lines if line and not re.fullmatch(r"at line \d+ in \S+", line)]
+
+
+def _parser_reason(text: str) -> str:
+    """The reason in urdfdom's stderr: its first ``Error:`` line, without the prefix; empty if there is none.
+
+    tinyxml2's messages for a file that is not XML (``Error=XML_ERROR_PARSING_ELEMENT ErrorID=6 (0x6) Line
+    number=1: ...``) become ``not well-formed XML (XML_ERROR_PARSING_ELEMENT at line 1: ...)``.
+    """
+    errors = [line.removeprefix("Error:").strip() for line in _parser_lines(text) if line.startswith("Error:")]
+    if not errors:
+        return ""
+    xml = re.fullmatch(r"Error=(\w+) ErrorID=\d+ \(0x[0-9a-fA-F]+\) Line number=(\d+)(?::\s*(.*))?", errors[0])
+    if xml:
+        where = f" at line {xml[2]}" if xml[2] != "0" else ""
+        return f"not well-formed XML ({xml[1]}{where}" + (f": {xml[3]})" if xml[3] else ")")
+    return errors[0]
+
+
 class ArmModel:
     """A serial revolute arm loaded from URDF into Pinocchio, with its own ``pin.Data``.
 
@@ -144,8 +194,9 @@ class ArmModel:
     Raises
     ------
     ModelError
-        If the file is missing or unreadable, a joint is not revolute, the axes are
-        not parallel, or the end-effector frame does not exist.
+        If the file is missing or unreadable (the parser's reason in the message), a
+        joint is not revolute, the axes are not parallel or not along a world axis,
+        or the end-effector frame does not exist.
     """
 
     def __init__(
@@ -175,10 +226,7 @@ class ArmModel:
             path = Path(urdf) if urdf is not None else default_urdf()
             if not path.is_file():
                 raise ModelError(f"URDF file not found: {path}")
-            try:
-                model = pin.buildModelFromUrdf(str(path))
-            except (RuntimeError, ValueError) as exc:
-                raise ModelError(f"cannot parse URDF {path}: {exc}") from exc
+            model = _parse_urdf(path)
             self.source = str(path.resolve())
             default_gravity = np.array([0.0, -9.81, 0.0])
             default_frame = "ee"

@@ -309,6 +309,38 @@ def _first_joint(tree):
     return next(j for j in tree.iter("joint") if j.get("type") == "revolute")
 
 
+def _broken_urdf(tmp_path: Path, kind: str) -> Path:
+    if kind == "not_xml":
+        (tmp_path / "not_xml.urdf").write_text("this is not XML <robot\n")
+        return tmp_path / "not_xml.urdf"
+    if kind == "no_limit":
+        return _paper_urdf_with(tmp_path, "no_limit.urdf", 
+                                lambda t: _first_joint(t).remove(_first_joint(t).find("limit")))
+    return _paper_urdf_with(tmp_path, "no_effort.urdf", lambda t: _first_joint(t).find("limit").attrib.pop("effort"))
+
+
+@pytest.mark.parametrize(("kind", "reason"), [
+    ("no_limit", "Joint [joint1] is of type REVOLUTE but it does not specify limits"),
+    ("no_effort", "joint [joint1]: limit has no effort"),
+    ("not_xml", "not well-formed XML (XML_ERROR_PARSING_ELEMENT at line 1: XMLElement name=robot)"),
+])
+@pytest.mark.parametrize("command", [["model"], ["compare", "--controllers", "pid", "--episodes", "1"]],
+                         ids=["model", "compare"])
+def test_a_broken_urdf_is_one_line_with_the_parsers_reason(tmp_path, kind, reason, command):
+    """urdfdom, the C++ parser, writes its reasons to the process's stderr: in a fresh process (so that what
+    reaches file descriptors 1 and 2 is checked), only fpctl's one line, with the reason, reaches them."""
+    import subprocess
+    import sys
+
+    path = _broken_urdf(tmp_path, kind)
+    proc = subprocess.run([sys.executable, "-m", "fpctl.cli", *command, "--set", f'arm.urdf="{path}"',
+                           *(["--out", str(tmp_path / "out")] if command[0] == "compare" else [])],
+                          check=False, capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stdout == ""
+    assert proc.stderr == f"fpctl {command[0]}: error: cannot parse URDF {path}: {reason}\n"
+
+
 def test_effort_limits_are_checked_by_model_as_by_compare(tmp_path, capsys):
     def no_effort(tree):
         _first_joint(tree).find("limit").set("effort", "0")

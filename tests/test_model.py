@@ -9,6 +9,7 @@ plane for the ``example-robot-data`` double pendulum).
 
 from __future__ import annotations
 
+import os
 import pickle
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -393,6 +394,41 @@ def test_bad_shapes_raise_model_error(arm: ArmModel, call) -> None:
 def test_missing_urdf_raises_model_error(tmp_path: Path) -> None:
     with pytest.raises(ModelError, match="not found"):
         ArmModel(tmp_path / "no_such_arm.urdf")
+
+
+def test_the_parsers_reason_is_the_error_and_its_words_are_kept_from_the_terminal(tmp_path: Path, capfd) -> None:
+    """urdfdom (C++) writes its reasons to file descriptor 2; they become the ModelError's one line, and a
+    successful parse's messages become Python warnings: nothing reaches the terminal either way."""
+    import pinocchio as pin
+
+    from fpctl.model import _parser_reason
+
+    no_limit = ET.parse(default_urdf())
+    joint = next(j for j in no_limit.iter("joint") if j.get("type") == "revolute")
+    joint.remove(joint.find("limit"))
+    no_limit.write(tmp_path / "no_limit.urdf")
+    with pytest.raises(ModelError, match=r"no_limit.urdf: Joint \[joint1\] is of type REVOLUTE but it does not "
+                                         r"specify limits$"):
+        ArmModel(tmp_path / "no_limit.urdf")
+    assert capfd.readouterr() == ("", "")
+    assert _parser_reason("Error:   Error=XML_ERROR_PARSING_ELEMENT ErrorID=6 (0x6) Line number=3: XMLElement "
+                          "name=robot\n         at line 103 in /project/urdfdom/urdf_parser/src/model.cpp\n"
+                          ) == "not well-formed XML (XML_ERROR_PARSING_ELEMENT at line 3: XMLElement name=robot)"
+    assert _parser_reason("Error: a\n at line 1 in x.cpp\nError:  b\n at line 2 in y.cpp\n") == "a"  # the cause
+    assert _parser_reason("") == ""
+
+    real = pin.buildModelFromUrdf
+
+    def chatty(path: str):
+        os.write(2, b"Warning:   link [x] is odd\n         at line 9 in /project/urdfdom/link.cpp\n")
+        return real(path)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(pin, "buildModelFromUrdf", chatty)
+        with pytest.warns(UserWarning, match=r"planar_2dof.urdf: Warning: link \[x\] is odd$"):
+            ArmModel()
+    assert capfd.readouterr() == ("", "")
+    ArmModel()  # the shipped arm's parse says nothing (the tests' settings make a warning an error)
 
 
 def test_bad_gravity_and_frame_raise_model_error() -> None:
