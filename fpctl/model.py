@@ -47,7 +47,9 @@ from the Pinocchio model's own joint placements, inertias and gravity (the PyPI
 >>> np.allclose(np.array(sym.M(q)), arm.M(q), atol=1e-12)
 True
 
-Any serial chain of revolute joints with parallel axes works, including the
+Any serial chain of revolute joints with parallel axes along one of the world's
+axes ``x``, ``y`` or ``z`` works (it moves in the plane orthogonal to them, its
+height the in-plane axis gravity acts along: ``ArmModel.plane``), including the
 ``example-robot-data`` robots, e.g. ``ArmModel(robot="double_pendulum")``.
 """
 

@@ -485,6 +485,37 @@ def test_negative_joint_axes_load_and_ik_round_trips(tmp_path: Path, axes: tuple
         np.testing.assert_allclose(arm.fk(arm.ik(0.5, 0.3, elbow)), [0.5, 0.3], atol=1e-12)
 
 
+def test_joints_about_x_or_y_move_in_the_plane_orthogonal_to_them(tmp_path: Path) -> None:
+    """The common axis may be any world axis (docs/arms.rst). About x, with the links along z, the paper's arm
+    moves in the (z, y) plane, turning the other way: at ``-q`` it is the paper's arm at ``q``. About y, gravity
+    is normal to the plane (z, x): it does no work. An axis between the world's is refused."""
+    paper = ArmModel()
+    tree = ET.parse(default_urdf())
+    for elem in tree.iter():
+        if elem.tag == "axis":
+            elem.set("xyz", "1 0 0")
+        elif elem.tag == "origin" and elem.get("xyz") != "0 0 0":  # links and centres of mass along z
+            elem.set("xyz", "0 0 " + elem.get("xyz").split()[0])
+        elif elem.tag == "inertia":  # the rods' inertias turned with them
+            elem.set("ixx", elem.get("izz"))
+            elem.set("izz", "1e-6")
+    tree.write(tmp_path / "about_x.urdf")
+    about_x = ArmModel(tmp_path / "about_x.urdf")
+    assert about_x.plane == (2, 1)
+    for q in np.random.default_rng(4).uniform(-3, 3, (20, 2)):
+        np.testing.assert_allclose(about_x.fk(-q), paper.fk(q), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(about_x.M(-q), paper.M(q), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(about_x.G(-q), -paper.G(q), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(about_x.J(-q), -paper.J(q), rtol=0, atol=1e-12)
+    for elbow in ("up", "down"):
+        np.testing.assert_allclose(about_x.fk(about_x.ik(0.5, 0.3, elbow)), [0.5, 0.3], atol=1e-12)
+    about_y = ArmModel(_urdf_with_axes(tmp_path, ("0 1 0", "0 1 0")))
+    assert about_y.plane == (2, 0)
+    np.testing.assert_array_equal(about_y.G(np.array([0.4, -1.0])), [0.0, 0.0])
+    with pytest.raises(ModelError, match=r"^the joint axis must be a world axis \(x, y or z\)$"):
+        ArmModel(_urdf_with_axes(tmp_path, ("0 0.6 0.8", "0 0.6 0.8")))
+
+
 def test_double_pendulum_ik_fails_cleanly() -> None:
     dp = ArmModel(robot="double_pendulum")
     with pytest.raises(ModelError):

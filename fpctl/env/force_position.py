@@ -208,7 +208,7 @@ class ForcePositionEnv(gym.Env):
     8    contact (``|F_x| > 0.5`` N)     {0, 1}                   [0, 1]
     ===  ==============================  =======================  ========
 
-    **Other arms.** An arm of ``n`` joints about ``z`` (``arm.urdf``, e.g.
+    **Other arms.** An arm of ``n`` joints with parallel axes along ``x``, ``y`` or ``z`` (``arm.urdf``, e.g.
     ``urdf/planar_3dof.urdf``) has ``n`` actions and ``2 n + 5`` observations: its
     ``n`` angles, its ``n`` scaled speeds, then the five numbers above, in the same
     order (:class:`fpctl.observation.Layout`).
