@@ -5,6 +5,8 @@ end-effector heights along the wall with the target force pressed (15 N, at rest
 
 - the critics' value ``min(Q1, Q2)`` of the actor's greedy action, and of the best of 64 sampled actions: does Q
   even prefer the target height?
+- the same value as the gradient step computed it: under ``torch.autocast`` bfloat16 when the run trained in
+  bfloat16 (``settings.json``'s ``machine.number_format``), and how many distinct values it takes along the wall;
 - the actor's vertical push beyond holding the arm up, ``F_y`` of ``J⁻ᵀ (τ − G(q))`` (N), greedy and the
   spread of its samples;
 - the reward's per-step terms there (``r_x``, ``r_y``) for a policy that holds still;
@@ -61,6 +63,9 @@ def diagnose(run: Path, heights: np.ndarray, samples: int = 64) -> dict[str, Any
         eps = th.randn((samples, *mean.shape), generator=gen)
         sampled = th.tanh(mean + log_std.exp() * eps)  # (samples, heights, 2)
         q_s = th.stack([th.min(*model.critic(o, a)).squeeze(-1) for a in sampled]).numpy()
+        trained_in = settings.get("machine", {}).get("number_format", "float32")
+        with th.autocast("cpu", dtype=th.bfloat16, enabled=trained_in == "bfloat16"):
+            q_trained = th.min(*model.critic(o, greedy)).squeeze(-1).float().numpy()
     tau_max = env.tau_max
     fy_greedy, fy_spread = [], []
     for k, q in enumerate(qs):
@@ -83,6 +88,8 @@ def diagnose(run: Path, heights: np.ndarray, samples: int = 64) -> dict[str, Any
                   "ss_y_error": [float(r["ss_y_error"]) for r in rows[first:last + 1]]}
     return {"run": str(run), "step": state["step"], "heights": heights.tolist(), "target_y": cfg.task.target_y,
             "q_greedy": q_greedy.tolist(), "q_best_sampled": q_s.max(axis=0).tolist(),
+            "number_format": trained_in, "q_greedy_as_trained": q_trained.tolist(),
+            "q_distinct_as_trained": len(set(q_trained.tolist())),
             "fy_greedy": fy_greedy, "fy_spread": fy_spread, "r_x": r_x, "r_y": r_y, "rests_at": rests,
             "height_offset": offset, "evals": [{k: float(v) for k, v in r.items() if v not in ("", None)}
                                                for r in rows]}
@@ -117,6 +124,8 @@ def figure(results: list[dict[str, Any]], path: Path) -> None:
         h = np.array(r["heights"])
         axes[0].plot(h, r["q_greedy"], color=f"C{k}", label=name)
         axes[0].plot(h, r["q_best_sampled"], color=f"C{k}", ls=":")
+        if r.get("number_format") == "bfloat16":
+            axes[0].step(h, r["q_greedy_as_trained"], color=f"C{k}", ls="--", lw=0.8, where="mid")
         axes[1].plot(h, r["fy_greedy"], color=f"C{k}")
         axes[1].fill_between(h, np.array(r["fy_greedy"]) - r["fy_spread"], np.array(r["fy_greedy"]) + r["fy_spread"],
                              color=f"C{k}", alpha=0.15)
@@ -130,7 +139,7 @@ def figure(results: list[dict[str, Any]], path: Path) -> None:
         ax.axvline(results[0]["target_y"], color="k", ls="--", lw=1)
         ax.set_xlabel("height y (m), pressing the wall at 15 N")
         ax.grid(alpha=0.3)
-    axes[0].set_title("min(Q1, Q2): greedy —, best of 64 ···")
+    axes[0].set_title("min(Q1, Q2): greedy —, best of 64 ···, in bfloat16 as trained - -", fontsize=9)
     axes[1].set_title("actor: F_y beyond gravity (N), ± sample std")
     axes[3].set_title("greedy |y err| in training (m)")
     axes[3].set_xlabel("environment steps")
@@ -156,7 +165,8 @@ def main() -> None:
         i_star = int(np.argmin(np.abs(np.array(r["heights"]) - r["target_y"])))
         i_best = int(np.argmax(r["q_greedy"]))
         print(f"{r['run']} at step {r['step']}: Q(y*={r['target_y']}) = {r['q_greedy'][i_star]:.1f}, highest Q "
-              f"{r['q_greedy'][i_best]:.1f} at y = {r['heights'][i_best]}; F_y greedy at y*: "
+              f"{r['q_greedy'][i_best]:.1f} at y = {r['heights'][i_best]}; {r['q_distinct_as_trained']} distinct values "
+              f"as trained ({r['number_format']}); F_y greedy at y*: "
               f"{r['fy_greedy'][i_star]:+.1f} N; rests at y = {r['rests_at']} m (starts 1000..)")
     print(f"wrote {out / 'diagnosis.json'}, {out / 'diagnosis.png'}")
 

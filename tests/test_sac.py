@@ -814,3 +814,33 @@ def test_y_err_gain_scales_what_the_networks_read_and_the_policy_records_it(tmp_
     (out / "policy.json").write_text(json.dumps(bad))
     with pytest.raises(PolicyError, match="input_scale must be 9 numbers"):
         load_policy(out / "policy")
+
+
+def test_float32_heads_give_q_in_float32_in_a_bfloat16_step():
+    """``float32_heads``: in a bfloat16 step the critics' Q is the float32 product of the last layer with
+    the bfloat16 trunk's features (not rounded to 8 bits, where Q of about 700 takes steps of 4); without it,
+    Q takes bfloat16's few values. The same critics and states, against a float32 reference of the head."""
+    from fpctl.learn.fast import _layers, _q, _trunk, critic_params
+
+    m = PaperSAC(ForcePositionEnv(), SACSettings(learning_starts=10, buffer_size=100, bf16=True), seed=0)
+    cp = [p.detach().clone() for p in critic_params(m.critic)]
+    cp[11] = cp[11] + 700.0  # Q1's output bias: values of the size of the contact regime's
+    cp[23] = cp[23] + 700.0
+    gen = th.Generator().manual_seed(0)
+    obs = th.rand((1, 64, m.observation_space.shape[0]), generator=gen)
+    act = th.rand((1, 64, m.action_space.shape[0]), generator=gen) * 2 - 1
+    with th.no_grad(), th.autocast("cpu", dtype=th.bfloat16):
+        rounded = _q(cp, obs, act).squeeze(-1)
+        kept = _q(cp, obs, act, heads32=True).squeeze(-1)
+        w = _layers(cp, 12)
+        z = _trunk(w, th.cat([obs, act], -1).repeat_interleave(2, 0)).float()
+    ref = (z @ w[10].transpose(1, 2) + w[11].unsqueeze(1)).reshape(kept.shape)
+    assert kept.dtype == th.float32 and rounded.dtype == th.float32
+    np.testing.assert_allclose(kept, ref, rtol=0, atol=1e-3)
+    assert bool(th.all(rounded.remainder(4.0) == 0))  # bfloat16 between 512 and 1024: multiples of 4
+    assert len(th.unique(kept)) > kept.numel() // 2 > 4 * len(th.unique(rounded)), (th.unique(kept).numel(), th.unique(rounded))
+
+
+def test_float32_heads_need_the_fast_step():
+    with pytest.raises(Exception, match="float32_heads: needs fast_update"):
+        SACSettings(float32_heads=True, fast_update=False)

@@ -82,13 +82,24 @@ def _trunk(w: list[th.Tensor], x: th.Tensor) -> th.Tensor:
     return F.relu(_dense(x, w[8], w[9]))
 
 
-def _sample(p: list[th.Tensor], obs: th.Tensor, eps: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+def _head(x: th.Tensor, w: th.Tensor, b: th.Tensor, float32: bool) -> th.Tensor:
+    """A network's last layer, its output in float32: multiplied in the surrounding autocast's format, or
+    (``float32``) in float32 whatever that is, so that the output is not rounded to bfloat16's 8 bits."""
+    if not float32:
+        return _dense(x, w, b).float()
+    with th.autocast("cpu", enabled=False):
+        return _dense(x.float(), w, b)
+
+
+def _sample(p: list[th.Tensor], obs: th.Tensor, eps: th.Tensor,
+            heads32: bool = False) -> tuple[th.Tensor, th.Tensor]:
     """Squashed-Gaussian actions and their log-densities (stable-baselines3's formulas) of every seed's
-    actor: ``obs`` ``[S, B, n_obs]``, ``eps`` ``[S, B, n_act]``; returns ``[S, B, n_act]``, ``[S, B, 1]``."""
+    actor: ``obs`` ``[S, B, n_obs]``, ``eps`` ``[S, B, n_act]``; returns ``[S, B, n_act]``, ``[S, B, 1]``.
+    ``heads32``: the mean and log-std layers in float32 (:func:`_head`)."""
     w = _layers(p, 14)
     z = _trunk(w, obs)
-    mu = _dense(z, w[10], w[11]).float()
-    log_std = _dense(z, w[12], w[13]).float().clamp(*_LOG_STD)
+    mu = _head(z, w[10], w[11], heads32)
+    log_std = _head(z, w[12], w[13], heads32).clamp(*_LOG_STD)
     std = log_std.exp()
     u = mu + eps * std
     a = th.tanh(u)
@@ -96,41 +107,43 @@ def _sample(p: list[th.Tensor], obs: th.Tensor, eps: th.Tensor) -> tuple[th.Tens
     return a, logp - th.log(1 - a**2 + _EPS).sum(-1, keepdim=True)
 
 
-def _q(p: list[th.Tensor], obs: th.Tensor, act: th.Tensor) -> th.Tensor:
-    """Every seed's critics' ``Q(s, a)``, ``[S, n_critics, B, 1]``."""
+def _q(p: list[th.Tensor], obs: th.Tensor, act: th.Tensor, heads32: bool = False) -> th.Tensor:
+    """Every seed's critics' ``Q(s, a)``, ``[S, n_critics, B, 1]``; ``heads32``: the last layer in float32
+    (:func:`_head`)."""
     w = _layers(p, 12)
     n = w[0].shape[0] // obs.shape[0]  # critics per seed
     x = th.cat([obs, act.to(obs.dtype)], -1).repeat_interleave(n, 0)
-    q = _dense(_trunk(w, x), w[10], w[11]).float()
+    q = _head(_trunk(w, x), w[10], w[11], heads32)
     return q.reshape(obs.shape[0], n, *q.shape[1:])
 
 
 def critic_loss(cp: list[th.Tensor], tp: list[th.Tensor], ap: list[th.Tensor], obs: th.Tensor, act: th.Tensor,
                 rew: th.Tensor, nobs: th.Tensor, dones: th.Tensor, eps2: th.Tensor, alpha: th.Tensor,
-                gamma: float | th.Tensor, bf16: bool) -> tuple[th.Tensor, th.Tensor]:
+                gamma: float | th.Tensor, bf16: bool, heads32: bool = False) -> tuple[th.Tensor, th.Tensor]:
     """Σ_seeds 0.5 Σ_j mean (Q_j(s, a) - y)², the target ``y`` without gradients (``ap``, ``tp`` detached),
     and each seed's term (detached).
 
     Each seed's term depends on its own weights and minibatch only, so its
-    gradients are those of a run of that seed alone.
+    gradients are those of a run of that seed alone. ``bf16``: the products in bfloat16; ``heads32``: but
+    the networks' last layers in float32 (the settings' ``float32_heads``).
     """
     with th.autocast("cpu", dtype=th.bfloat16, enabled=bf16):
         with th.no_grad():
-            next_a, next_logp = _sample(ap, nobs, eps2)
-            next_q = _q(tp, nobs, next_a).min(1).values - alpha * next_logp
+            next_a, next_logp = _sample(ap, nobs, eps2, heads32)
+            next_q = _q(tp, nobs, next_a, heads32).min(1).values - alpha * next_logp
             target = rew + (1 - dones) * gamma * next_q
-        current = _q(cp, obs, act)
+        current = _q(cp, obs, act, heads32)
     per_seed = 0.5 * ((current - target.unsqueeze(1)) ** 2).mean(dim=(2, 3)).sum(1)
     return per_seed.sum(), per_seed.detach()
 
 
 def actor_loss(ap: list[th.Tensor], cp: list[th.Tensor], obs: th.Tensor, eps1: th.Tensor, alpha: th.Tensor,
-               bf16: bool) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+               bf16: bool, heads32: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
     """Σ_seeds mean(α log π - min_j Q_j(s, a_π)) through the critics ``cp`` (detached); also each seed's
-    loss and log π (detached)."""
+    loss and log π (detached); ``bf16``, ``heads32`` as :func:`critic_loss`'s."""
     with th.autocast("cpu", dtype=th.bfloat16, enabled=bf16):
-        a, logp = _sample(ap, obs, eps1)
-        min_q = _q(cp, obs, a).min(1).values
+        a, logp = _sample(ap, obs, eps1, heads32)
+        min_q = _q(cp, obs, a, heads32).min(1).values
     per_seed = (alpha * logp - min_q).mean(dim=(1, 2))
     return per_seed.sum(), per_seed.detach(), logp.detach()
 
@@ -274,6 +287,8 @@ class FastUpdate:
         self.target = [p for m in self.models for p in critic_params(m.critic_target)]
         #: Whether the products run in bfloat16 (the settings' ``bf16`` as resolved on this CPU).
         self.bf16 = self.models[0].settings.uses_bf16()
+        #: Whether, in bfloat16, the networks' last layers multiply in float32 (the settings' ``float32_heads``).
+        self.heads32 = self.bf16 and self.models[0].settings.float32_heads
         #: Whether the two losses are compiled (``compile``, and the compiled step could be built).
         self.compiled = bool(compile)
         #: Why the compiled step could not be built (it then runs eagerly); None when it could, or was not asked.
@@ -415,13 +430,14 @@ class FastUpdate:
         log_alpha = th.stack([m.log_ent_coef.detach() for m in ms]).reshape(-1, 1, 1)
         alpha = th.exp(log_alpha)
         c_loss, c_losses = self.critic_loss(self.critic, [p.detach() for p in self.target], [p.detach() for p in self.actor],
-                                  obs, act, rew, nobs, dones, eps2, alpha, gamma, self.bf16)
+                                  obs, act, rew, nobs, dones, eps2, alpha, gamma, self.bf16,
+                                  self.heads32)
         for m in ms:
             m.critic.optimizer.zero_grad(set_to_none=True)
         c_loss.backward()
         self._adam([m.critic.optimizer for m in ms])
         a_loss, a_losses, logp = self.actor_loss(self.actor, [p.detach() for p in self.critic], obs, eps1, alpha,
-                                                 self.bf16)
+                                                 self.bf16, self.heads32)
         for m in ms:
             m.actor.optimizer.zero_grad(set_to_none=True)
         a_loss.backward()

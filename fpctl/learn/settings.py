@@ -93,6 +93,10 @@ class SACSettings(Settings):
                              "weights, optimiser states and losses stay float32). 'auto': only where the CPU "
                              "multiplies bfloat16 natively (AMX, fpctl.cpu.native_bf16); elsewhere bfloat16 is "
                              "several times slower than float32.", choices=("auto",))
+    float32_heads: bool = param(False, "", "In bfloat16 (fast_update's step): the networks' last layers (the critics' "
+                                "Q, the actor's mean and log-std) multiply in float32, so that Q is not rounded to "
+                                "bfloat16's 8 bits (a step of 4 at the Q of about 700 in contact). No effect in "
+                                "float32.")
 
     def uses_bf16(self) -> bool:
         """Whether this process trains in bfloat16: ``bf16``, with ``"auto"`` decided by the CPU.
@@ -175,6 +179,8 @@ class SACSettings(Settings):
         if self.height_potential > 0 and self.gamma >= 1.0:
             self._fail("height_potential", f"needs a discount below 1 (Φ is the discounted value of the height term), "
                                            f"got gamma = {self.gamma:g}")
+        if self.float32_heads and not self.fast_update:
+            self._fail("float32_heads", "needs fast_update = true (the eager step computes the heads as autocast does)")
         if self.n_steps > 1 and self.relabel > 0:
             self._fail("n_steps", f"n-step returns cannot be relabelled with new weights: give relabel = 0, or "
                                   f"n_steps = 1 (got {self.n_steps})")
