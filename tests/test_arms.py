@@ -395,3 +395,25 @@ def test_the_task_is_checked_against_the_arms_reach():
     task_arm(Config().with_overrides(["init.near_wall_y_range=[0.2, 0.6]"]))  # no curriculum, no near-wall starts
     with pytest.raises(ConfigError, match="the wall's contact point"):
         ForcePositionEnv(Config().with_overrides(["wall.x=0.95"]))  # the environment loads its arm there
+
+
+# -- the arm's position limits (issue 29) -------------------------------------------------------------------------
+
+#: ``ArmModel.ik`` as it was before the limits were read, on each shipped arm's start and near-wall regions.
+STARTS = Path(__file__).resolve().parent / "data" / "ik_starts.json"
+
+
+@pytest.mark.parametrize("name, config", [("planar_2dof", Config()), ("planar_3dof", THREE),
+                                          ("ur5__shoulder_lift_elbow_wrist_1", UR5_TASK)])
+def test_the_shipped_arms_start_where_they_did(name, config):
+    """Every recorded start of the shipped arms was within their limits and in (-pi, pi]: the same bits now."""
+    import json
+
+    from fpctl.model import arm_from_config
+
+    arm = arm_from_config(config)
+    lower, upper = (np.asarray(b) for b in (arm.model.lowerPositionLimit, arm.model.upperPositionLimit))
+    for elbow, rows in json.loads(STARTS.read_text())[name].items():
+        for x, y, q in rows:
+            assert np.all((lower <= q) & (q <= upper)) and np.all(np.abs(q) <= np.pi)
+            np.testing.assert_array_equal(arm.ik(x, y, elbow), q, err_msg=f"{name}, elbow {elbow}, ({x}, {y})")
