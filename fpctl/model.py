@@ -109,6 +109,17 @@ def _revolute_axis(joint: Any) -> np.ndarray:
     raise ModelError(f"joint type {short} is not supported: fpctl handles serial chains of revolute joints")
 
 
+def _position_limits(model: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The model's position limits (rad) as :attr:`ArmModel.position_limits` has them: ``±inf`` where none."""
+    lower = np.array(model.lowerPositionLimit, dtype=float)
+    upper = np.array(model.upperPositionLimit, dtype=float)
+    big = np.finfo(float).max
+    none = (lower == upper) | ~np.isfinite(lower) | ~np.isfinite(upper)
+    lower[none | (lower <= -big)] = -np.inf
+    upper[none | (upper >= big)] = np.inf
+    return lower, upper
+
+
 def _parse_urdf(path: Path) -> Any:
     """``pin.buildModelFromUrdf(path)``, with urdfdom's reason for a refusal in one :class:`ModelError` line.
 
@@ -190,6 +201,8 @@ class ArmModel:
         Effort limits from the URDF (N m).
     velocity_limit : numpy.ndarray
         Velocity limits from the URDF (rad/s); :meth:`speed_limits` checks them.
+    position_limits : tuple of numpy.ndarray
+        The joints' position limits ``(lower, upper)`` (rad), ``-inf`` and ``inf`` where a joint has none.
     damping : numpy.ndarray
         Viscous joint damping from the URDF (N m s/rad); ``tau_d = -damping * v``.
 
@@ -253,8 +266,22 @@ class ArmModel:
         self.ee_id = model.getFrameId(name)
         self.effort_limit = np.array(model.effortLimit, dtype=float)
         self.velocity_limit = np.array(model.velocityLimit, dtype=float)
+        self._limits = _position_limits(model)
         self.damping = np.array(model.damping, dtype=float)
         self._rows = list(self.plane)
+
+    @property
+    def position_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """The joints' position limits from the URDF (rad): ``(lower, upper)``, copies, ``-inf`` and ``inf``
+        where a joint has none.
+
+        Pinocchio reads a revolute joint's ``<limit lower= upper=>``; urdfdom takes a bound that is not
+        given as 0, so a joint with ``lower == upper`` (``double_pendulum``'s) has none: a joint that
+        cannot move is not one fpctl moves. A bound that is not finite, or Pinocchio's default of the
+        largest float for a model that sets none, is none too. A sub-chain of a robot (``joints=``)
+        keeps its moving joints' limits.
+        """
+        return self._limits[0].copy(), self._limits[1].copy()
 
     def speed_limits(self, field: str) -> np.ndarray:
         """The URDF's velocity limits (rad/s) for ``field``, a setting that needs them: a copy, each checked

@@ -247,6 +247,39 @@ def test_limits_and_damping_read_from_urdf(arm: ArmModel, params: dict) -> None:
     np.testing.assert_allclose(arm.link_lengths, [params["l1"], params["l2"]], atol=1e-15)
 
 
+
+def test_position_limits_read_from_urdf(arm: ArmModel, tmp_path: Path) -> None:
+    """``<limit lower= upper=>`` in rad; a joint whose ``<limit>`` gives neither (urdfdom: both 0) has none."""
+    lower, upper = arm.position_limits
+    np.testing.assert_array_equal(lower, [-2 * np.pi, -2 * np.pi])
+    np.testing.assert_array_equal(upper, [2 * np.pi, 2 * np.pi])
+    lower[0] = 0.0  # a copy
+    assert arm.position_limits[0][0] == -2 * np.pi
+    tree = ET.parse(default_urdf())
+    first, second = (j.find("limit") for j in tree.iter("joint") if j.get("type") == "revolute")
+    first.set("lower", "-1.0")
+    first.set("upper", "2.5")
+    del second.attrib["lower"], second.attrib["upper"]
+    tree.write(tmp_path / "limited.urdf")
+    lower, upper = ArmModel(tmp_path / "limited.urdf").position_limits
+    np.testing.assert_array_equal(lower, [-1.0, -np.inf])
+    np.testing.assert_array_equal(upper, [2.5, np.inf])
+    lower, upper = ArmModel(robot="double_pendulum").position_limits  # no limits in its URDF
+    assert np.all(lower == -np.inf) and np.all(upper == np.inf)
+
+
+def test_a_robots_sub_chain_keeps_its_joints_limits() -> None:
+    import example_robot_data as erd
+
+    full = erd.load("panda").model
+    joints = ["panda_joint2", "panda_joint4", "panda_joint6"]
+    lower, upper = ArmModel(robot="panda", joints=joints).position_limits
+    index = [full.joints[full.getJointId(j)].idx_q for j in joints]
+    np.testing.assert_array_equal(lower, np.asarray(full.lowerPositionLimit)[index])  # -1.76, -3.07, -0.02
+    np.testing.assert_array_equal(upper, np.asarray(full.upperPositionLimit)[index])  # 1.76, -0.07, 3.75
+    assert np.all(np.isfinite(lower) & np.isfinite(upper))
+
+
 # -- the CasADi twin against Pinocchio --------------------------------------------------------
 
 
