@@ -165,7 +165,8 @@ def param(
 
     The field's type annotation says what it takes: ``bool``, ``int`` and ``float``
     (within ``lo``/``hi``), ``str`` (one of ``choices``, if given), a pair
-    ``tuple[float, float]``, or ``bool | str``: a switch that also takes the
+    ``tuple[float, float]``, a list of numbers ``tuple[float, ...]`` (each within
+    ``lo``/``hi``), or ``bool | str``: a switch that also takes the
     words of ``choices`` (``true``, ``false`` or ``"auto"``, resolved where the
     field is used).
     """
@@ -257,6 +258,10 @@ def _coerce(section: str, f: dataclasses.Field, hint: Any, value: Any) -> Any:
         if not lo < hi:
             raise ConfigError(f"{where}: low must be below high, got [{lo:g}, {hi:g}]{unit}")
         return (lo, hi)
+    if hint == tuple[float, ...]:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{where}: must be a list of numbers{unit}, got {shown(value)}")
+        return tuple(_number(where, meta, v, unit) for v in value)
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{where}: must be an integer, got {shown(value)}")
@@ -408,6 +413,10 @@ class InitConfig(Section):
     y_range: tuple[float, float] = param((0.55, 0.70), "m", "Start EE y, uniform.", lo=-10.0, hi=10.0, spec="§6")
     elbow: str = param("up", "", "Elbow of the start pose: 'up' is q2 < 0.", choices=("up", "down"),
                     spec="§6 (choice)")
+    posture: tuple[float, ...] = param((), "rad", "Reference posture of the start pose, one angle per joint: of the "
+                                       "postures within the joint limits that reach the start, the nearest; empty: "
+                                       "the elbow's, a joint with limits narrower than a turn at their middle.",
+                                       lo=-10.0, hi=10.0, spec="extension (joint limits)")
     curriculum_prob: float = param(0.4, "", "Training only: probability of a near-wall start.", lo=0.0, hi=1.0,
                                 spec="§6")
     near_wall_d_range: tuple[float, float] = param((0.005, 0.03), "m", "Near-wall start: distance to the wall.",

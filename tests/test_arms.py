@@ -417,3 +417,63 @@ def test_the_shipped_arms_start_where_they_did(name, config):
         for x, y, q in rows:
             assert np.all((lower <= q) & (q <= upper)) and np.all(np.abs(q) <= np.pi)
             np.testing.assert_array_equal(arm.ik(x, y, elbow), q, err_msg=f"{name}, elbow {elbow}, ({x}, {y})")
+
+
+PANDA = Config().with_overrides(["arm.robot=panda", "arm.joints=panda_joint2,panda_joint4,panda_joint6"])
+
+
+def test_a_seven_joint_robots_sub_chain_starts_within_its_limits():
+    """The panda's joints 2, 4 and 6 (parallel at rest): its limits leave each less than a turn (joint 4 only
+    negative, joint 6 only positive). Before they were read, 37 of the start region's 7 x 7 points had an angle
+    beyond pi, 39 broke a limit (one of them three), and the later joints' signs took three patterns."""
+    from fpctl.model import arm_from_config
+
+    arm = arm_from_config(PANDA)
+    lower, upper = arm.position_limits
+    np.testing.assert_allclose(arm.reference_posture(0.42, 0.64), (lower + upper) / 2)  # every joint narrow
+    init = PANDA.init
+    starts = [(x, y) for x in np.linspace(*init.x_range, 7) for y in np.linspace(*init.y_range, 7)]
+    qs = np.array([arm.ik(x, y) for x, y in starts])
+    assert np.all((lower <= qs) & (qs <= upper)) and np.all(np.abs(qs) <= np.pi)
+    assert len({tuple(np.sign(q[1:])) for q in qs}) == 1  # one branch
+    for (x, y), q in zip(starts, qs):
+        np.testing.assert_allclose(arm.fk(q), [x, y], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(arm.ik(0.42, 0.64), arm.ik(0.42, 0.64))  # deterministic
+    held = arm.ik(-0.5, 0.5)  # the shoulder at its limit, the others take up the rest
+    assert held[0] == lower[0] and np.all((lower <= held) & (held <= upper))
+    np.testing.assert_allclose(arm.fk(held), [-0.5, 0.5], rtol=0, atol=1e-9)
+
+
+def test_the_reference_posture_is_the_configs():
+    env = ForcePositionEnv(PANDA.with_overrides(["init.posture=[0.0, -1.2, 1.5]"]))
+    obs, info = env.reset(seed=1)
+    q = obs[env.layout.q]
+    np.testing.assert_allclose(q, env.arm.ik(info["x"], info["y"], posture=[0.0, -1.2, 1.5]), rtol=0, atol=1e-9)
+    assert np.max(np.abs(q - env.arm.ik(info["x"], info["y"]))) > 0.1  # not the default's
+    from fpctl.config import ConfigError
+
+    for posture, message in [("[0.0, -1.2]", "init.posture: expected 3 angles, one per joint of the arm, got 2"),
+                             ("[0.0, 1.2, 1.5]", ("init.posture: panda_joint4 = 1.2 rad is outside its limits "
+                                                  "[-3.072, -0.0698] rad"))]:
+        with pytest.raises(ConfigError, match="^" + re.escape(message)):
+            ForcePositionEnv(PANDA.with_overrides([f"init.posture={posture}"]))
+    with pytest.raises(ConfigError, match=r"^init.posture: must be a list of numbers \(rad\), got 1.0$"):
+        Config().with_overrides(["init.posture=1.0"])
+
+
+def test_a_start_out_of_the_limits_is_refused_in_one_line(capsys, tmp_path):
+    from fpctl.env import ResetOptionError
+
+    env = ForcePositionEnv(PANDA)
+    message = ("ee: the start position (-0.6, 0.1) m cannot be reached: point (-0.6, 0.1) is out of the joint "
+               "limits: within them the end effector stops 0.531 m from it (panda_joint2, panda_joint4, "
+               "panda_joint6 at their limits)")
+    with pytest.raises(ResetOptionError, match="^" + re.escape(message) + "$"):
+        env.reset(options={"ee": [-0.6, 0.1]})
+    argv = ["compare", "--controllers", "pid", "--episodes", "1", "--out", str(tmp_path / "o"),
+            "--set", "arm.robot=panda", "--set", "arm.joints=panda_joint2,panda_joint4,panda_joint6",
+            "--set", "init.x_range=[-0.61, -0.6]", "--set", "init.y_range=[0.1, 0.11]"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith("fpctl compare: error: init.x_range, init.y_range: the start position (-0.6")
+    assert "is out of the joint limits: within them the end effector stops" in err

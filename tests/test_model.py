@@ -404,6 +404,53 @@ def test_ik_bad_elbow_raises(arm: ArmModel) -> None:
         arm.ik(0.5, 0.3, elbow="sideways")
 
 
+
+def _paper_arm_with_limits(tmp_path: Path, limits: list[tuple[float, float]]) -> ArmModel:
+    tree = ET.parse(default_urdf())
+    for joint, (lo, hi) in zip((j for j in tree.iter("joint") if j.get("type") == "revolute"), limits):
+        joint.find("limit").set("lower", repr(lo))
+        joint.find("limit").set("upper", repr(hi))
+    path = tmp_path / "limited.urdf"
+    tree.write(path)
+    return ArmModel(path)
+
+
+def test_ik_angles_are_wrapped_or_turned_into_the_limits(arm: ArmModel, tmp_path: Path) -> None:
+    """In (-pi, pi] where the limits allow (the paper's: +-2 pi); else whole turns into them."""
+    rng = np.random.default_rng(7)
+    for r, phi in zip(rng.uniform(0.11, 0.89, 200), rng.uniform(-np.pi, np.pi, 200)):
+        for elbow in ("up", "down"):
+            q = arm.ik(r * np.cos(phi), r * np.sin(phi), elbow)
+            assert np.all(np.abs(q) <= np.pi)
+    positive = _paper_arm_with_limits(tmp_path, [(0.0, 2 * np.pi), (-2 * np.pi, 2 * np.pi)])
+    for x, y in [(0.3, -0.6), (-0.5, -0.2), (0.6, 0.3)]:
+        q, wrapped = positive.ik(x, y), arm.ik(x, y)
+        np.testing.assert_allclose(q[0], wrapped[0] % (2 * np.pi), rtol=0, atol=1e-12)
+        assert 0.0 <= q[0] <= 2 * np.pi and q[1] == wrapped[1]
+        np.testing.assert_allclose(positive.fk(q), [x, y], rtol=0, atol=1e-12)
+
+
+def test_ik_takes_the_branch_within_the_limits_nearest_the_reference(arm: ArmModel, tmp_path: Path) -> None:
+    x, y = 0.5, 0.3
+    up, down = arm.ik(x, y, "up"), arm.ik(x, y, "down")
+    assert up[1] < 0 < down[1]
+    # the elbow's reference: q2 = -pi/2 (up) or pi/2 (down), the shoulder not counted
+    np.testing.assert_array_equal(arm.reference_posture(x, y, "down")[1], np.pi / 2)
+    np.testing.assert_array_equal(arm.ik(x, y, "up", posture=down + 0.3), down)  # a posture given: the nearest
+    np.testing.assert_array_equal(arm.ik(x, y, "down", posture=[1.0, -1.0]), up)
+    # the elbow only bends one way: elbow up is out of the limits, so both give the elbow down
+    bends_left = _paper_arm_with_limits(tmp_path, [(-np.pi, np.pi), (0.0, 2.5)])
+    np.testing.assert_array_equal(bends_left.reference_posture(x, y)[1], 1.25)  # the middle of its limits
+    np.testing.assert_array_equal(bends_left.ik(x, y, "up"), down)
+    np.testing.assert_array_equal(bends_left.ik(x, y, "down"), down)
+    with pytest.raises(ModelError, match=r"^point \(0.89, 0.0\) is out of the joint limits: elbow up needs joint2 = "
+                       r"-0.3003 rad, outside \[0.5, 2.5\]; elbow down needs joint2 = 0.3003 rad, outside \[0.5, "
+                       r"2.5\]$"):  # nearly stretched: the elbow bends 0.3 rad, less than its limits' 0.5
+        _paper_arm_with_limits(tmp_path, [(-np.pi, np.pi), (0.5, 2.5)]).ik(0.89, 0.0)
+    with pytest.raises(ModelError, match=r"^point \(0.5, 0.3\) is out of the joint limits: elbow up needs joint1 = "):
+        _paper_arm_with_limits(tmp_path, [(1.5, 2.0), (-np.pi, np.pi)]).ik(0.5, 0.3)
+
+
 # -- errors -----------------------------------------------------------------------------------
 
 

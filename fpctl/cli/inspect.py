@@ -30,7 +30,7 @@ def model_report(cfg: Config, q: np.ndarray | None, v: np.ndarray | None, tau: n
     from fpctl.model import arm_from_config
 
     arm = arm_from_config(cfg) if arm is None else arm
-    q = arm.ik(*_PAPER_START, cfg.init.elbow) if q is None else q
+    q = arm.ik(*_PAPER_START, cfg.init.elbow, cfg.init.posture or None) if q is None else q
     v = np.zeros(arm.nq) if v is None else v
     tau = np.zeros(arm.nq) if tau is None else tau
     p, pdot = arm.fk(q), arm.ee_velocity(q, v)

@@ -102,8 +102,9 @@ def task_arm(config: Config, curriculum: bool = False) -> ArmModel:
     Raises
     ------
     ConfigError
-        One line naming the fields, the point, its distance from the shoulder and the arm's reach; or
-        what :func:`~fpctl.model.arm_from_config` refuses (an effort limit that is not positive).
+        One line naming the fields, the point, its distance from the shoulder and the arm's reach; an
+        ``init.posture`` that is not one angle per joint within the joint's limits; or what
+        :func:`~fpctl.model.arm_from_config` refuses (an effort limit that is not positive).
     ModelError
         A URDF or robot that cannot be used.
 
@@ -123,6 +124,8 @@ def task_arm(config: Config, curriculum: bool = False) -> ArmModel:
         d = init.near_wall_d_range
         regions.append(("wall.x, init.near_wall_d_range, init.near_wall_y_range", "the near-wall start position",
                         (w.x - d[1], w.x - d[0]), init.near_wall_y_range))
+    if init.posture:
+        _check_posture(arm, init.posture)
     shoulder, near, far = arm.reach
     for fields, what, xs, ys in regions:
         corners = np.array([(x, y) for x in xs for y in ys], dtype=float)
@@ -138,6 +141,16 @@ def task_arm(config: Config, curriculum: bool = False) -> ArmModel:
         raise ConfigError(f"{fields}: {what} ({p[0]:.4g}, {p[1]:.4g}) m cannot be reached: {dist:.4g} m from the "
                           f"shoulder, {limit}")
     return arm
+
+
+def _check_posture(arm: ArmModel, posture: tuple[float, ...]) -> None:
+    """``init.posture``: one angle per joint of ``arm``, each within its limits, or a ``ConfigError``."""
+    if len(posture) != arm.nq:
+        raise ConfigError(f"init.posture: expected {arm.nq} angles, one per joint of the arm, got {len(posture)} (rad)")
+    lower, upper = arm.position_limits
+    for name, angle, lo, hi in zip(list(arm.model.names)[1:], posture, lower, upper):
+        if not lo <= angle <= hi:
+            raise ConfigError(f"init.posture: {name} = {angle:g} rad is outside its limits [{lo:.4g}, {hi:.4g}] rad")
 
 
 class ResetOptionError(FpctlError, ValueError):
@@ -221,7 +234,12 @@ class ForcePositionEnv(gym.Env):
     ``R = r_x + r_y + r_safe + r_smooth``, ``w_p = 0.5``, ``w_F = 1 - w_p``.
 
     **Starting state.** ``q̇ = 0`` and the end effector uniform in
-    ``x ∈ [0.35, 0.50]``, ``y ∈ [0.55, 0.70]`` m, elbow up (``q2 < 0``). With
+    ``x ∈ [0.35, 0.50]``, ``y ∈ [0.55, 0.70]`` m, elbow up (``q2 < 0``): of the
+    postures within the URDF's joint limits that put it there, the one nearest the
+    reference posture (``init.posture``; by default the elbow's,
+    :meth:`ArmModel.ik <fpctl.model.ArmModel.ik>`), its angles in ``(-π, π]`` where
+    the limits allow; a start that no posture within them reaches is a
+    :class:`ResetOptionError` naming the point. With
     ``curriculum=True`` (training only), with probability 0.4 a start near the
     wall: ``x_wall - x ∈ [0.005, 0.03]``, ``y ∈ [0.20, 0.50]``. The random
     numbers are drawn in this order: the curriculum coin (only when the
@@ -264,7 +282,7 @@ class ForcePositionEnv(gym.Env):
     -----
     ``reset(options=...)`` replays any scenario: ``q`` (rad) and ``v`` (rad/s)
     give the start explicitly (``v`` defaults to zero), or ``ee`` gives a start
-    position ``(x, y)`` (m) solved with the configured elbow; ``target_y`` (m)
+    position ``(x, y)`` (m) solved as the drawn starts are; ``target_y`` (m)
     sets the target height (``|q|``, ``|v|`` at most 100, ``|target_y|``,
     ``|x|``, ``|y|`` at most 10, as the config's fields); ``w_p`` (in ``[0, 1]``) sets the reward's position
     weight for this episode (``w_F = 1 - w_p``; without it, the config's).
@@ -538,7 +556,7 @@ class ForcePositionEnv(gym.Env):
                 x = float(rng.uniform(*init.x_range))
                 y = float(rng.uniform(*init.y_range))
             try:
-                q = self.arm.ik(x, y, init.elbow)
+                q = self.arm.ik(x, y, init.elbow, init.posture or None)
             except ValueError as exc:
                 source = ("ee" if "ee" in options else "init.near_wall_d_range, init.near_wall_y_range" if near
                           else "init.x_range, init.y_range")
