@@ -133,7 +133,7 @@ def settings_with(name: str, config: Config, overrides: Mapping[str, Any] | None
         out of range, or a controller without settings.
     """
     cls = get_spec(name).load()
-    base, provenance = load_settings(cls.Settings, source, cls.name, arm=arm_name(config))
+    base, provenance = load_settings(cls.Settings, source, cls.name, arm=arm_name(config), config=config)
     if not overrides:
         return base, provenance
     settings = overridden(name, base, overrides)

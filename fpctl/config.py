@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import json
 import math
 import os
 import re
@@ -545,6 +546,29 @@ class Config:
             data[section][name] = value
         return Config.from_dict(data)
 
+    def as_overrides(self) -> list[str]:
+        """The ``section.field=value`` overrides that make this config from the task's defaults (``--set``
+        items that :meth:`with_overrides` reads back), in the order of the fields.
+
+        >>> Config().with_overrides(["wall.x=0.7", "arm.urdf=my_arm.urdf"]).as_overrides()
+        ['arm.urdf=my_arm.urdf', 'wall.x=0.7']
+        """
+        default = Config().to_dict()
+        return [f"{section}.{name}={_override_text(value)}" for section, values in self.to_dict().items()
+                for name, value in values.items() if value != default[section][name]]
+
+
+def _override_text(value: Any) -> str:
+    """A config value as an override's text that :func:`split_override` reads back as the same value."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, list):
+        return "[" + ", ".join(_override_text(v) for v in value) + "]"
+    if isinstance(value, str):
+        bare = value.isprintable() and value.strip() == value != "" and split_override(f"k={value}")[1] == value
+        return value if bare else json.dumps(value)  # a TOML basic string: JSON's escapes are TOML's
+    return repr(value)
+
 
 def split_override(text: str) -> tuple[str, Any]:
     """``"key=value"`` as ``(key, value)``, the value parsed as TOML (a bare word as a string).
@@ -820,11 +844,37 @@ def describe_fields() -> list[dict[str, Any]]:
 class Settings(Section):
     """Base of every component's own settings (a controller's, SAC's): validated like the task config.
 
-    A controller without settings of its own uses this (no fields).
+    A controller without settings of its own uses this (no fields). A subclass
+    may design itself for an arm without tuned settings of its own
+    (:meth:`design`); one that does not gives such an arm the paper's arm's.
     """
 
+    @classmethod
+    def design(cls, config: Any, paper: Settings) -> tuple[Settings, dict[str, Any]] | None:
+        """Settings designed from the model of the task's arm, for an arm with no ``baselines/<arm>/<name>.toml``.
 
-def load_settings(cls: type[Settings], source: Any, name: str, arm: str = "") -> tuple[Settings, dict[str, Any]]:
+        :func:`load_settings` asks for them in place of the paper's arm's. A design
+        takes seconds at most: it is the part of ``fpctl tune`` that needs no search.
+
+        Parameters
+        ----------
+        config : Config
+            The task, its arm among it.
+        paper : Settings
+            The paper's arm's settings (``baselines/<name>.toml``, else the defaults): the reference the
+            design keeps the closed loop of.
+
+        Returns
+        -------
+        (Settings, dict) or None
+            The designed settings and the numbers they were designed from (the provenance's ``designed``);
+            None (this base class): no design, the arm gets ``paper``.
+        """
+        return None
+
+
+def load_settings(cls: type[Settings], source: Any, name: str, arm: str = "",
+                  config: Config | None = None) -> tuple[Settings, dict[str, Any]]:
     """Validated settings of type ``cls`` and their provenance.
 
     Parameters
@@ -832,14 +882,20 @@ def load_settings(cls: type[Settings], source: Any, name: str, arm: str = "") ->
     cls : type
         A :class:`Settings` subclass.
     source : None, str, path, dict or Settings
-        ``None``: the shipped ``baselines/<arm>/<name>.toml`` when ``arm`` has one,
-        else ``baselines/<name>.toml`` (the paper's arm) when it exists, else the
+        ``None``: the shipped ``baselines/<arm>/<name>.toml`` when ``arm`` has one;
+        else, given ``config``, the settings ``cls`` designs for the arm
+        (:meth:`Settings.design`, from the paper's arm's); else
+        ``baselines/<name>.toml`` (the paper's arm) when it exists, else the
         defaults. A path: a TOML file with a ``[settings]`` table (and optionally
         ``[provenance]``). A dict: the settings fields.
     name : str
         The component's name, the prefix of error messages.
     arm : str
         The task's arm (:func:`fpctl.model.arm_name`); empty: the paper's.
+    config : Config, optional
+        The task, for a design on an arm without settings of its own. The
+        provenance of designed settings has ``method = "designed"``, the numbers
+        under ``designed``, and ``tune``, the ``fpctl tune`` command that tunes them.
 
     Raises
     ------
@@ -852,6 +908,8 @@ def load_settings(cls: type[Settings], source: Any, name: str, arm: str = "") ->
     if source is None:
         own = shipped("baselines", arm, f"{name}.toml") if arm else None
         path = own if own is not None and own.is_file() else shipped("baselines", f"{name}.toml")
+        if arm and path != own and config is not None and (designed := _designed(cls, name, arm, config, path)):
+            return designed
         if not path.is_file():
             return cls(), {"method": "built-in defaults"}
         source = path
@@ -880,3 +938,26 @@ def load_settings(cls: type[Settings], source: Any, name: str, arm: str = "") ->
         if not where:
             raise
         raise ConfigError(f"{where}: {exc}") from None
+
+
+def _designed(cls: type[Settings], name: str, arm: str, config: Config, paper_file: Path
+              ) -> tuple[Settings, dict[str, Any]] | None:
+    """What :meth:`Settings.design` of ``cls`` makes for ``arm`` from the paper's arm's settings, with its
+    provenance; None when ``cls`` has no design."""
+    import shlex
+
+    paper = load_settings(cls, paper_file, name)[0] if paper_file.is_file() else cls()
+    result = cls.design(config, paper)
+    if result is None:
+        return None
+    settings, designed = result
+    tune = shlex.join(["fpctl", "tune", name] + [w for item in config.as_overrides() for w in ("--set", item)])
+    provenance: dict[str, Any] = {
+        "method": "designed",
+        "arm": f"designed for this arm from its model, not tuned: no baselines/{arm}/{name}.toml ({tune})",
+        "designed": designed,
+        "tune": tune,
+    }
+    if paper_file.is_file():
+        provenance["file"] = str(paper_file)  # the reference the design starts from (its bytes are in fingerprints)
+    return settings, provenance

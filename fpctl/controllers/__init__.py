@@ -142,6 +142,9 @@ def make(name: str, config: Any = None, settings: Any = None, **kwargs: Any) -> 
     ----------
     settings : str, path, dict or None
         The controller's own settings: a TOML path, a dict, or None for the shipped
+        ``baselines/<arm>/<name>.toml``; on an arm without one, the settings designed
+        for it from its model where the controller has a design
+        (:meth:`fpctl.config.Settings.design`), else the paper's arm's
         ``baselines/<name>.toml`` (or built-in defaults).
     """
     return get_spec(name).load()(config or Config(), settings=settings, **kwargs)
@@ -153,7 +156,8 @@ def fingerprint(controller: str, config: Config | None = None, settings: Any = N
     It covers what :meth:`Controller.__init__` reads for that arm
     (:func:`fpctl.model.arm_name`): the values of its settings and the bytes of
     the file they come from (``baselines/<arm>/<name>.toml`` when the arm has one,
-    else the paper's ``baselines/<name>.toml``), the files those settings load
+    else the paper's ``baselines/<name>.toml``, as is or designed for the arm
+    from it: :meth:`fpctl.config.Settings.design`), the files those settings load
     (:meth:`Controller.data_files`: a policy, the arm's own where one is shipped),
     the arm's description (the URDF's bytes; a robot's name and the version of
     ``example-robot-data``) and the source of the modules of its class and the
@@ -190,7 +194,7 @@ def fingerprint(controller: str, config: Config | None = None, settings: Any = N
     cfg = config if config is not None else Config()
     arm = arm_name(cfg)
     cls = get_spec(controller).load()
-    loaded, provenance = load_settings(cls.Settings, None, cls.name, arm=arm)
+    loaded, provenance = load_settings(cls.Settings, None, cls.name, arm=arm, config=cfg)
     settings = loaded if settings is None else settings
     h = hashlib.sha256(json.dumps(asdict(settings), sort_keys=True, default=str).encode())
     if "file" in provenance:  # which shipped file (the arm's own or the paper's), and its bytes

@@ -49,7 +49,8 @@ class Controller:
     config : Config
         The task (wall, targets, timing); the arm comes from its URDF.
     settings : None, path, dict or Settings
-        The controller's own settings (:func:`fpctl.config.load_settings`).
+        The controller's own settings (:func:`fpctl.config.load_settings`); None: the arm's shipped ones, or,
+        for an arm without them, those its ``Settings`` class designs for it (:meth:`fpctl.config.Settings.design`).
     """
 
     name: ClassVar[str] = "controller"
@@ -64,7 +65,7 @@ class Controller:
     def __init__(self, config: Config | None = None, settings: Any = None) -> None:
         self.config = config if config is not None else Config()
         self.settings, self.provenance = load_settings(type(self).Settings, settings, self.name,
-                                                       arm=arm_name(self.config))
+                                                       arm=arm_name(self.config), config=self.config)
         self.solve_times: list[float] = []
         self._tare = ForceTare()
         self._reset()  # usable before the first reset()
