@@ -8,8 +8,9 @@ Two kinds of numbers, kept apart in the written ``baselines/<name>.toml``:
     from LQR (:func:`control.lqr`). The force loop of the hybrid controller is the
     end effector's operational-space mass on the wall's spring–damper, with the
     force integral as a third state; its gains come from pole placement
-    (:func:`control.place`) at the nominal contact pose ``(x_wall, y*)``. The
-    impedance's ``x`` damping is chosen for a damping ratio with the wall in series.
+    (:func:`fpctl.controllers.hybrid.force_loop_gains`) at the nominal contact pose
+    ``(x_wall, y*)``. The impedance's ``x`` damping is chosen for a damping ratio
+    with the wall in series.
 *searched*
     The approach profile (top speed, impact speed, braking, speed-loop gain) by
     differential evolution (:func:`scipy.optimize.differential_evolution`, fixed
@@ -19,6 +20,10 @@ Two kinds of numbers, kept apart in the written ``baselines/<name>.toml``:
 The PID is not improved: the paper gives no gains, so its gains are searched on
 a grid for the behaviour the paper reports (position error 0.447 m, contact
 ratio 0.0031) on the same training starts.
+
+An arm that has not been tuned gets, without a search, settings designed from
+its model to keep the paper's arm's closed loops (each settings class's
+:meth:`~fpctl.config.Settings.design`, taken by :func:`fpctl.config.load_settings`).
 """
 
 from __future__ import annotations
@@ -35,8 +40,8 @@ from fpctl._io import write_atomic
 from fpctl.compare import PAPER, evaluate, overridden
 from fpctl.config import Config, ConfigError, in_range, range_text
 from fpctl.controllers import ControllerError, get_spec
-from fpctl.controllers._taskspace import TaskSpaceController
-from fpctl.controllers.base import State
+from fpctl.controllers._taskspace import contact_inertia
+from fpctl.controllers.hybrid import force_loop_gains
 from fpctl.model import arm_name
 from fpctl.resources import shipped, source_commit
 
@@ -58,10 +63,9 @@ def design_y_loop(q_weight: float = 1e4, r_weight: float = 1.0, v_weight: float 
 
 
 def nominal_Lambda(config: Config) -> np.ndarray:
-    """Operational-space inertia (kg) at the nominal contact pose ``(x_wall, y*)``, at rest."""
-    ctrl = TaskSpaceController(config)
-    q = ctrl.arm.ik(config.wall.x, config.task.target_y, config.init.elbow)
-    return ctrl.kinematics(State(q, np.zeros(q.size), 0.0, 0.0, 0.0, 0.0, True)).Lambda
+    """Operational-space inertia (kg) at the nominal contact pose ``(x_wall, y*)``, at rest
+    (:func:`fpctl.controllers._taskspace.contact_inertia`)."""
+    return contact_inertia(config)
 
 
 def design_force_loop(config: Config, omega: float = 30.0) -> dict[str, float]:
@@ -70,25 +74,14 @@ def design_force_loop(config: Config, omega: float = 30.0) -> dict[str, float]:
     Along the wall normal, with penetration :math:`\delta` and :math:`z = \int e_F`,
     :math:`\Lambda_{xx}\ddot\delta = (1 + k_{fp}) e_F + k_{fi} z - k_{fd}\dot\delta`
     with :math:`e_F = 15 - k_c\delta - d_c\dot\delta` (deviations), a 3-state loop whose
-    state feedback :math:`K` maps one to one onto :math:`(k_{fp}, k_{fd}, k_{fi})`.
+    state feedback :math:`K` maps one to one onto :math:`(k_{fp}, k_{fd}, k_{fi})`
+    (:func:`fpctl.controllers.hybrid.force_loop_gains`).
     The poles are a third-order Butterworth pattern of radius ``omega`` (rad/s).
     """
-    import control
-
     m = float(nominal_Lambda(config)[0, 0])
-    kc, dc = config.wall.stiffness, config.wall.damping
-    # x = [delta, delta_dot, z]; u = extra force. Open loop with k_fp = k_fi = k_fd = 0:
-    # m dd = e_F = -kc d - dc dd, z' = e_F.
-    A = np.array([[0.0, 1.0, 0.0], [-kc / m, -dc / m, 0.0], [-kc, -dc, 0.0]])
-    B = np.array([[0.0], [1.0 / m], [0.0]])
     poles = omega * np.array([-1.0, np.exp(1j * 2 * np.pi / 3), np.exp(-1j * 2 * np.pi / 3)])
-    K = np.asarray(control.place(A, B, poles)).ravel()
-    # u = -K x = k_fp e_F + k_fi z - k_fd dd with e_F = -kc d - dc dd:
-    # -K0 = -k_fp kc, -K1 = -k_fp dc - k_fd, -K2 = k_fi.
-    k_fp = K[0] / kc
-    k_fd = K[1] - k_fp * dc
-    k_fi = -K[2]
-    return {"k_fp": float(k_fp), "k_fd": float(k_fd), "k_fi": float(k_fi), "Lambda_xx": m, "omega": omega}
+    gains = force_loop_gains(m, config.wall.stiffness, config.wall.damping, poles)  # the state feedback's, 1:1
+    return {"k_fp": gains["k_fp"], "k_fd": gains["k_fd"], "k_fi": gains["k_fi"], "Lambda_xx": m, "omega": omega}
 
 
 def objective(metrics: dict[str, float]) -> float:

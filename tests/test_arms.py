@@ -117,9 +117,9 @@ def test_each_arm_has_its_own_tuned_settings():
 
     _, mpc = load_settings(MPCSettings, None, "mpc", arm="planar_3dof")  # without compiling its solver
     assert mpc["file"].endswith("baselines/planar_3dof/mpc.toml") and "by hand" in mpc["method"]
-    pid = make("pid", THREE)  # the paper's gains on every arm: the paper's arm's file, and it says so
-    assert pid.provenance["file"].endswith("baselines/pid.toml")
-    assert "no baselines/planar_3dof/pid.toml" in pid.provenance["arm"]
+    pid = make("pid", THREE)  # the paper's gains, copied to the arm's own file, and it says so
+    assert pid.provenance["file"].endswith("baselines/planar_3dof/pid.toml")
+    assert "copied unchanged" in pid.provenance["method"] and pid.settings == make("pid").settings
     assert "arm" not in make("pid").provenance
 
 

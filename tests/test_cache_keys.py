@@ -81,14 +81,16 @@ def test_the_key_hashes_the_settings_file_loaded_for_the_arm(shipped_copy):
     assert fingerprint("impedance") != before["paper"]
     _edit(base / "planar_3dof" / "impedance.toml", "[settings]", "[settings]\n# retuned")  # its bytes, not only
     assert fingerprint("impedance", THREE) != before["impedance"]  # its values
-    # An arm without its own file loads the paper's: that one counts, and a file of its own, even a copy, is
-    # another file loaded.
-    assert not (base / "planar_3dof" / "pid.toml").exists()
+    # An arm without its own file designs its settings from the paper's: that one counts, and a file of its own,
+    # even a copy, is another file loaded.
+    (base / "planar_3dof" / "pid.toml").unlink()
+    designed = fingerprint("pid", THREE)
+    assert designed != before["pid"]
     _edit(base / "pid.toml", "[settings]", "[settings]\n# retuned")
     edited = fingerprint("pid", THREE)
-    assert edited != before["pid"]
+    assert edited != designed
     shutil.copy(base / "pid.toml", base / "planar_3dof" / "pid.toml")
-    assert fingerprint("pid", THREE) not in (edited, before["pid"])
+    assert fingerprint("pid", THREE) not in (edited, designed)
 
 
 def test_the_key_hashes_the_policy_loaded_for_the_arm(shipped_copy):

@@ -20,18 +20,23 @@ does not disturb the end effector,
 
 .. math:: \tau \mathrel{+}= N^\top M \left(K_q (q_0 - q) - D_q \dot q\right), \qquad
           N^\top = I - J^\top \Lambda J M^{-1}.
+
+The designs of settings for an arm without tuned ones (:meth:`fpctl.config.Settings.design`) read
+:math:`\Lambda` at the task's contact pose, :func:`contact_inertia`, on that arm and on the paper's.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
-from fpctl.config import Settings, param
+from fpctl.config import Config, Settings, param
 from fpctl.controllers.base import Controller, State
+from fpctl.model import arm_from_config
 
 
 @dataclass(frozen=True)
@@ -59,6 +64,33 @@ class Kinematics:
     @property
     def Lambda(self) -> np.ndarray:
         return np.linalg.inv(self.J @ np.linalg.solve(self.M, self.J.T))
+
+
+def contact_inertia(config: Config) -> np.ndarray:
+    r"""The end effector's operational-space inertia :math:`\Lambda = (J M^{-1} J^\top)^{-1}` (kg, 2 × 2) at the
+    task's contact pose, at rest: on the nominal wall (``wall.x``) at the target height (``task.target_y``),
+    the arm posed by its inverse kinematics with ``init.elbow``.
+
+    Raises
+    ------
+    ModelError
+        The contact point is out of the arm's reach.
+    """
+    arm = arm_from_config(config)
+    q = arm.ik(config.wall.x, config.task.target_y, config.init.elbow)
+    J = arm.J(q)
+    return np.linalg.inv(J @ np.linalg.solve(arm.M(q), J.T))
+
+
+@functools.cache
+def _paper_contact_inertia() -> np.ndarray:
+    return contact_inertia(Config())
+
+
+def paper_contact_inertia() -> np.ndarray:
+    """:func:`contact_inertia` of the paper's arm on the paper's task (the defaults, on which its settings were
+    tuned): the reference of every design (kg, 2 × 2)."""
+    return _paper_contact_inertia().copy()
 
 
 class TaskSpaceController(Controller):

@@ -23,12 +23,13 @@ not the nominal task's.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
-from fpctl.config import param
-from fpctl.controllers._taskspace import PostureSettings, TaskSpaceController
+from fpctl.config import Config, param
+from fpctl.controllers._taskspace import PostureSettings, TaskSpaceController, contact_inertia, paper_contact_inertia
 from fpctl.controllers.base import WallEstimate
 
 
@@ -48,6 +49,36 @@ class ImpedanceSettings(PostureSettings):
     k_wall_nominal: float = param(2500.0, "N/m", "Assumed wall stiffness for the initial set-point.", lo=0.0,
                                lo_open=True)
     k_a: float = param(0.002, "m/(N s)", "Force-tracking adaptation rate of the set-point.", lo=0.0)
+
+    @classmethod
+    def design(cls, config: Config, paper: ImpedanceSettings) -> tuple[ImpedanceSettings, dict[str, Any]]:
+        r"""The paper's arm's settings with the gains that keep its closed loop on this arm's :math:`\Lambda`.
+
+        Off the wall the end effector is :math:`\Lambda \ddot e + D \dot e + K e = 0`
+        (:math:`e = p - p_r`): the stiffness and damping along each axis times
+        :math:`\Lambda_{ii}` over the paper's arm's (at the contact pose,
+        :func:`~fpctl.controllers._taskspace.contact_inertia`) keep the natural
+        frequency :math:`\sqrt{K/\Lambda}` and the damping ratio
+        :math:`D / (2\sqrt{K\Lambda})`. The force adaptation ``k_a`` (m/(N s)), the
+        reference speeds and the posture task (an acceleration) are kept. On the
+        paper's arm and task this gives the paper's gains.
+
+        ``k_a`` is kept although the set-point's loop bandwidth, :math:`k_a K_s` with
+        the impedance spring in series with the wall, :math:`K_s = K_x k_c / (K_x + k_c)`,
+        then falls with :math:`K_x` (docs/decisions.rst, "Settings designed for an
+        untuned arm"): raised to keep it, on a light end effector the force
+        oscillated at half the control rate.
+        """
+        lam, ref = contact_inertia(config), paper_contact_inertia()
+        r_x, r_y = float(lam[0, 0] / ref[0, 0]), float(lam[1, 1] / ref[1, 1])
+        settings = replace(paper, k_x=paper.k_x * r_x, d_x=paper.d_x * r_x, k_y=paper.k_y * r_y,
+                           d_y=paper.d_y * r_y)
+        designed = {"rule": "k_x, d_x times Lambda_xx / paper_Lambda_xx and k_y, d_y times Lambda_yy / "
+                            "paper_Lambda_yy (the same natural frequency and damping ratio); the force adaptation "
+                            "k_a, the reference speeds and the posture task the paper arm's",
+                    "Lambda_xx": float(lam[0, 0]), "Lambda_yy": float(lam[1, 1]),
+                    "paper_Lambda_xx": float(ref[0, 0]), "paper_Lambda_yy": float(ref[1, 1])}
+        return settings, designed
 
 
 class Impedance(TaskSpaceController):

@@ -68,14 +68,15 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from fpctl._io import captured_fd
-from fpctl.config import Settings, param
+from fpctl.config import Config, Settings, param
 from fpctl.controllers.base import Controller, WallEstimate
+from fpctl.model import arm_from_config
 
 __all__ = ["MPC", "MPCSettings", "smooth_wall_force"]
 
@@ -152,6 +153,27 @@ class MPCSettings(Settings):
                                   "wall's damping, which the nominal law may not describe, dominates).", lo=0.0)
     codegen: bool = param(True, "", "Compile the linearisation to C (cached on disk; about 7 s the first time, "
                        "3x faster per call); falls back to CasADi's virtual machine without a C compiler.")
+
+    @classmethod
+    def design(cls, config: Config, paper: MPCSettings) -> tuple[MPCSettings, dict[str, Any]]:
+        """The paper's arm's settings with a QP solver and bounds that hold on any arm.
+
+        The model is the arm's own (the prediction is its CasADi twin), and the
+        weights are residuals' in SI units, so the paper's arm's are kept; what
+        the paper's arm did not need is what the UR5 sub-chain did
+        (``baselines/ur5__shoulder_lift_elbow_wrist_1/mpc.toml``): DAQP backed up by
+        ProxQP (``rti_daqp``, ``backup_qp = "proxqp"``), and the plan's joint speeds
+        within 95 % of the URDF's velocity limits (``joint_speed = 0.95``; 0 where
+        a joint has none).
+        """
+        limits = arm_from_config(config).velocity_limit
+        bounded = bool(np.all(np.isfinite(limits) & (limits > 0.0)))
+        settings = replace(paper, solver="rti_daqp", backup_qp="proxqp", joint_speed=0.95 if bounded else 0.0)
+        designed = {"rule": "the paper arm's settings with the UR5 sub-chain's solver (rti_daqp, backed up by "
+                            "proxqp) and the plan's joint speeds within 0.95 of the URDF's velocity limits (none "
+                            "where a joint has no limit)",
+                    "velocity_limits": [float(v) for v in limits]}
+        return settings, designed
 
 
 def smooth_wall_force(law: Any, beta: float, beta_v: float, x: Any, vx: Any, x_wall: Any = None,

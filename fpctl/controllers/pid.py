@@ -13,11 +13,13 @@ it almost never holds contact, the paper's failure mode.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
-from fpctl.config import Settings, param
+from fpctl.config import Config, Settings, param
+from fpctl.controllers._taskspace import contact_inertia, paper_contact_inertia
 from fpctl.controllers.base import Controller
 
 
@@ -32,6 +34,30 @@ class PIDSettings(Settings):
     ki_y: float = param(5.0, "N/(m s)", "Integral gain along y.", lo=0.0)
     kd_x: float = param(8.0, "N s/m", "Derivative gain along x (on the measured velocity).", lo=0.0)
     kd_y: float = param(8.0, "N s/m", "Derivative gain along y (on the measured velocity).", lo=0.0)
+
+    @classmethod
+    def design(cls, config: Config, paper: PIDSettings) -> tuple[PIDSettings, dict[str, Any]]:
+        r"""The paper's PID on this arm: each axis's gains times :math:`\Lambda_{ii}` over the paper's arm's.
+
+        ``fpctl tune pid`` has no model-based design to reuse: it searches a grid
+        for the behaviour the paper reports. Linearised at the contact pose
+        (:func:`~fpctl.controllers._taskspace.contact_inertia`) at rest, gravity
+        aside, the end effector under this law is
+        :math:`\Lambda \ddot e + K_d \dot e + K_p e + K_i \int e = 0`, so gains
+        proportional to :math:`\Lambda_{ii}` along each axis keep its poles (the
+        gravity the PID does not compensate grows with the arm's masses, as
+        :math:`\Lambda` does). On the paper's arm and task this gives the paper's
+        gains.
+        """
+        lam, ref = contact_inertia(config), paper_contact_inertia()
+        r_x, r_y = float(lam[0, 0] / ref[0, 0]), float(lam[1, 1] / ref[1, 1])
+        settings = replace(paper, kp_x=paper.kp_x * r_x, ki_x=paper.ki_x * r_x, kd_x=paper.kd_x * r_x,
+                           kp_y=paper.kp_y * r_y, ki_y=paper.ki_y * r_y, kd_y=paper.kd_y * r_y)
+        designed = {"rule": "the gains along x times Lambda_xx / paper_Lambda_xx, along y times Lambda_yy / "
+                            "paper_Lambda_yy (the same closed-loop poles)",
+                    "Lambda_xx": float(lam[0, 0]), "Lambda_yy": float(lam[1, 1]),
+                    "paper_Lambda_xx": float(ref[0, 0]), "paper_Lambda_yy": float(ref[1, 1])}
+        return settings, designed
 
 
 class PID(Controller):
