@@ -52,8 +52,9 @@ from fpctl.resources import source_commit
 from fpctl.rollout import run_episode
 from fpctl.scenario import Scenario
 
-__all__ = ["PAPER", "ControllerResult", "checked_ctrl_set", "compare", "evaluate", "markdown_table", "md_table",
-           "overridden", "paper_rows_absent", "recorded_absent", "settings_fingerprint", "settings_with", "solve_time_lines"]
+__all__ = ["PAPER", "ControllerResult", "checked_ctrl_set", "compare", "designed_lines", "evaluate", "markdown_table",
+           "md_table", "overridden", "paper_rows_absent", "recorded_absent", "settings_fingerprint", "settings_with",
+           "solve_time_lines"]
 
 #: The paper's reported greedy results (task §9).
 PAPER = {
@@ -447,6 +448,20 @@ def solve_time_lines(results: dict[str, ControllerResult]) -> list[str]:
     return [f"{n}: solve time per step median {r.aggregates['solve_time_median'].mean * 1e3:.3f} ms, "
             f"p99 {r.aggregates['solve_time_p99'].mean * 1e3:.3f} ms"
             for n, r in results.items() if r.aggregates["solve_time_median"].n]
+
+
+def designed_lines(results: dict[str, ControllerResult]) -> list[str]:
+    """One line per controller whose settings were designed for the task's arm (:meth:`fpctl.config.Settings.design`),
+    not tuned: it says so and how to tune them.
+
+    >>> from types import SimpleNamespace
+    >>> r = SimpleNamespace(info={"provenance": {"method": "designed", "tune": "fpctl tune pid"}})
+    >>> print(*designed_lines({"pid": r}))
+    pid: settings designed for this arm from its model, not tuned; tune them with: fpctl tune pid
+    """
+    return [f"{n}: settings designed for this arm from its model, not tuned; tune them with: {prov['tune']}"
+            for n, r in results.items()
+            if (prov := r.info.get("provenance") or {}).get("method") == "designed"]
 
 
 def md_table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> list[str]:

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fpctl.cli import main
 from fpctl.config import Config, Settings, load_settings, param
 from fpctl.controllers import get_spec, make
 from fpctl.controllers._taskspace import contact_inertia, paper_contact_inertia
@@ -172,3 +173,15 @@ def test_the_four_link_arm_holds_the_wall_with_its_designed_gains(four):
         ro = run_episode(env, make(name, four), 1000)
         assert (np.abs(ro.F_x) > four.task.contact_threshold).mean() >= 0.9, name
 
+
+def test_compare_says_which_settings_were_designed(four, tmp_path, capsys):
+    assert main(["compare", "--controllers", "pid,impedance", "--episodes", "1", "--quiet", "--out",
+                 str(tmp_path / "out"), "--set", f'arm.urdf="{four.arm.urdf}"']) == 0
+    out = capsys.readouterr().out
+    for name in ("pid", "impedance"):
+        line = next(line for line in out.splitlines() if line.startswith(f"{name}: settings designed"))
+        assert line == (f"{name}: settings designed for this arm from its model, not tuned; tune them with: "
+                        f"fpctl tune {name} --set arm.urdf={four.arm.urdf}")
+    assert main(["compare", "--controllers", "pid", "--episodes", "1", "--quiet", "--out",
+                 str(tmp_path / "paper")]) == 0
+    assert "settings designed" not in capsys.readouterr().out

@@ -33,6 +33,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         COMPACT_HEADERS,
         HEADERS,
         compare,
+        designed_lines,
         paper_note,
         paper_rows_absent,
         solve_time_lines,
@@ -68,6 +69,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     con.print(table)
     if note := paper_note(results, absent):
         con.print(note)
+    for line in designed_lines(results):
+        con.print(line, markup=False, highlight=False)  # a path may hold brackets
     if not args.wide:
         con.print(f"mean ± std over episodes; all columns: --wide; full precision: {out}/episodes.csv, "
                   "summary.json")
