@@ -23,6 +23,7 @@ LAYERS: list[tuple[str, ...]] = [
     # differs from the task, the order of the observation
     ("fpctl.physics",),  # integration of the plant
     ("fpctl.env",),  # the Gymnasium task, its wrappers, its frame
+    ("fpctl.testing",),  # random arms the task accepts, for tests and benchmarks
     ("fpctl.learn",),  # SAC: settings, networks, buffer, algorithm, policy files
     ("fpctl.controllers",),  # one interface, a registry, the control laws
     ("fpctl.metrics", "fpctl.rollout"),  # recording an episode and measuring it
