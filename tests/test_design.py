@@ -104,8 +104,10 @@ def test_an_arm_of_double_mass_gets_double_the_gains(tmp_path):
     paper, imp = _paper("impedance"), make("impedance", cfg).settings
     for key in ("k_x", "d_x", "k_y", "d_y"):
         assert getattr(imp, key) == pytest.approx(2 * getattr(paper, key), rel=1e-12), key
-    assert (imp.k_a, imp.v_impact, imp.a_brake, imp.k_wall_nominal) == (paper.k_a, paper.v_impact, paper.a_brake,
-                                                                        paper.k_wall_nominal)
+    assert (imp.k_a, imp.a_brake, imp.k_wall_nominal) == (paper.k_a, paper.a_brake, paper.k_wall_nominal)
+    # The set-point's depth behind the wall, 1/k_x + 1/k_wall, is shallower: the same time to reach it.
+    depth = (1 / (2 * paper.k_x) + 1 / paper.k_wall_nominal) / (1 / paper.k_x + 1 / paper.k_wall_nominal)
+    assert imp.v_impact == pytest.approx(paper.v_impact * depth, rel=1e-12) and imp.v_impact < paper.v_impact
 
     pid, pid_paper = make("pid", cfg).settings, _paper("pid")
     for f in fields(pid):

@@ -33,6 +33,10 @@ from fpctl.controllers._taskspace import PostureSettings, TaskSpaceController, c
 from fpctl.controllers.base import WallEstimate
 
 
+#: The largest ``v_impact`` the settings allow (m/s), the most :meth:`ImpedanceSettings.design` gives.
+V_IMPACT_MAX = 1.1
+
+
 @dataclass(frozen=True)
 class ImpedanceSettings(PostureSettings):
     """Gains of the impedance controller (see ``baselines/impedance.toml``)."""
@@ -43,7 +47,8 @@ class ImpedanceSettings(PostureSettings):
     k_y: float = param(400.0, "N/m", "Impedance stiffness along y.", lo=0.0, lo_open=True)
     d_y: float = param(60.0, "N s/m", "Impedance damping along y.", lo=0.0)
     v_max: float = param(2.0, "m/s", "Reference: top speed towards the wall.", lo=0.0, lo_open=True, hi=10.0)
-    v_impact: float = param(0.3, "m/s", "Reference: speed at which it meets the wall.", lo=0.0, hi=1.1)
+    v_impact: float = param(0.3, "m/s", "Reference: speed at which it meets the wall.", lo=0.0,
+                            hi=V_IMPACT_MAX)
     a_brake: float = param(8.0, "m/s²", "Reference: braking deceleration.", lo=0.0, lo_open=True)
     v_y_max: float = param(1.5, "m/s", "Reference: speed limit along y.", lo=0.0, lo_open=True)
     k_wall_nominal: float = param(2500.0, "N/m", "Assumed wall stiffness for the initial set-point.", lo=0.0,
@@ -63,6 +68,15 @@ class ImpedanceSettings(PostureSettings):
         reference speeds and the posture task (an acceleration) are kept. On the
         paper's arm and task this gives the paper's gains.
 
+        The reference's speed into the wall ``v_impact`` is scaled so that the set-point
+        takes the paper's time from the wall to its depth behind it,
+        :math:`\delta = |F^*| / K_x + |F^*| / k_{wall}` (``k_wall_nominal``):
+        ``v_impact`` times :math:`\delta` over the paper's arm's, at most the field's 1.1 m/s.
+        A softer :math:`K_x` puts the set-point deeper; at the paper's speed the force then
+        built up over a second after the impact, and the adaptation's overshoot made the mean
+        force error 1.1 to 1.7 N on random arms with light end effectors (docs/decisions.rst,
+        "Random arms").
+
         ``k_a`` is kept although the set-point's loop bandwidth, :math:`k_a K_s` with
         the impedance spring in series with the wall, :math:`K_s = K_x k_c / (K_x + k_c)`,
         then falls with :math:`K_x` (docs/decisions.rst, "Settings designed for an
@@ -71,11 +85,15 @@ class ImpedanceSettings(PostureSettings):
         """
         lam, ref = contact_inertia(config), paper_contact_inertia()
         r_x, r_y = float(lam[0, 0] / ref[0, 0]), float(lam[1, 1] / ref[1, 1])
-        settings = replace(paper, k_x=paper.k_x * r_x, d_x=paper.d_x * r_x, k_y=paper.k_y * r_y,
-                           d_y=paper.d_y * r_y)
+        k_x = paper.k_x * r_x
+        depth = (1.0 / k_x + 1.0 / paper.k_wall_nominal) / (1.0 / paper.k_x + 1.0 / paper.k_wall_nominal)
+        settings = replace(paper, k_x=k_x, d_x=paper.d_x * r_x, k_y=paper.k_y * r_y, d_y=paper.d_y * r_y,
+                           v_impact=min(paper.v_impact * depth, V_IMPACT_MAX))
         designed = {"rule": "k_x, d_x times Lambda_xx / paper_Lambda_xx and k_y, d_y times Lambda_yy / "
-                            "paper_Lambda_yy (the same natural frequency and damping ratio); the force adaptation "
-                            "k_a, the reference speeds and the posture task the paper arm's",
+                            "paper_Lambda_yy (the same natural frequency and damping ratio); v_impact times the "
+                            "set-point's depth behind the wall (1/k_x + 1/k_wall_nominal) over the paper arm's, at "
+                            "most 1.1 m/s (the same time to reach it); the force adaptation k_a, the other "
+                            "reference speeds and the posture task the paper arm's",
                     "Lambda_xx": float(lam[0, 0]), "Lambda_yy": float(lam[1, 1]),
                     "paper_Lambda_xx": float(ref[0, 0]), "paper_Lambda_yy": float(ref[1, 1])}
         return settings, designed
