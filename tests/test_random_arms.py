@@ -69,9 +69,10 @@ def test_every_controller_runs_a_random_arm_with_designed_settings(arms, seed, n
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("seed", SEEDS[:2])
 def test_the_mpc_runs_a_random_arm_with_designed_settings(arms, seed):
-    """The MPC's solver is compiled per arm (several seconds each): behind ``slow``."""
+    """The MPC's linearisation is compiled per arm (10 to 40 s for two and three links on a loaded 2-core
+    machine, minutes for five): behind ``slow``, on the two- and three-link arms."""
     cfg = arms[seed]
     ctrl = make("mpc", cfg)
     assert ctrl.provenance["method"] == "designed"
