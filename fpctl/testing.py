@@ -185,8 +185,8 @@ def _draw(seed: int, n: int, rng: np.random.Generator, cfg: Config) -> RandomArm
             f'    <child link="link{k}"/>',
             f'    <origin xyz="{offset:.6g} 0 0" rpy="0 0 0"/>',
             '    <axis xyz="0 0 1"/>',
-            f'    <limit lower="-6.283185307179586" upper="6.283185307179586" effort="{efforts[i]:.6g}" '
-            f'velocity="{velocity[i]:.6g}"/>',
+            (f'    <limit lower="-6.283185307179586" upper="6.283185307179586" effort="{efforts[i]:.6g}" '
+             f'velocity="{velocity[i]:.6g}"/>'),
             f'    <dynamics damping="{damping[i]:.6g}" friction="0.0"/>',
             "  </joint>",
         ]

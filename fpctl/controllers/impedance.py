@@ -32,7 +32,6 @@ from fpctl.config import Config, param
 from fpctl.controllers._taskspace import PostureSettings, TaskSpaceController, contact_inertia, paper_contact_inertia
 from fpctl.controllers.base import WallEstimate
 
-
 #: The largest ``v_impact`` the settings allow (m/s), the most :meth:`ImpedanceSettings.design` gives.
 V_IMPACT_MAX = 1.1
 
