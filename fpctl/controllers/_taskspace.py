@@ -48,6 +48,11 @@ class PostureSettings(Settings):
     posture_damping: float = param(10.0, "1/s", "Redundant arm: damping of the posture task.", lo=0.0)
 
 
+def operational_inertia(J: np.ndarray, M: np.ndarray) -> np.ndarray:
+    r"""The end effector's operational-space inertia :math:`\Lambda = (J M^{-1} J^\top)^{-1}` (kg)."""
+    return np.linalg.inv(J @ np.linalg.solve(M, J.T))
+
+
 @dataclass(frozen=True)
 class Kinematics:
     """End-effector quantities at a state (SI units, world x–y)."""
@@ -63,7 +68,7 @@ class Kinematics:
 
     @property
     def Lambda(self) -> np.ndarray:
-        return np.linalg.inv(self.J @ np.linalg.solve(self.M, self.J.T))
+        return operational_inertia(self.J, self.M)
 
 
 def contact_inertia(config: Config) -> np.ndarray:
@@ -78,8 +83,7 @@ def contact_inertia(config: Config) -> np.ndarray:
     """
     arm = arm_from_config(config)
     q = arm.ik(config.wall.x, config.task.target_y, config.init.elbow)
-    J = arm.J(q)
-    return np.linalg.inv(J @ np.linalg.solve(arm.M(q), J.T))
+    return operational_inertia(arm.J(q), arm.M(q))
 
 
 @functools.cache
