@@ -160,20 +160,35 @@ def _cpu() -> str:
     return f"{cpu_model()}, {os.cpu_count()} cores"
 
 
+def _kept(write: Path | None) -> dict[str, dict[str, Any]]:
+    """The seeds an earlier report wrote to ``write/summary.json``, by variant, each with the CPU it trained on.
+
+    A run folder lives on the machine that trained it; the summary keeps every seed's figures, so a report
+    on another machine adds its runs to them (a seed evaluated here replaces the kept one).
+    """
+    path = None if write is None else write / "summary.json"
+    if path is None or not path.is_file():
+        return {}
+    old = json.loads(path.read_text())
+    return {n: {s: {"cpu": old.get("cpu", "")} | v for s, v in r["seeds"].items()}
+            for n, r in old.get("variants", {}).items()}
+
+
 def report(out: Path, write: Path | None) -> dict[str, Any]:
     from fpctl.metrics import mean_interval
 
     table = variants()
-    summary: dict[str, Any] = {"stuck_threshold_m": STUCK, "cpu": _cpu(), "variants": {}}
+    kept = _kept(write)
+    summary: dict[str, Any] = {"stuck_threshold_m": STUCK, "variants": {}}
     for n in table:
-        evals = sorted((out / n).glob("seed*/eval.json"))
-        if not evals:
-            continue
-        per_seed = {}
-        for e in evals:
+        per_seed = {int(s): v for s, v in kept.get(n, {}).items()}  # runs evaluated on other machines
+        for e in sorted((out / n).glob("seed*/eval.json")):
             d = json.loads(e.read_text())
             per_seed[d["seed"]] = {m: float(np.nanmean([ep[m] for ep in d["episodes"]])) for m in METRICS} | {
-                "steps": d["steps"], "steps_per_second": _speed(e.parent)}
+                "steps": d["steps"], "steps_per_second": _speed(e.parent), "cpu": _cpu()}
+        if not per_seed:
+            continue
+        per_seed = dict(sorted(per_seed.items()))
         row: dict[str, Any] = {"description": table[n].get("description", ""), "overrides": {
             k: table[n].get(k, {}) for k in ("sac", "task")}, "seeds": per_seed,
             "stuck": sum(v["ss_y_error"] > STUCK for v in per_seed.values()), "n_seeds": len(per_seed)}

@@ -303,7 +303,8 @@ def ablation_table(summary: Path) -> str:
                        "return", "steps"], body) + (
         f"\nSeeds {', '.join(sorted({s for r in data['variants'].values() for s in r['seeds']}))}; mean of the "
         f"per-seed means over 30 greedy episodes with its 95 % bootstrap interval; a seed is stuck when its "
-        f"steady-state height error exceeds {data['stuck_threshold_m'] * 1000:.0f} mm. Trained on: {data['cpu']}.\n")
+        f"steady-state height error exceeds {data['stuck_threshold_m'] * 1000:.0f} mm. Trained on: "
+        f"{'; '.join(sorted({v.get('cpu') or data.get('cpu', '?') for r in data['variants'].values() for v in r['seeds'].values()}))}.\n")
 
 
 def scenario_table() -> str:
