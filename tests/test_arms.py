@@ -406,7 +406,9 @@ STARTS = Path(__file__).resolve().parent / "data" / "ik_starts.json"
 @pytest.mark.parametrize("name, config", [("planar_2dof", Config()), ("planar_3dof", THREE),
                                           ("ur5__shoulder_lift_elbow_wrist_1", UR5_TASK)])
 def test_the_shipped_arms_start_where_they_did(name, config):
-    """Every recorded start of the shipped arms was within their limits and in (-pi, pi]: the same bits now."""
+    """Every recorded start of the shipped arms was within their limits and in (-pi, pi]: the same now, to the
+    CPU's rounding: 1e-13 rad (NumPy's float64 trigonometry is SVML's on AVX-512 and libm's elsewhere; the
+    starts were recorded on AVX-512, and an AVX2-only AMD EPYC gives them to 1e-15 rad, not to the bit)."""
     import json
 
     from fpctl.model import arm_from_config
@@ -416,7 +418,8 @@ def test_the_shipped_arms_start_where_they_did(name, config):
     for elbow, rows in json.loads(STARTS.read_text())[name].items():
         for x, y, q in rows:
             assert np.all((lower <= q) & (q <= upper)) and np.all(np.abs(q) <= np.pi)
-            np.testing.assert_array_equal(arm.ik(x, y, elbow), q, err_msg=f"{name}, elbow {elbow}, ({x}, {y})")
+            np.testing.assert_allclose(arm.ik(x, y, elbow), q, rtol=0.0, atol=1e-13,
+                                       err_msg=f"{name}, elbow {elbow}, ({x}, {y})")
 
 
 PANDA = Config().with_overrides(["arm.robot=panda", "arm.joints=panda_joint2,panda_joint4,panda_joint6"])
