@@ -8,9 +8,9 @@ controller with no settings of its own for them (so each designs its settings,
 controller (contact ratio, force error, the MPC's QPs no solver solved), and per
 controller the arms meeting issue 29's targets: contact >= 0.9 and force error <=
 1 N (impedance, hybrid); no failed QP and contact >= 0.9 (MPC). The metrics are
-the same on every CPU (the MPC counts its work per step, no clock); the times are
-this CPU's. The MPC compiles its linearisation per arm (several minutes for five links on a
-loaded 2-core machine; cached on disk after).
+the same on every CPU up to rounding (the MPC counts its work per step, no clock); the times are
+this CPU's. The MPC compiles its linearisation per arm up to four links (up to a minute on a
+loaded 2-core machine; cached on disk after); five-link arms' runs in CasADi's virtual machine.
 
 ``--tune N`` also runs ``fpctl tune impedance`` (``--tune-budget`` training
 starts and generations) on the first N arms and reports the designed and the

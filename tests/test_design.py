@@ -9,7 +9,7 @@ only where ``baselines/<arm>/<name>.toml`` is missing.
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -82,8 +82,32 @@ def test_the_mpcs_design_keeps_the_papers_weights_with_a_solver_and_bounds_for_a
     settings, designed = get_spec("mpc").load().Settings.design(Config(), paper)
     changed = {f.name for f in fields(paper) if getattr(settings, f.name) != getattr(paper, f.name)}
     assert changed == {"solver", "backup_qp", "joint_speed"}
-    assert (settings.solver, settings.backup_qp, settings.joint_speed) == ("rti_daqp", "proxqp", 0.95)
+    assert (settings.solver, settings.backup_qp, settings.joint_speed) == ("rti_daqp", "qpoases", 0.95)
     assert designed["velocity_limits"] == [30.0, 30.0]  # the URDF's, which joint_speed bounds the plan by
+    assert (designed["substeps"], designed["codegen"]) == (2, True)  # the paper arm's prediction is stable as it is
+
+
+def test_the_mpcs_design_integrates_a_light_arms_fast_modes_finer():
+    """A five-link arm whose light distal links have modes faster than two sub-steps integrate: the paper's
+    prediction grows a small error 7.9 times per period where the finest grows it 1.04 times. The design
+    takes the fewest sub-steps within 1 % of the finest, and no C compilation for a linearisation this big."""
+    import tempfile
+
+    from fpctl.controllers.mpc import FINEST_SUBSTEPS, MPCSettings, prediction_radius
+    from fpctl.model import arm_from_config
+    from fpctl.testing import random_planar_arm
+
+    cfg = random_planar_arm(0).config(tempfile.mkdtemp(), Config())
+    paper = _paper("mpc")
+    settings, designed = MPCSettings.design(cfg, paper)
+    arm = arm_from_config(cfg)
+    q = arm.ik(float(np.mean(cfg.init.x_range)), float(np.mean(cfg.init.y_range)), cfg.init.elbow)
+    radius = {s: prediction_radius(arm, cfg, replace(paper, substeps=s), q) for s in (2, 3, 4, FINEST_SUBSTEPS)}
+    assert radius[2] > 5.0 and radius[3] > 2.0  # diverging predictions: every QP of the plan failed with them
+    assert radius[4] == pytest.approx(radius[FINEST_SUBSTEPS], rel=1e-3) == pytest.approx(1.039, abs=1e-3)
+    assert (settings.substeps, settings.codegen) == (4, False) == (designed["substeps"], designed["codegen"])
+    assert settings.w_qdot == designed["w_qdot"] == 0.1 and paper.w_qdot == 0.0  # redundant: its self-motion damped
+    assert designed["spectral_radius"]["chosen"][0] == pytest.approx(radius[4], abs=1e-4)
 
 
 def test_an_arm_of_double_mass_gets_double_the_gains(tmp_path):

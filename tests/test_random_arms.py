@@ -68,11 +68,11 @@ def test_every_controller_runs_a_random_arm_with_designed_settings(arms, seed, n
         assert np.mean(np.abs(ro.F_x[-50:] + 15.0)) < 2.0  # N: pressing about the target
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("seed", SEEDS[:2])
+@pytest.mark.parametrize("seed", [pytest.param(s, marks=pytest.mark.slow) for s in SEEDS[:2]] + [SEEDS[2]])
 def test_the_mpc_runs_a_random_arm_with_designed_settings(arms, seed):
-    """The MPC's linearisation is compiled per arm (10 to 40 s for two and three links on a loaded 2-core
-    machine, minutes for five): behind ``slow``, on the two- and three-link arms."""
+    """The two- and three-link arms' linearisation is compiled (10 to 40 s on a loaded 2-core machine): behind
+    ``slow``. The five-link arm's runs in CasADi's virtual machine (its design: four sub-steps, no compilation;
+    about 5 s for this episode): in the default suite."""
     cfg = arms[seed]
     ctrl = make("mpc", cfg)
     assert ctrl.provenance["method"] == "designed"
@@ -81,3 +81,5 @@ def test_the_mpc_runs_a_random_arm_with_designed_settings(arms, seed):
     assert ctrl.report()["count_qp_failures"] == 0
     assert np.all(np.isfinite(ro.tau)) and np.all(np.abs(ro.F_x[-50:]) > cfg.task.contact_threshold)
     assert m.contact_ratio > 0.5
+    if ctrl.arm.nq > 2:  # a redundant arm's self-motion is damped (it drifted at 2-7 rad/s)
+        assert np.abs(ro.v[-50:]).max() < 0.5

@@ -23,9 +23,11 @@ cost is a sum of squared residuals,
 .. math::
 
     w_y (y - y^*)^2 + w_F (F_x - F_x^*)^2 + w_d \max(d_{wall}, 0)^2
-    + w_v \dot x_{ee}^2\,\sigma(\beta\delta) + w_\tau \|\Delta(\tau/\tau_{max})\|^2 + w_s \|s\|^2 ,
+    + w_v \dot x_{ee}^2\,\sigma(\beta\delta) + w_\tau \|\Delta(\tau/\tau_{max})\|^2
+    + w_{\dot q} \|\dot q\|^2 + w_s \|s\|^2 ,
 
-at every node. The effort term penalises torque *changes*: a penalty on the
+at every node (:math:`w_{\dot q} = 0` on the shipped arms: it damps a redundant
+arm's self-motion). The effort term penalises torque *changes*: a penalty on the
 torque itself would bias the steady force away from the target. Torques are hard
 bounds. :math:`F_x \ge -0.92 F_{max}` holds at every predicted sub-step, and the
 speed towards the wall is bounded by an envelope
@@ -78,7 +80,7 @@ from fpctl.config import Config, Settings, param
 from fpctl.controllers.base import Controller, WallEstimate
 from fpctl.model import arm_from_config
 
-__all__ = ["MPC", "MPCSettings", "smooth_wall_force"]
+__all__ = ["MPC", "MPCSettings", "prediction_model", "smooth_wall_force", "stable_substeps"]
 
 SOLVERS = ("rti_qrqp", "rti_qpoases", "rti_osqp", "rti_proxqp", "rti_daqp", "ipopt")
 
@@ -101,6 +103,8 @@ class MPCSettings(Settings):
     w_d: float = param(1000.0, "1/m²", "Weight of the distance to the wall (approach).", lo=0.0)
     w_v: float = param(5.0, "s²/m²", "Weight of the normal velocity in contact.", lo=0.0)
     w_tau: float = param(0.05, "", "Weight of the change of the normalised torque per step.", lo=0.0)
+    w_qdot: float = param(0.0, "s²", "Weight of the joint speeds at every node: damps the self-motion of a "
+                          "redundant arm, which the task's residuals leave free (0: none).", lo=0.0)
     joint_speed: float = param(0.0, "", "The plan keeps every joint's speed within this fraction of its URDF "
                                "velocity limit (a constraint with slack, weight w_slack; 0: no limit). For arms "
                                "whose drives hold their speed limits (actuator.speed_limit), which the "
@@ -156,24 +160,107 @@ class MPCSettings(Settings):
 
     @classmethod
     def design(cls, config: Config, paper: MPCSettings) -> tuple[MPCSettings, dict[str, Any]]:
-        """The paper's arm's settings with a QP solver and bounds that hold on any arm.
+        """The paper's arm's settings with a prediction, a QP solver and bounds that hold on any arm.
 
         The model is the arm's own (the prediction is its CasADi twin), and the
-        weights are residuals' in SI units, so the paper's arm's are kept; what
-        the paper's arm did not need is what the UR5 sub-chain did
-        (``baselines/ur5__shoulder_lift_elbow_wrist_1/mpc.toml``): DAQP backed up by
-        ProxQP (``rti_daqp``, ``backup_qp = "proxqp"``), and the plan's joint speeds
-        within 95 % of the URDF's velocity limits (``joint_speed = 0.95``; 0 where
-        a joint has none).
+        weights are residuals' in SI units, so the paper's arm's are kept. What
+        the paper's arm did not need:
+
+        - what the UR5 sub-chain did (``baselines/ur5__shoulder_lift_elbow_wrist_1/mpc.toml``):
+          DAQP (``rti_daqp``) and the plan's joint speeds within 95 % of the URDF's velocity
+          limits (``joint_speed = 0.95``; 0 where a joint has none);
+        - qpOASES as the backup QP solver (``backup_qp = "qpoases"``): on a four-link arm
+          (random_12) DAQP, even with 10,000 iterations, and ProxQP both failed a QP just
+          after the impact that qpOASES solved;
+        - a prediction that is stable: the fewest ``substeps`` whose step grows a state
+          no faster than the finest prediction's (:func:`stable_substeps`). Light distal
+          links with joint damping have modes faster than the paper arm's two sub-steps
+          integrate, and a prediction that diverges makes every QP fail;
+        - for a redundant arm (more than two joints), a weight on the joint speeds
+          (``w_qdot`` = :data:`REDUNDANT_W_QDOT`): the residuals of the task leave the
+          self-motion free, and a four-link arm's joints moved at 2–7 rad/s along it
+          while the end effector held the wall, until, two seconds on, the plan lost the
+          wall (6 failed QPs, contact 0.84);
+        - ``codegen`` only for a small linearisation (``nq * substeps`` at most
+          :data:`CODEGEN_MAX_WORK`): compiling a five-link arm's took more than 7
+          minutes, against 20 ms per step in CasADi's virtual machine.
         """
-        limits = arm_from_config(config).velocity_limit
+        arm = arm_from_config(config)
+        limits = arm.velocity_limit
         bounded = bool(np.all(np.isfinite(limits) & (limits > 0.0)))
-        settings = replace(paper, solver="rti_daqp", backup_qp="proxqp", joint_speed=0.95 if bounded else 0.0)
+        substeps, radii = stable_substeps(arm, config, paper)
+        codegen = paper.codegen and arm.nq * substeps <= CODEGEN_MAX_WORK
+        w_qdot = REDUNDANT_W_QDOT if arm.nq > 2 else paper.w_qdot
+        settings = replace(paper, solver="rti_daqp", backup_qp="qpoases", joint_speed=0.95 if bounded else 0.0,
+                           substeps=substeps, codegen=codegen, w_qdot=w_qdot)
         designed = {"rule": "the paper arm's settings with the UR5 sub-chain's solver (rti_daqp, backed up by "
-                            "proxqp) and the plan's joint speeds within 0.95 of the URDF's velocity limits (none "
-                            "where a joint has no limit)",
-                    "velocity_limits": [float(v) for v in limits]}
+                            "qpoases), the plan's joint speeds within 0.95 of the URDF's velocity limits (none "
+                            "where a joint has no limit), the fewest sub-steps whose prediction is as stable as "
+                            f"{FINEST_SUBSTEPS} sub-steps' (spectral radius within {STABLE_RADIUS:g} of it at the "
+                            "start region's centre and at the contact pose), the joint speeds weighted by "
+                            f"{REDUNDANT_W_QDOT:g} s^2 on a redundant arm, and C code generation only where "
+                            f"joints x sub-steps <= {CODEGEN_MAX_WORK}",
+                    "velocity_limits": [float(v) for v in limits],
+                    "substeps": substeps, "spectral_radius": radii, "codegen": codegen, "w_qdot": w_qdot}
         return settings, designed
+
+
+#: The finest prediction the design compares with (the ``substeps`` setting's upper bound).
+FINEST_SUBSTEPS = 20
+#: A prediction is stable enough when its step's spectral radius is at most this factor of the finest's.
+STABLE_RADIUS = 1.01
+#: The joint speeds' weight the design gives a redundant arm (s^2): on a four-link arm (random_4) 0.01 and 0.1
+#: both stopped the self-motion that had failed 6 QPs; 0.1 also met the wall without bouncing.
+REDUNDANT_W_QDOT = 0.1
+#: The design compiles the linearisation to C only up to this many joints times sub-steps (the paper arm's
+#: 2 x 2 and a four-link arm's 4 x 2 compile in seconds to a minute; a five-link arm's took minutes).
+CODEGEN_MAX_WORK = 8
+
+
+def prediction_radius(arm: Any, config: Config, settings: MPCSettings, q: np.ndarray) -> float:
+    """How fast the prediction model grows a small error: the spectral radius of its step's state Jacobian.
+
+    At rest at the posture ``q``, no torque, against the nominal wall. Gravity alone makes an
+    arm held up in the task's region drift away slowly (a radius of 1.03–1.04 on the shipped
+    and random arms); an integration too coarse for the arm's fastest mode gives far more.
+    """
+    import casadi as ca
+
+    step, _ = prediction_model(arm, config, settings)
+    n = arm.nq
+    x = ca.SX.sym("x", 2 * n)
+    zero = ca.DM.zeros(n)
+    A = ca.Function("A", [x], [ca.jacobian(step(x, zero, config.wall.x, config.wall.stiffness, zero)[0], x)])
+    return float(np.abs(np.linalg.eigvals(np.array(A(np.concatenate([q, np.zeros(n)]))))).max())
+
+
+def stable_substeps(arm: Any, config: Config, settings: MPCSettings) -> tuple[int, dict[str, list[float]]]:
+    """The fewest sub-steps, from ``settings.substeps`` up, whose prediction is as stable as the finest.
+
+    Stable means: :func:`prediction_radius` within :data:`STABLE_RADIUS` of
+    :data:`FINEST_SUBSTEPS` sub-steps', at the centre of the start region and at the
+    contact pose pressing with the target force (the arm posed by its inverse
+    kinematics with ``init.elbow``).
+
+    Returns
+    -------
+    (int, dict)
+        The sub-step count, and the radii (start, contact) it and the finest gave.
+    """
+    cfg = config
+    press = cfg.wall.x + cfg.task.target_force / cfg.wall.stiffness  # the spring's penetration at the target force
+    poses = [arm.ik(float(np.mean(cfg.init.x_range)), float(np.mean(cfg.init.y_range)), cfg.init.elbow),
+             arm.ik(press, cfg.task.target_y, cfg.init.elbow)]
+
+    def radii(substeps: int) -> list[float]:
+        return [prediction_radius(arm, cfg, replace(settings, substeps=substeps), q) for q in poses]
+
+    finest = radii(FINEST_SUBSTEPS)
+    for substeps in range(settings.substeps, FINEST_SUBSTEPS):
+        r = radii(substeps)
+        if all(a <= STABLE_RADIUS * b for a, b in zip(r, finest)):
+            return substeps, {"chosen": [round(x, 4) for x in r], "finest": [round(x, 4) for x in finest]}
+    return FINEST_SUBSTEPS, {"chosen": [round(x, 4) for x in finest], "finest": [round(x, 4) for x in finest]}
 
 
 def smooth_wall_force(law: Any, beta: float, beta_v: float, x: Any, vx: Any, x_wall: Any = None,
@@ -195,6 +282,51 @@ def smooth_wall_force(law: Any, beta: float, beta_v: float, x: Any, vx: Any, x_w
     vpos = softplus(beta_v * vx) / beta_v
     k = w.stiffness if stiffness is None else stiffness
     return -(k * pen + w.damping * gate * vpos), gate
+
+
+def prediction_model(arm: Any, config: Config, settings: MPCSettings) -> tuple[Any, Any]:
+    """One control period of the arm against the smooth wall, and the outputs at a state.
+
+    Returns ``mpc_step(x, u, x_wall, k_wall, d) -> (x_next, F_x at every sub-step)``
+    (semi-implicit Euler, like the plant; ``d`` an estimated joint-torque
+    disturbance) and ``mpc_out(x, x_wall, k_wall) -> (p, ṗ, F_x, gate)``, with
+    the wall where the controller estimates it and as stiff as it estimates it.
+    """
+    import casadi as ca
+
+    from fpctl.contact import ContactLaw
+
+    g, cfg = settings, config
+    sym = arm.casadi()
+    law = ContactLaw(cfg.wall)
+    n = arm.nq
+    h = cfg.task.dt / g.substeps
+    tau_max = arm.effort_limit.copy()
+    x = ca.SX.sym("x", 2 * n)
+    u = ca.SX.sym("u", n)
+    x_w, k_w = ca.SX.sym("x_wall"), ca.SX.sym("k_wall")
+    dist = ca.SX.sym("d", n)  # an estimated joint-torque disturbance (N m): what the model misses
+
+    def ee(q: Any, v: Any) -> tuple[Any, Any, Any, Any]:
+        p = sym.fk(q)
+        pdot = sym.J(q) @ v
+        fx, gate = smooth_wall_force(law, g.beta, g.beta_v, p[0], pdot[0], x_w, k_w)
+        return p, pdot, fx, gate
+
+    q, v = x[:n], x[n:]
+    forces = []
+    for _ in range(g.substeps):
+        _, _, fx, _ = ee(q, v)
+        forces.append(fx)
+        a = sym.fd(q, v, u * tau_max + dist, ca.vertcat(fx, 0))
+        v = v + h * a
+        q = q + h * v
+    # The wall force at every sub-step of the interval: the safety constraint holds on all of them,
+    # since an impact's damping spike comes and goes within one control period.
+    step = ca.Function("mpc_step", [x, u, x_w, k_w, dist], [ca.vertcat(q, v), ca.vertcat(*forces)])
+    p_, pd_, fx_, gate_ = ee(x[:n], x[n:])
+    out = ca.Function("mpc_out", [x, x_w, k_w], [p_, pd_, fx_, gate_])
+    return step, out
 
 
 class MPC(Controller):
@@ -254,48 +386,8 @@ class MPC(Controller):
         return self._problems[delay]
 
     def _prediction_model(self) -> tuple[Any, Any]:
-        """One control period of the arm against the smooth wall, and the outputs at a state.
-
-        Returns ``mpc_step(x, u, x_wall, k_wall, d) -> (x_next, F_x at every sub-step)``
-        (semi-implicit Euler, like the plant; ``d`` an estimated joint-torque
-        disturbance) and ``mpc_out(x, x_wall, k_wall) -> (p, ṗ, F_x, gate)``, with
-        the wall where the controller estimates it and as stiff as it estimates it.
-        """
-        import casadi as ca
-
-        from fpctl.contact import ContactLaw
-
-        g, cfg = self.settings, self.config
-        sym = self.arm.casadi()
-        law = ContactLaw(cfg.wall)
-        n = self.arm.nq
-        h = cfg.task.dt / g.substeps
-        tau_max = self.tau_max
-        x = ca.SX.sym("x", 2 * n)
-        u = ca.SX.sym("u", n)
-        x_w, k_w = ca.SX.sym("x_wall"), ca.SX.sym("k_wall")
-        dist = ca.SX.sym("d", n)  # an estimated joint-torque disturbance (N m): what the model misses
-
-        def ee(q: Any, v: Any) -> tuple[Any, Any, Any, Any]:
-            p = sym.fk(q)
-            pdot = sym.J(q) @ v
-            fx, gate = smooth_wall_force(law, g.beta, g.beta_v, p[0], pdot[0], x_w, k_w)
-            return p, pdot, fx, gate
-
-        q, v = x[:n], x[n:]
-        forces = []
-        for _ in range(g.substeps):
-            _, _, fx, _ = ee(q, v)
-            forces.append(fx)
-            a = sym.fd(q, v, u * tau_max + dist, ca.vertcat(fx, 0))
-            v = v + h * a
-            q = q + h * v
-        # The wall force at every sub-step of the interval: the safety constraint holds on all of them,
-        # since an impact's damping spike comes and goes within one control period.
-        step = ca.Function("mpc_step", [x, u, x_w, k_w, dist], [ca.vertcat(q, v), ca.vertcat(*forces)])
-        p_, pd_, fx_, gate_ = ee(x[:n], x[n:])
-        out = ca.Function("mpc_out", [x, x_w, k_w], [p_, pd_, fx_, gate_])
-        return step, out
+        """:func:`prediction_model` of this controller's arm, task and settings."""
+        return prediction_model(self.arm, self.config, self.settings)
 
     def _transcription(self, step: Any, out: Any, delay: int = 0) -> tuple[Any, Any, Any, Any]:
         """Multiple shooting over the horizon: decision variables, parameters, residuals, constraints.
@@ -355,6 +447,8 @@ class MPC(Controller):
                                - 0.5 * ca.fmax(-g.beta * (p[0] - x_wall), 0))  # sqrt(gate), stably
             res += [np.sqrt(g.w_y) * (p[1] - y_star), np.sqrt(g.w_F) * (fx - f_star), np.sqrt(g.w_d) * d,
                     np.sqrt(g.w_v) * root_gate * pd[0]]
+            if g.w_qdot > 0.0:  # (not built at 0, so that a shipped arm's problem is the same expression)
+                res.append(np.sqrt(g.w_qdot) * X[n:, k])
             # The approach speed envelope: the solver's sub-steps are too coarse to see an impact's damping
             # spike, so the speed at which the wall can be met is bounded instead (d_c v <= 0.92 F_max
             # needs v <= 1.1 m/s).
