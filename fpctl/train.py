@@ -57,6 +57,8 @@ __all__ = ["RUN_FILES", "CheckpointNotFound", "RunExists", "SeedStack", "TrainEr
 
 EPISODE_FIELDS = ["step", "episode", "return", "pos_error", "force_error", "contact_ratio", "near_wall"]
 EVAL_FIELDS = ["step", "return", "pos_error", "force_error", "contact_ratio", "ss_y_error"]
+#: With an averaged actor (``actor_average``), evals.csv's columns of the actor as trained, beside the averaged's.
+TRAINED_EVAL_FIELDS = [f"actor_{k}" for k in EVAL_FIELDS[1:]]
 
 
 class TrainError(FpctlError, ValueError):
@@ -101,15 +103,26 @@ def evaluate_greedy(actor_fn: Any, config: Config, episodes: int, seed: int = 10
             "contact_ratio": float(a[3]), "ss_y_error": float(a[4])}
 
 
-def _greedy(model: Any, settings: SACSettings, config: Config) -> Any:
-    """The model's deterministic policy, ``obs -> action``; a conditioned one gets the config's ``w_p``."""
+def _greedy(model: Any, settings: SACSettings, config: Config, trained: bool = False) -> Any:
+    """The model's deterministic policy, ``obs -> action``; a conditioned one gets the config's ``w_p``.
+
+    The deployed actor (:attr:`~fpctl.learn.sac.PaperSAC.deployed_actor`: the averaged copy where there is
+    one), or with ``trained`` the actor as trained.
+    """
+    import torch as th
+
     w_p = config.reward.w_p
     scale = settings.input_scale(model.observation_space.shape[0])
+    actor = model.actor if trained else model.deployed_actor
 
     def act(obs: np.ndarray) -> np.ndarray:
         if settings.conditioned:
             obs = np.append(obs, w_p)
-        return model.predict(obs * scale, deterministic=True)[0]
+        if actor is model.actor:
+            return model.predict(obs * scale, deterministic=True)[0]
+        with th.no_grad():
+            a = actor(th.as_tensor(obs * scale, dtype=th.float32)[None], deterministic=True)[0].numpy()
+        return model.policy.unscale_action(a)
 
     return act
 
@@ -175,6 +188,7 @@ class _Run:
         self.evals: _CSV | None = None
         self.episode: Recorder | None = None  # the episode in progress
         self.greedy: Any = None  # the policy being trained, obs -> action (set once the model exists)
+        self.trained_greedy: Any = None  # with an averaged actor, the actor as trained, obs -> action
         self.bar: Any = None
         self.task: Any = None
         self.eval_rows: list[dict[str, Any]] = []  # the greedy evaluations so far (the run's health)
@@ -258,7 +272,8 @@ class _Run:
         """The CSV logs; on resume, their rows up to the checkpoint are kept."""
         keep = resumed_at if resumed_at is not None else -1
         self.episodes = _CSV(self.out / "episodes.csv", EPISODE_FIELDS, keep)
-        self.evals = _CSV(self.out / "evals.csv", EVAL_FIELDS, keep)
+        fields = EVAL_FIELDS + (TRAINED_EVAL_FIELDS if self.settings.actor_average > 0.0 else [])
+        self.evals = _CSV(self.out / "evals.csv", fields, keep)
         self.eval_rows = list(self.evals.rows)
         self.warned = bool(height_offsets(self.eval_rows))  # told before the checkpoint: not again
 
@@ -299,7 +314,11 @@ class _Run:
             ep.clear()
         if step % self.settings.eval_every == 0:
             ev = evaluate_greedy(self.greedy, self.config, self.settings.eval_episodes)
-            self.evals.write({"step": step} | ev)
+            trained = {}
+            if self.trained_greedy is not None:  # an averaged actor is evaluated above: the actor as trained too
+                trained = {f"actor_{k}": v for k, v in evaluate_greedy(
+                    self.trained_greedy, self.config, self.settings.eval_episodes).items()}
+            self.evals.write({"step": step} | ev | trained)
             self.last_eval = ev
             self.eval_rows.append({"step": step} | ev)
             self.check_health()
@@ -502,6 +521,7 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
         run.model = model
         model.after_store = run.after_store
         run.greedy = _greedy(model, s, cfg)
+        run.trained_greedy = _greedy(model, s, cfg, trained=True) if model.actor_average is not None else None
         machine = _machine(s, s.updates(done_steps - int(model.pending_update), total))
         run.write_settings(total, plain, machine)
         run.open_logs(done_steps if resume else None)
@@ -600,6 +620,7 @@ class SeedStack:
                 model = PaperSAC(env, s, seed=seed)
                 reset_seed = seed
             run.model, run.greedy = model, _greedy(model, s, cfg)
+            run.trained_greedy = _greedy(model, s, cfg, trained=True) if model.actor_average is not None else None
             self.machine = _machine(s, s.updates(model.num_timesteps - int(model.pending_update), self.total))
             run.write_settings(self.total, self.plain, self.machine, stacked_with=self.seeds)
             run.open_logs(model.num_timesteps if self.resume else None)
@@ -627,6 +648,8 @@ class SeedStack:
     def _gradient_steps(self) -> None:
         for _ in range(self.settings.gradient_steps):
             self.update(self.settings.batch_size)
+            for m in self.models:
+                m.average_actor()
         for m in self.models:
             m._n_updates += self.settings.gradient_steps
 

@@ -844,3 +844,41 @@ def test_float32_heads_give_q_in_float32_in_a_bfloat16_step():
 def test_float32_heads_need_the_fast_step():
     with pytest.raises(Exception, match="float32_heads: needs fast_update"):
         SACSettings(float32_heads=True, fast_update=False)
+
+
+def test_an_averaged_actor_is_evaluated_and_exported_and_leaves_the_training_alone(tmp_path):
+    """``actor_average``: a Polyak-averaged copy of the actor, which the greedy evaluations and the exported
+    policy use. The training is the same, bit for bit (the copy is never read by it); evals.csv logs the actor
+    as trained beside the copy; a stacked run stopped at a checkpoint and resumed ends with the same copy as
+    one that never stopped; the exported weights are the copy's."""
+    from safetensors.numpy import load_file
+
+    from fpctl.train import train_seeds
+
+    tiny = dict(TINY, learning_starts=100, eval_every=200, checkpoint_every=200, bf16=False)
+    rate = 0.05
+    train_seeds(tmp_path / "plain", [1], steps=400, config=SHORT, settings=SACSettings(**tiny), progress=False)
+    avg = SACSettings(**tiny, actor_average=rate)
+    train_seeds(tmp_path / "avg", [1], steps=400, config=SHORT, settings=avg, progress=False)
+    train_seeds(tmp_path / "resumed", [1], steps=200, config=SHORT, settings=avg, progress=False)
+    train_seeds(tmp_path / "resumed", [1], steps=400, config=SHORT, settings=avg, resume=True, progress=False)
+    plain, with_avg, resumed = (load_file(tmp_path / p / "seed1/checkpoint/weights.safetensors")
+                                for p in ("plain", "avg", "resumed"))
+    averaged = sorted(k for k in with_avg if k.startswith("actor_average."))
+    assert averaged and sorted(set(with_avg) - set(averaged)) == sorted(plain)
+    for k in set(plain) - {"rng.torch"}:  # the training: the same bits
+        np.testing.assert_array_equal(with_avg[k], plain[k], err_msg=k)
+    for k in set(with_avg) - {"rng.torch"}:
+        np.testing.assert_array_equal(with_avg[k], resumed[k], err_msg=k)
+    # After 300 updates at 5 %, the copy is the actor's recent past: near it, not it.
+    mu, avg_mu = with_avg["policy.actor.mu.weight"], with_avg["actor_average.mu.weight"]
+    assert not np.array_equal(mu, avg_mu) and np.abs(avg_mu - mu).max() < np.abs(mu).max()
+    rows = list(csv.DictReader(io.StringIO((tmp_path / "avg/seed1/evals.csv").read_text())))
+    assert list(rows[0]) == ["step", "return", "pos_error", "force_error", "contact_ratio", "ss_y_error",
+                             "actor_return", "actor_pos_error", "actor_force_error", "actor_contact_ratio",
+                             "actor_ss_y_error"]
+    plain_rows = list(csv.DictReader(io.StringIO((tmp_path / "plain/seed1/evals.csv").read_text())))
+    assert [r["actor_return"] for r in rows] == [r["return"] for r in plain_rows]  # the actor as trained
+    assert [r["return"] for r in rows] != [r["return"] for r in plain_rows]  # the copy is another policy
+    net, _ = load_policy(tmp_path / "avg/seed1/policy")
+    np.testing.assert_array_equal(net.state_dict()["mu.weight"].numpy(), avg_mu)

@@ -3,8 +3,8 @@
 A checkpoint is a folder of three files:
 
 ``weights.safetensors``
-    The policy's networks (actor, critics, target critics), the entropy
-    coefficient, every Adam moment and step count, and torch's RNG state.
+    The policy's networks (actor, critics, target critics, and the averaged actor where the settings
+    keep one), the entropy coefficient, every Adam moment and step count, and torch's RNG state.
 ``buffer.npz``
     The replay buffer's filled rows, read with ``numpy.load(allow_pickle=False)``.
 ``state.json``
@@ -76,6 +76,8 @@ def save(model: Any, folder: Path, step: int, seed: int, env_rng: dict[str, Any]
     folder.mkdir(parents=True, exist_ok=True)
     tensors = {f"policy.{k}": v.detach() for k, v in model.policy.state_dict().items()}
     tensors["log_ent_coef"] = model.log_ent_coef.detach()
+    if model.actor_average is not None:
+        tensors |= {f"actor_average.{k}": v.detach() for k, v in model.actor_average.state_dict().items()}
     groups = {}
     for name, opt in _optimisers(model).items():
         sd = opt.state_dict()
@@ -177,6 +179,10 @@ def load(folder: Path, env: Any) -> tuple[Any, dict[str, Any]]:
         model.policy.load_state_dict(policy, strict=True)
         with th.no_grad():
             model.log_ent_coef.copy_(tensors["log_ent_coef"])
+        if model.actor_average is not None:
+            model.actor_average.load_state_dict(
+                {k[len("actor_average."):]: v for k, v in tensors.items() if k.startswith("actor_average.")},
+                strict=True)
         for name, opt in _optimisers(model).items():
             entries: dict[int, dict[str, Any]] = {}
             prefix = f"optim.{name}."

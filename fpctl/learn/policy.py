@@ -89,7 +89,8 @@ def export_policy(model: Any, path: str | Path, meta: dict[str, Any], *, arm: st
     Parameters
     ----------
     model : PaperSAC
-        The trained agent; only its actor is written.
+        The trained agent; only its actor is written (the averaged copy, where its settings'
+        ``actor_average`` keep one).
     path : str or Path
         The policy's path, with or without a suffix (:func:`policy_paths`).
     meta : dict
@@ -107,7 +108,7 @@ def export_policy(model: Any, path: str | Path, meta: dict[str, Any], *, arm: st
 
     if not isinstance(arm, str):
         raise TypeError(f"arm must be an arm's name (fpctl.model.arm_name), got {type(arm).__name__}")
-    actor = model.actor
+    actor = model.deployed_actor  # the averaged copy where the settings keep one (actor_average)
     s = model.settings
     widths = hidden(s)
     net = PolicyNet(int(actor.observation_space.shape[0]), int(actor.action_space.shape[0]), widths)

@@ -31,6 +31,7 @@ For weight-conditioned training, :class:`~fpctl.learn.buffer.WeightRelabelBuffer
 
 from __future__ import annotations
 
+import copy
 from dataclasses import asdict
 from typing import Any
 
@@ -159,6 +160,26 @@ class PaperSAC(SAC):
         self.ent_coef_optimizer = _adam([self.log_ent_coef], s.actor_lr)
         self._critic_params = list(self.critic.parameters())
         self._target_params = list(self.critic_target.parameters())
+        #: The averaged copy of the actor (``settings.actor_average`` > 0), or None: what is evaluated and exported.
+        self.actor_average: Any = None
+        if s.actor_average > 0.0:
+            optimizer, self.actor.optimizer = self.actor.optimizer, None
+            self.actor_average = copy.deepcopy(self.actor).requires_grad_(False)
+            self.actor.optimizer = optimizer
+
+    @property
+    def deployed_actor(self) -> Any:
+        """The actor that greedy evaluations run and :func:`~fpctl.learn.policy.export_policy` writes: the
+        averaged copy where ``settings.actor_average`` > 0, else the actor as trained."""
+        return self.actor if self.actor_average is None else self.actor_average
+
+    def average_actor(self) -> None:
+        """Move the averaged copy of the actor towards the actor, by ``settings.actor_average`` (after a
+        gradient step; nothing without a copy). The training never reads the copy."""
+        if self.actor_average is not None:
+            with th.no_grad():
+                th._foreach_lerp_(list(self.actor_average.parameters()), list(self.actor.parameters()),
+                                  self.settings.actor_average)
 
     def _update_learning_rate(self, optimizers: Any) -> None:
         """Constant learning rates, each optimiser its own (SB3 would set all to one schedule)."""
@@ -201,6 +222,8 @@ class PaperSAC(SAC):
             stats += out[0]
             done += 1
         self._eager_steps(gradient_steps - done, batch_size, stats)
+        for _ in range(gradient_steps):
+            self.average_actor()
         self._log_update(gradient_steps, stats)
 
     def _eager_steps(self, gradient_steps: int, batch_size: int, stats: th.Tensor) -> None:

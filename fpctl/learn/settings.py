@@ -97,6 +97,11 @@ class SACSettings(Settings):
                                 "Q, the actor's mean and log-std) multiply in float32, so that Q is not rounded to "
                                 "bfloat16's 8 bits (a step of 4 at the Q of about 700 in contact). No effect in "
                                 "float32.")
+    actor_average: float = param(0.0, "", "Polyak rate of an averaged copy of the actor, moved towards the actor "
+                                 "after every gradient step; the greedy evaluations and the exported policy are "
+                                 "that copy's, the training is unchanged (evals.csv also logs the actor as trained, "
+                                 "as actor_*). 0: no copy, the actor as trained. 2e-4 averages over about 5,000 "
+                                 "updates.", lo=0.0, hi=1.0)
 
     def uses_bf16(self) -> bool:
         """Whether this process trains in bfloat16: ``bf16``, with ``"auto"`` decided by the CPU.
