@@ -5,7 +5,9 @@ Each variant is a set of ``--sac-set`` / ``--set`` overrides of the shipped trai
 the task), named in ``rl/ablation/variants.toml``. Every variant trains the same seeds from the same starts.
 Runs are ordinary run folders (``OUT/<variant>/seed<N>``, checkpointed and resumed: run the command again
 after an interruption); a finished run is evaluated once (30 greedy episodes, seeds 1000..1029), its
-``eval.json`` kept beside it. ``report`` writes ``summary.json`` and ``table.md``.
+``eval.json`` kept beside it (and, for a variant whose policy is an averaged actor, ``sac.actor_average``,
+the actor as trained in ``eval_actor.json``, reported as its own row). ``report`` writes ``summary.json``
+and ``table.md``.
 
 Usage::
 
@@ -136,7 +138,32 @@ def evaluate(folder: Path, episodes: int = 30, seed: int = 1000) -> dict[str, An
             "seed": settings["seed"], "speed": _speed(folder)}
     write_atomic(folder / "eval.json", json.dumps(data, indent=1, default=float))
     print(f"evaluated {folder}: ss |y err| {np.mean([e.ss_y_error for e in r.episodes]):.4f} m", flush=True)
+    if settings["sac"].get("actor_average", 0.0) > 0.0:  # its policy is the averaged actor: the trained one too
+        _evaluate_trained_actor(folder, cfg, episodes, seed)
     return data
+
+
+def _evaluate_trained_actor(folder: Path, cfg: Any, episodes: int, seed: int) -> None:
+    """A run with an averaged actor (``sac.actor_average``): its final checkpoint's actor as trained, exported
+    to ``actor_policy.*`` and evaluated by the same protocol into ``eval_actor.json``."""
+    from dataclasses import asdict
+
+    from fpctl._io import write_atomic
+    from fpctl.compare import evaluate as protocol
+    from fpctl.env import ForcePositionEnv
+    from fpctl.learn import checkpoint
+    from fpctl.learn.policy import export_policy
+    from fpctl.model import arm_name
+
+    model, state = checkpoint.load(folder / "checkpoint", lambda s: ForcePositionEnv(cfg, curriculum=True))
+    meta = {"seed": state["seed"], "steps": state["step"], "actor": "as trained (not averaged)"}
+    export_policy(model, folder / "actor_policy", meta, arm=arm_name(cfg), actor=model.actor)
+    r = protocol("sac", cfg, episodes, seed, settings={"policy": str(folder / "actor_policy")})
+    data = {"episodes": [asdict(e) for e in r.episodes], "seeds": r.seeds, "steps": state["step"],
+            "seed": state["seed"], "speed": _speed(folder)}
+    write_atomic(folder / "eval_actor.json", json.dumps(data, indent=1, default=float))
+    print(f"evaluated {folder}, actor as trained: ss |y err| {np.mean([e.ss_y_error for e in r.episodes]):.4f} m",
+          flush=True)
 
 
 def _speed(folder: Path) -> float | None:
@@ -180,22 +207,26 @@ def report(out: Path, write: Path | None) -> dict[str, Any]:
     table = variants()
     kept = _kept(write)
     summary: dict[str, Any] = {"stuck_threshold_m": STUCK, "variants": {}}
-    for n in table:
-        per_seed = {int(s): v for s, v in kept.get(n, {}).items()}  # runs evaluated on other machines
-        for e in sorted((out / n).glob("seed*/eval.json")):
+    rows = [(n, n, "eval.json") for n in table]
+    rows += [(f"{n} (actor as trained)", n, "eval_actor.json") for n in table
+             if table[n].get("sac", {}).get("actor_average", 0.0) > 0.0]
+    for name, n, evaluation in rows:
+        per_seed = {int(s): v for s, v in kept.get(name, {}).items()}  # runs evaluated on other machines
+        for e in sorted((out / n).glob(f"seed*/{evaluation}")):
             d = json.loads(e.read_text())
             per_seed[d["seed"]] = {m: float(np.nanmean([ep[m] for ep in d["episodes"]])) for m in METRICS} | {
                 "steps": d["steps"], "steps_per_second": _speed(e.parent), "cpu": _cpu()}
         if not per_seed:
             continue
         per_seed = dict(sorted(per_seed.items()))
-        row: dict[str, Any] = {"description": table[n].get("description", ""), "overrides": {
+        row: dict[str, Any] = {"description": table[n].get("description", "") + (
+            "; the actor as trained, not averaged" if name != n else ""), "overrides": {
             k: table[n].get(k, {}) for k in ("sac", "task")}, "seeds": per_seed,
             "stuck": sum(v["ss_y_error"] > STUCK for v in per_seed.values()), "n_seeds": len(per_seed)}
         for m in METRICS:
             mean, lo, hi = mean_interval([v[m] for v in per_seed.values()])
             row[m] = {"mean": mean, "low": lo, "high": hi}
-        summary["variants"][n] = row
+        summary["variants"][name] = row
     header = ("| variant | seeds stuck (ss \\|y err\\| > 30 mm) | position error (m) | force error (N) | contact | "
               "return |")
     lines = [header, "|---|---|---|---|---|---|"]

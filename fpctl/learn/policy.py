@@ -83,7 +83,8 @@ def policy_paths(path: str | Path) -> tuple[Path, Path]:
     return base.with_suffix(".safetensors"), base.with_suffix(".json")
 
 
-def export_policy(model: Any, path: str | Path, meta: dict[str, Any], *, arm: str) -> tuple[Path, Path]:
+def export_policy(model: Any, path: str | Path, meta: dict[str, Any], *, arm: str,
+                  actor: Any = None) -> tuple[Path, Path]:
     """Write the actor of a trained :class:`fpctl.learn.sac.PaperSAC` as safetensors + JSON.
 
     Parameters
@@ -98,6 +99,10 @@ def export_policy(model: Any, path: str | Path, meta: dict[str, Any], *, arm: st
     arm : str
         The name of the arm it was trained on (:func:`fpctl.model.arm_name`; empty: the paper's arm),
         recorded as ``arm`` with the weights' SHA-256 as ``weights_sha256``.
+    actor : stable-baselines3 Actor, optional
+        The actor to write, one of ``model``'s; default its
+        :attr:`~fpctl.learn.sac.PaperSAC.deployed_actor` (``model.actor`` gives the actor as trained
+        where the settings keep an averaged copy).
 
     Returns
     -------
@@ -108,7 +113,7 @@ def export_policy(model: Any, path: str | Path, meta: dict[str, Any], *, arm: st
 
     if not isinstance(arm, str):
         raise TypeError(f"arm must be an arm's name (fpctl.model.arm_name), got {type(arm).__name__}")
-    actor = model.deployed_actor  # the averaged copy where the settings keep one (actor_average)
+    actor = model.deployed_actor if actor is None else actor  # the averaged copy where the settings keep one
     s = model.settings
     widths = hidden(s)
     net = PolicyNet(int(actor.observation_space.shape[0]), int(actor.action_space.shape[0]), widths)
