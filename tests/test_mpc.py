@@ -305,3 +305,43 @@ def test_fpctl_compare_on_a_simulated_slow_machine_writes_the_same_summary(tmp_p
     for info in (real["info"], slow["info"]):
         assert info["count_qp_failures"] == 0 and info["count_solver_failures"] == 0
         assert info["most_step_iterations"] == real["info"]["settings"]["first_iter"]  # a maximum, not a sum
+
+
+def test_each_solve_is_told_its_state_wall_commands_and_disturbance_by_one_named_layout():
+    """The parameter vector of every solve, read back by the layout that the problem was built with: the state
+    the step starts from, the nominal wall, the commands already sent (newest first) and the disturbance
+    estimate, each where the transcription reads it."""
+    from fpctl.controllers.mpc import ParameterLayout
+
+    ctrl = make("mpc", settings={"max_delay": 2})
+    lay = ctrl.parameter_layout
+    assert lay == ParameterLayout(2, 2) and lay.size == 2 * 2 + 1 + 2 + 2 + 2 * 2 + 2
+    env = ForcePositionEnv()
+    obs, _ = env.reset(seed=1001)
+    ctrl.reset()
+    for _ in range(4):
+        obs, *_ = env.step(ctrl.act(obs))
+    seen = []
+
+    class Spy(_Iterate):
+        def __call__(self, w, p, budget=math.inf):
+            seen.append(p.copy())
+            return super().__call__(w, p, budget)
+
+    ctrl._solvers = {k: Spy(s.step, s.n) for k, s in ctrl._solvers.items()}
+    q, v = np.array(env.unwrapped._stepper.q), np.array(env.unwrapped._stepper.v)  # sensed without noise
+    commands = [c.copy() for c in ctrl._commands]
+    d = ctrl._d_hat + ctrl._tau_int
+    ctrl.act(obs)
+    part = lay.split(seen[-1])
+    np.testing.assert_allclose(part["x0"], np.concatenate([q, v]), rtol=0, atol=1e-12)
+    assert part["y_star"][0] == pytest.approx(ctrl.config.task.target_y)
+    assert part["x_wall"][0] == ctrl.config.wall.x and part["k_wall"][0] == ctrl.config.wall.stiffness
+    np.testing.assert_array_equal(part["u_prev"], commands[0])
+    np.testing.assert_array_equal(part["older"], np.concatenate(commands[1:3]))
+    np.testing.assert_array_equal(part["disturbance"], d)
+    with pytest.raises(ValueError, match="missing \\['disturbance'\\]"):
+        lay.pack(x0=np.zeros(4), y_star=0.2, u_prev=np.zeros(2), x_wall=0.7, k_wall=1.0, older=np.zeros(4))
+    with pytest.raises(ValueError, match="older has 2 values, the layout 4"):
+        lay.pack(x0=np.zeros(4), y_star=0.2, u_prev=np.zeros(2), x_wall=0.7, k_wall=1.0, older=np.zeros(2),
+                 disturbance=np.zeros(2))

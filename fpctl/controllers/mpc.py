@@ -80,7 +80,7 @@ from fpctl.config import Config, Settings, param
 from fpctl.controllers.base import Controller, WallEstimate
 from fpctl.model import arm_from_config
 
-__all__ = ["MPC", "MPCSettings", "prediction_model", "smooth_wall_force", "stable_substeps"]
+__all__ = ["MPC", "MPCSettings", "ParameterLayout", "prediction_model", "smooth_wall_force", "stable_substeps"]
 
 SOLVERS = ("rti_qrqp", "rti_qpoases", "rti_osqp", "rti_proxqp", "rti_daqp", "ipopt")
 
@@ -263,6 +263,62 @@ def stable_substeps(arm: Any, config: Config, settings: MPCSettings) -> tuple[in
     return FINEST_SUBSTEPS, {"chosen": [round(x, 4) for x in finest], "finest": [round(x, 4) for x in finest]}
 
 
+@dataclass(frozen=True)
+class ParameterLayout:
+    """The MPC problem's parameter vector, by name: what each solve is told, in order.
+
+    ``x0`` the state now (q, v); ``y_star`` the target height; ``u_prev`` the torque
+    commanded last (normalised); ``x_wall``, ``k_wall`` the wall's estimates;
+    ``older`` the ``max_delay`` commands before the last, newest first; ``disturbance``
+    the estimated joint-torque disturbance (N m). :meth:`split` names the parts of a
+    CasADi or NumPy vector, :meth:`pack` builds one from them: the one place the
+    offsets are written.
+
+    Examples
+    --------
+    >>> lay = ParameterLayout(n=2, max_delay=1)
+    >>> p = lay.pack(x0=[1, 2, 3, 4], y_star=0.26, u_prev=[0, 0], x_wall=0.7, k_wall=5000.0, older=[0, 0],
+    ...              disturbance=[0.1, 0.2])
+    >>> lay.size, float(lay.split(p)["k_wall"][0])
+    (13, 5000.0)
+    """
+
+    n: int
+    max_delay: int
+
+    def parts(self) -> list[tuple[str, int]]:
+        """The parts' names and lengths, in order."""
+        n = self.n
+        return [("x0", 2 * n), ("y_star", 1), ("u_prev", n), ("x_wall", 1), ("k_wall", 1),
+                ("older", n * self.max_delay), ("disturbance", n)]
+
+    @property
+    def size(self) -> int:
+        return sum(k for _, k in self.parts())
+
+    def split(self, p: Any) -> dict[str, Any]:
+        """The named parts of ``p`` (CasADi or NumPy, of length :attr:`size`), as slices."""
+        out, at = {}, 0
+        for name, k in self.parts():
+            out[name] = p[at:at + k]
+            at += k
+        return out
+
+    def pack(self, **parts: Any) -> np.ndarray:
+        """The vector of the named parts (every one of :meth:`parts`, each of its length)."""
+        missing = [name for name, _ in self.parts() if name not in parts]
+        extra = set(parts) - {name for name, _ in self.parts()}
+        if missing or extra:
+            raise ValueError(f"ParameterLayout.pack: missing {missing}, unknown {sorted(extra)}")
+        chunks = []
+        for name, k in self.parts():
+            v = np.atleast_1d(np.asarray(parts[name], dtype=float)).ravel()
+            if v.size != k:
+                raise ValueError(f"ParameterLayout.pack: {name} has {v.size} values, the layout {k}")
+            chunks.append(v)
+        return np.concatenate(chunks)
+
+
 def smooth_wall_force(law: Any, beta: float, beta_v: float, x: Any, vx: Any, x_wall: Any = None,
                       stiffness: Any = None) -> Any:
     """The smooth wall law of the MPC's model (CasADi expression of ``x``, ``vx``): ``F_x`` and the gate.
@@ -357,6 +413,8 @@ class MPC(Controller):
         """The problem, once: the prediction model, its transcription over the horizon, the solvers."""
         import casadi as ca
 
+        #: The parameter vector's layout (:class:`ParameterLayout`).
+        self.parameter_layout = ParameterLayout(self.arm.nq, self.settings.max_delay)
         step, out = self._prediction_model()
         # The prediction model with the nominal wall, for inspection and tests.
         x, u = ca.SX.sym("x", 2 * self.arm.nq), ca.SX.sym("u", self.arm.nq)
@@ -414,14 +472,12 @@ class MPC(Controller):
         slack_f, slack_e = S[: N * g.substeps], S[N * g.substeps:N * g.substeps + N]
         slack_v = S[N * g.substeps + N:]
         D = g.max_delay
-        # x0, y*, the torque commanded last (normalised), the wall's estimates, the commands before the last
-        # (newest first).
-        P = ca.SX.sym("P", 3 * n + 3 + n * D + n)
-        disturbance = P[3 * n + 3 + n * D:]
-        y_star = P[2 * n]
-        u_prev = P[2 * n + 1:3 * n + 1]
-        x_wall, k_wall = P[3 * n + 1], P[3 * n + 2]
-        older = [P[3 * n + 3 + n * i:3 * n + 3 + n * (i + 1)] for i in range(D)]
+        layout = self.parameter_layout
+        P = ca.SX.sym("P", layout.size)
+        part = layout.split(P)
+        disturbance, y_star, u_prev = part["disturbance"], part["y_star"], part["u_prev"]
+        x_wall, k_wall = part["x_wall"], part["k_wall"]
+        older = [part["older"][n * i:n * (i + 1)] for i in range(D)]
         history = [u_prev, *older]  # history[i]: the command of i + 1 steps ago
 
         def applied(j: int) -> Any:
@@ -431,7 +487,7 @@ class MPC(Controller):
         f_star = cfg.task.target_force
         f_lim = -g.safety_fraction * cfg.wall.f_max
         res = []  # least-squares residuals: the cost is their sum of squares
-        cons = [X[:, 0] - P[: 2 * n]]
+        cons = [X[:, 0] - part["x0"]]
         lbg, ubg = [0.0] * (2 * n), [0.0] * (2 * n)
         for k in range(N):
             x_next, f_sub = step(X[:, k], applied(k), x_wall, k_wall, disturbance)
@@ -631,8 +687,9 @@ class MPC(Controller):
         x_wall = self.config.wall.x if x_wall is None else x_wall
         k_wall = self.config.wall.stiffness if k_wall is None else k_wall
         D = self.settings.max_delay
-        p = np.concatenate([x0, [y_star], self._u_prev, [x_wall, k_wall], *self._commands[1:D + 1],
-                            self._d_hat + self._tau_int])
+        p = self.parameter_layout.pack(x0=x0, y_star=y_star, u_prev=self._u_prev, x_wall=x_wall, k_wall=k_wall,
+                             older=np.concatenate([np.zeros(0), *self._commands[1:D + 1]]),
+                             disturbance=self._d_hat + self._tau_int)
         try:
             if isinstance(solver, _Iterate):
                 w, over, done = solver(w0, p, budget)
