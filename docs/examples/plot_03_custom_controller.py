@@ -4,7 +4,8 @@ Writing your own controller, and running it from the command line
 
 A controller subclasses :class:`fpctl.controllers.Controller`, writes the
 control law in ``_act`` (a joint torque in N m, from the 9-number observation)
-and, if it keeps state, ``_reset``. The base class checks the observation,
+and, if it keeps state, ``_reset`` (cleared at every episode; ``_setup`` builds
+what lasts across episodes, once, before the first). The base class checks the observation,
 saturates the torque to the URDF's effort limits and times every call.
 
 Ours: gravity compensation plus a joint-space PD towards the inverse-kinematics

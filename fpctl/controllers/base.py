@@ -68,6 +68,7 @@ class Controller:
                                                        arm=arm_name(self.config), config=self.config)
         self.solve_times: list[float] = []
         self._tare = ForceTare()
+        self._setup()
         self._reset()  # usable before the first reset()
 
     @functools.cached_property
@@ -89,6 +90,10 @@ class Controller:
         self.solve_times = []
         self._tare.reset()
         self._reset()
+
+    def _setup(self) -> None:
+        """Build what the subclass keeps across episodes, once, before the first :meth:`_reset` (nothing by
+        default): a solver, a loaded policy."""
 
     def _reset(self) -> None:
         """Clear the subclass's state (nothing by default)."""

@@ -394,18 +394,16 @@ class MPC(Controller):
     optimises = True
     tares_force = True
 
-    def __init__(self, config: Any = None, settings: Any = None) -> None:
-        super().__init__(config, settings)
-        if self.config.wall.model != "paper":
-            # The prediction model is the paper's law; on another wall it is a model mismatch, not an error.
-            self.model_mismatch = f"wall.model={self.config.wall.model!r} (the MPC plans with the paper's law)"
+    def _setup(self) -> None:
+        """The counters over all episodes, and the problem (:meth:`_build`). On a wall of another law
+        (``wall.model``) the prediction still uses the paper's: a model mismatch, not an error."""
         self.failures = 0
         self.steps = 0
         self.budget_hits = 0  # solves stopped by their time budget (time_budget, cold_time_budget, max_cpu_time)
         self.iterations = 0  # Gauss-Newton iterations (QP solves) over all steps
         self.most_step_iterations = 0  # the most iterations one step took
+        self.delay = 0  # the delay the plan assumes (control steps); reset per episode
         self._build()
-        self._reset()
 
     # -- the optimisation problem, built once ---------------------------------
 
@@ -593,11 +591,11 @@ class MPC(Controller):
     # -- per episode and per step ------------------------------------------------
 
     def _reset(self) -> None:
-        for problem in getattr(self, "_problems", {}).values():
+        for problem in self._problems.values():
             for solver in problem.values():
                 if isinstance(solver, _Iterate):
                     solver.step.renew()
-        if getattr(self, "delay", 0) != 0:  # the last episode switched to a delayed problem
+        if self.delay != 0:  # the last episode switched to a delayed problem
             self._solvers = self._problem(0)
         self._u_prev = np.zeros(self.arm.nq)
         D = self.settings.max_delay
