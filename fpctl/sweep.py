@@ -51,6 +51,7 @@ from fpctl.config import Config, ConfigError
 from fpctl.controllers import Controller, make
 from fpctl.errors import FpctlError
 from fpctl.learn.settings import SACSettings
+from fpctl.metrics import mean_interval
 from fpctl.plots import fig9
 from fpctl.resources import source_commit
 
@@ -455,32 +456,13 @@ def run_jobs(jobs: Sequence[Job], executor: str = "local", *, workers: int | Non
     return [results[i] for i in range(len(jobs))]
 
 
-def interval(values: Sequence[float]) -> tuple[float, float] | None:
-    """95 % bootstrap interval of the mean of ``values`` (per-seed results); ``None`` for fewer than two.
-
-    Percentile bootstrap (:func:`scipy.stats.bootstrap`, 9,999 resamples, fixed
-    seed): with three seeds it is close to their range, which is what three seeds
-    can say.
-    """
-    from scipy.stats import bootstrap
-
-    v = np.asarray([x for x in values if x is not None], dtype=float)
-    if v.size < 2:
-        return None
-    if np.ptp(v) == 0.0:
-        return float(v[0]), float(v[0])
-    ci = bootstrap((v,), np.mean, confidence_level=0.95, n_resamples=9999, method="percentile",
-                   random_state=np.random.default_rng(0)).confidence_interval
-    return float(ci.low), float(ci.high)
-
-
 def collect(out: str | Path) -> dict[str, list[dict[str, Any]]]:
     """Every family's front found under ``out``: per weight, the mean over training seeds.
 
     Returns ``{family: [{"w_p", "seeds", "train_steps", <metric>: mean, "ci": {<metric>: [low, high]},
     "by_seed": {<metric>: [value per seed]}, ...}, ...]}`` sorted by weight; ``ci`` (95 % bootstrap
-    interval over seeds, :func:`interval`) is empty with one seed. A point made with ``--ctrl-set``
-    overrides has them as ``ctrl_set``.
+    interval over seeds, :func:`fpctl.metrics.mean_interval`) is empty with one seed. A point made with
+    ``--ctrl-set`` overrides has them as ``ctrl_set``.
     """
     out = Path(out)
     fronts: dict[str, list[dict[str, Any]]] = {}
@@ -505,9 +487,9 @@ def collect(out: str | Path) -> dict[str, list[dict[str, Any]]]:
                 vals = [r["metrics"].get(m) for r in rs]
                 row[m] = _mean(vals)
                 row["by_seed"][m] = vals
-                ci = interval(vals)
-                if ci is not None:
-                    row["ci"][m] = list(ci)
+                known = [v for v in vals if v is not None]
+                if len(known) >= 2:  # an interval says something from two seeds on
+                    row["ci"][m] = list(mean_interval(known)[1:])
             rows.append(row)
         if rows:
             fronts[family] = rows

@@ -253,10 +253,21 @@ def test_the_seeds_of_a_weight_train_side_by_side_and_resume_so(tmp_path):
     assert results[0]["resumed"] is True and "stacked_with" not in results[0] and results[1]["resumed"] is False
 
 
-def test_interval_and_the_comparison_with_it():
-    lo, hi = sweep.interval([1.0, 2.0, 4.0])
+def test_interval_and_the_comparison_with_it(tmp_path):
+    """The front's intervals over seeds are fpctl.metrics.mean_interval's, from two seeds on (none from one)."""
+    from fpctl.metrics import mean_interval
+
+    _, lo, hi = mean_interval([1.0, 2.0, 4.0])
     assert 1.0 <= lo < 7 / 3 < hi <= 4.0
-    assert sweep.interval([3.0]) is None and sweep.interval([2.0, 2.0]) == (2.0, 2.0)
+    for w, seeds in ((0.5, (1, 2, 3)), (0.7, (1,))):
+        for seed, pos in zip(seeds, (0.1, 0.2, 0.4)):
+            folder = tmp_path / f"sac/wp{w}_seed{seed}"
+            folder.mkdir(parents=True)
+            (folder / "result.json").write_text(json.dumps({"family": "sac", "w_p": w, "seed": seed, "metrics": {
+                "pos_error": pos, "force_error": 1.0}}))
+    half, most = sweep.collect(tmp_path)["sac"]
+    assert half["ci"]["pos_error"] == pytest.approx([lo / 10, hi / 10]) and half["ci"]["force_error"] == [1.0, 1.0]
+    assert most["seeds"] == [1] and most["ci"] == {}
     per = {"w_p": 0.5, "pos_error": 0.2, "force_error": 1.0, "ci": {"pos_error": [0.1, 0.3], "force_error": [0.9, 1.05]}}
     cond = {"w_p": 0.5, "pos_error": 0.29, "force_error": 1.09}
     (row,) = sweep.comparison_rows({"sac": [per], "conditioned": [cond]})
