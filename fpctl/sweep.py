@@ -25,10 +25,8 @@ results are also returned to the driver, which writes them itself.
 After the jobs, :func:`write_report` gathers every family found under ``OUT``
 and writes ``pareto.json``, ``pareto.md`` and ``fig9.png``.
 
->>> parse_weights("0.1:0.9:0.2")
-(0.1, 0.3, 0.5, 0.7, 0.9)
->>> parse_weights("0.2,0.8")
-(0.2, 0.8)
+The command line's ``--weights`` and ``--seeds`` are read by
+``fpctl.cli._common.weights_from`` and ``seeds_from``.
 """
 
 from __future__ import annotations
@@ -63,8 +61,6 @@ __all__ = [
     "collect",
     "knee",
     "make_jobs",
-    "parse_seeds",
-    "parse_weights",
     "run_job",
     "run_jobs",
     "write_report",
@@ -78,56 +74,6 @@ METRICS = ("pos_error", "force_error", "contact_ratio", "ret", "safety_steps", "
 
 class SweepError(FpctlError, ValueError):
     """A sweep argument is invalid (names the argument and the allowed values)."""
-
-
-def parse_weights(text: str) -> tuple[float, ...]:
-    """Weights from ``"start:stop:step"`` (both ends included) or ``"w1,w2,..."``.
-
-    Every weight must lie in ``[0, 1]``; duplicates are refused.
-
-    Raises
-    ------
-    SweepError
-        Naming ``--weights`` and what is wrong.
-    """
-    text = str(text).strip()
-    try:
-        if ":" in text:
-            parts = [float(p) for p in text.split(":")]
-            if len(parts) != 3:
-                raise SweepError(f"--weights: a range is start:stop:step, got {text!r}")
-            a, b, step = parts
-            if step <= 0 or b < a:
-                raise SweepError(f"--weights: a range needs step > 0 and stop >= start, got {text!r}")
-            n = (b - a) / step
-            if abs(n - round(n)) > 1e-6:
-                raise SweepError(f"--weights: (stop - start) / step must be a whole number, got {text!r}")
-            weights = [round(a + i * step, 10) for i in range(round(n) + 1)]
-        else:
-            weights = [float(p) for p in text.split(",") if p.strip()]
-    except ValueError as exc:
-        if isinstance(exc, SweepError):
-            raise
-        raise SweepError(f"--weights: not numbers: {text!r} (use start:stop:step or w1,w2,...)") from None
-    if not weights:
-        raise SweepError("--weights: no weights given")
-    for w in weights:
-        if not (math.isfinite(w) and 0.0 <= w <= 1.0):
-            raise SweepError(f"--weights: every weight must be in [0, 1], got {w:g}")
-    if len(set(weights)) != len(weights):
-        raise SweepError(f"--weights: duplicate weights in {text!r}")
-    return tuple(weights)
-
-
-def parse_seeds(text: str) -> tuple[int, ...]:
-    """Training seeds from ``"42,43,44"`` (non-negative integers, no duplicates)."""
-    try:
-        seeds = tuple(int(p) for p in str(text).split(",") if p.strip())
-    except ValueError:
-        raise SweepError(f"--seeds: comma-separated non-negative integers, got {text!r}") from None
-    if not seeds or any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
-        raise SweepError(f"--seeds: comma-separated distinct non-negative integers, got {text!r}")
-    return seeds
 
 
 @dataclass(frozen=True)

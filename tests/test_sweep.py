@@ -29,8 +29,10 @@ TINY = dict(hidden1=16, hidden2=16, hidden3=8, learning_starts=100, buffer_size=
     ("0.3", (0.3,)),
     ("0.7, 0.2", (0.7, 0.2)),
 ])
-def test_parse_weights(text, expected):
-    assert sweep.parse_weights(text) == pytest.approx(expected, abs=1e-12)
+def test_weights_from(text, expected):
+    from fpctl.cli._common import weights_from
+
+    assert weights_from(text) == pytest.approx(expected, abs=1e-12)
 
 
 @pytest.mark.parametrize(("text", "message"), [
@@ -43,16 +45,22 @@ def test_parse_weights(text, expected):
     ("a,b", "not numbers"),
     ("", "no weights"),
 ])
-def test_parse_weights_refuses_bad_input(text, message):
-    with pytest.raises(sweep.SweepError, match="--weights: .*" + message):
-        sweep.parse_weights(text)
+def test_weights_from_refuses_bad_input(text, message):
+    from fpctl.cli._common import CLIError, weights_from
+
+    with pytest.raises(CLIError, match="--weights: .*" + message):
+        weights_from(text)
 
 
-def test_parse_seeds():
-    assert sweep.parse_seeds("42,43") == (42, 43)
+def test_seeds_from():
+    from fpctl.cli._common import CLIError, seeds_from
+
+    assert seeds_from("42,43") == (42, 43)
     for bad in ("42,42", "-1", "x", ""):
-        with pytest.raises(sweep.SweepError, match="--seeds"):
-            sweep.parse_seeds(bad)
+        with pytest.raises(CLIError, match="--seeds"):
+            seeds_from(bad)
+    with pytest.raises(CLIError, match="^--sac-seeds: comma-separated distinct"):
+        seeds_from("1,1", "--sac-seeds")
 
 
 # -- the conditioned observation -----------------------------------------------------

@@ -18,7 +18,7 @@ from fpctl import sweep
 from fpctl.controllers.sac import shipped_policy
 
 out = Path(tempfile.mkdtemp())
-weights = sweep.parse_weights("0.1,0.5,0.9")
+weights = (0.1, 0.5, 0.9)
 policy = shipped_policy(42, conditioned=True)
 jobs = sweep.make_jobs("conditioned", weights, out, policy=policy, episodes=5)
 jobs += sweep.make_jobs("mpc", weights, out, episodes=3)

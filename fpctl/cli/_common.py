@@ -4,6 +4,7 @@ name lists."""
 from __future__ import annotations
 
 import argparse
+import math
 from typing import Any
 
 import numpy as np
@@ -24,6 +25,8 @@ __all__ = [
     "floats",
     "sac_settings",
     "scenario_from",
+    "seeds_from",
+    "weights_from",
 ]
 
 
@@ -162,3 +165,59 @@ def sac_settings(args: argparse.Namespace) -> Any:
             data["conditioned"] = True
         settings = load_sac_settings(data)
     return settings
+
+
+def weights_from(text: str) -> tuple[float, ...]:
+    """Weights from ``"start:stop:step"`` (both ends included) or ``"w1,w2,..."``.
+
+    Every weight must lie in ``[0, 1]``; duplicates are refused.
+
+    Raises
+    ------
+    CLIError
+        Naming ``--weights`` and what is wrong.
+
+    Examples
+    --------
+    >>> weights_from("0.1:0.9:0.2")
+    (0.1, 0.3, 0.5, 0.7, 0.9)
+    >>> weights_from("0.2,0.8")
+    (0.2, 0.8)
+    """
+    text = str(text).strip()
+    try:
+        if ":" in text:
+            parts = [float(p) for p in text.split(":")]
+            if len(parts) != 3:
+                raise CLIError(f"--weights: a range is start:stop:step, got {text!r}")
+            a, b, step = parts
+            if step <= 0 or b < a:
+                raise CLIError(f"--weights: a range needs step > 0 and stop >= start, got {text!r}")
+            n = (b - a) / step
+            if abs(n - round(n)) > 1e-6:
+                raise CLIError(f"--weights: (stop - start) / step must be a whole number, got {text!r}")
+            weights = [round(a + i * step, 10) for i in range(round(n) + 1)]
+        else:
+            weights = [float(p) for p in text.split(",") if p.strip()]
+    except ValueError:
+        raise CLIError(f"--weights: not numbers: {text!r} (use start:stop:step or w1,w2,...)") from None
+    if not weights:
+        raise CLIError("--weights: no weights given")
+    for w in weights:
+        if not (math.isfinite(w) and 0.0 <= w <= 1.0):
+            raise CLIError(f"--weights: every weight must be in [0, 1], got {w:g}")
+    if len(set(weights)) != len(weights):
+        raise CLIError(f"--weights: duplicate weights in {text!r}")
+    return tuple(weights)
+
+
+def seeds_from(text: str, option: str = "--seeds") -> tuple[int, ...]:
+    """Seeds from ``"42,43,44"`` (non-negative integers, no duplicates); ``option`` names the option in the
+    error."""
+    try:
+        seeds = tuple(int(p) for p in str(text).split(",") if p.strip())
+    except ValueError:
+        raise CLIError(f"{option}: comma-separated non-negative integers, got {text!r}") from None
+    if not seeds or any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
+        raise CLIError(f"{option}: comma-separated distinct non-negative integers, got {text!r}")
+    return seeds

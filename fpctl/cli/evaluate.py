@@ -20,6 +20,7 @@ from fpctl.cli._common import (
     controller_names,
     ctrl_set_from,
     scenario_from,
+    seeds_from,
 )
 
 __all__ = ["add_parsers"]
@@ -45,12 +46,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
     out = Path(args.out) if args.out else Path("results") / ("compare__" + "_".join(names) + f"__seed{args.seed}")
-    sac_seeds = None
-    if args.sac_seeds:
-        try:
-            sac_seeds = [int(t) for t in args.sac_seeds.split(",") if t.strip()]
-        except ValueError:
-            raise CLIError(f"--sac-seeds: expected comma-separated integers, got {args.sac_seeds!r}") from None
+    sac_seeds = list(seeds_from(args.sac_seeds, "--sac-seeds")) if args.sac_seeds else None
     scenario = scenario_from(args)
     results = compare(names, cfg, episodes=args.episodes, seed=args.seed, out=out, show_progress=not args.quiet,
                       sac_seeds=sac_seeds, scenario=scenario, workers=args.workers,

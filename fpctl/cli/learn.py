@@ -17,6 +17,8 @@ from fpctl.cli._common import (
     ctrl_set_from,
     sac_settings,
     scenario_from,
+    seeds_from,
+    weights_from,
 )
 
 __all__ = ["add_parsers"]
@@ -45,14 +47,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _train_seeds(args: argparse.Namespace, cfg: Any, settings: Any) -> int:
-    from fpctl.sweep import parse_seeds
     from fpctl.train import train_seeds
 
     if args.seed is not None:
         raise CLIError("--seed and --seeds: give one of them")
     if args.tensorboard:
         raise CLIError("--tensorboard: not available with --seeds (each seed's episodes.csv and evals.csv are)")
-    seeds = parse_seeds(args.seeds)
+    seeds = seeds_from(args.seeds)
     out = Path(args.out) if args.out else Path("runs") / ("sac_seeds" + "_".join(map(str, seeds)))
     metas = train_seeds(out, list(seeds), steps=args.steps, config=cfg, settings=settings, resume=args.resume,
                         progress=not args.quiet, scenario=scenario_from(args), overwrite=args.overwrite)
@@ -72,8 +73,8 @@ def _sweep_jobs(args: argparse.Namespace) -> list[Any]:
 
     cfg = config_from(args)
     sweep.check_config(cfg)
-    weights = sweep.parse_weights(args.weights)
-    seeds = sweep.parse_seeds(args.seeds)
+    weights = weights_from(args.weights)
+    seeds = seeds_from(args.seeds)
     if args.conditioned and args.controller:
         raise CLIError("--conditioned and --controller: give one of them (or neither, to train one SAC "
                        "per weight)")
