@@ -17,7 +17,8 @@ ROOT = Path(__file__).resolve().parent.parent / "fpctl"
 
 #: Bottom first. A module is in the layer of the longest prefix listed here.
 LAYERS: list[tuple[str, ...]] = [
-    ("fpctl", "fpctl.errors", "fpctl._io", "fpctl.resources", "fpctl.executors", "fpctl.cpu"),  # plumbing
+    ("fpctl", "fpctl.errors", "fpctl._io", "fpctl._codegen", "fpctl.resources", "fpctl.executors",
+     "fpctl.cpu"),  # plumbing
     ("fpctl.config",),  # typed settings: the task and every component's own
     ("fpctl.model", "fpctl.contact", "fpctl.scenario", "fpctl.observation"),  # the arm, the wall, how the plant
     # differs from the task, the order of the observation

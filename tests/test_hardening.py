@@ -205,30 +205,30 @@ def test_a_non_finite_action_is_refused_not_clipped(bad):
 def test_a_corrupt_compiled_library_is_rebuilt(tmp_path, monkeypatch):
     import casadi as ca
 
-    from fpctl import physics
+    from fpctl import _codegen
 
     monkeypatch.setenv("FPCTL_CACHE", str(tmp_path))
     x = ca.SX.sym("x")
     fn = ca.Function("fpctl_probe", [x], [2 * x + 1])
-    lib = physics.compile_function(fn, "fpctl_probe")
+    lib = _codegen.compile_function(fn, "fpctl_probe")
     record = lib.with_name(lib.name + ".sha256")
-    assert record.read_text().strip() == physics._sha256(lib)
+    assert record.read_text().strip() == _codegen._sha256(lib)
     assert lib.parent.stat().st_mode & 0o777 == 0o700
     # A garbage file where the library was: not returned (its SHA-256 is not the recorded one), rebuilt.
     lib.write_bytes(b"\x7fELF garbage" * 100)
-    assert physics.compile_function(fn, "fpctl_probe") == lib
-    assert record.read_text().strip() == physics._sha256(lib)
+    assert _codegen.compile_function(fn, "fpctl_probe") == lib
+    assert record.read_text().strip() == _codegen._sha256(lib)
     # A library whose record matches but which does not load (both written over): rebuilt once, then loaded.
     # (Nothing here overwrites a library this process has loaded: that would change its mapped code.)
     lib.unlink()
     lib.write_bytes(b"not a library")
-    record.write_text(physics._sha256(lib) + "\n")
-    loaded = physics.load_compiled(fn, "fpctl_probe", lambda p: ca.external("fpctl_probe", str(p)))
+    record.write_text(_codegen._sha256(lib) + "\n")
+    loaded = _codegen.load_compiled(fn, "fpctl_probe", lambda p: ca.external("fpctl_probe", str(p)))
     assert float(loaded(3.0)) == 7.0
-    assert record.read_text().strip() == physics._sha256(lib)
+    assert record.read_text().strip() == _codegen._sha256(lib)
     # The key holds the compiler and its flags: another compiler builds anew.
-    monkeypatch.setattr(physics, "_compiler_identity", lambda cc: "another compiler")
-    assert physics.compile_function(fn, "fpctl_probe") != lib
+    monkeypatch.setattr(_codegen, "_compiler_identity", lambda cc: "another compiler")
+    assert _codegen.compile_function(fn, "fpctl_probe") != lib
 
 
 def test_the_mpc_has_a_time_budget_per_step_in_real_time_mode():

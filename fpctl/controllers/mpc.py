@@ -543,7 +543,7 @@ class MPC(Controller):
         A = ca.jacobian(gg, w)
         lin = ca.Function("mpc_lin", [w, P], [H, grad, A, gg, ca.sumsqr(r)])
         if self.settings.codegen:
-            from fpctl.physics import load_compiled
+            from fpctl._codegen import load_compiled
 
             try:
                 lin = load_compiled(lin, "mpc_lin", lambda path: ca.external("mpc_lin", str(path)))

@@ -185,7 +185,7 @@ def private_compile_cache() -> Path:
     if chosen:
         path = Path(chosen)
     else:
-        from fpctl.physics import cache_dir
+        from fpctl._codegen import cache_dir
 
         path = cache_dir() / "torch-inductor"
         path.mkdir(parents=True, exist_ok=True, mode=0o700)
