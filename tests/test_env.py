@@ -218,6 +218,29 @@ def test_contact_reward_phase_and_safety_by_hand():
     assert info["F_x"] == -60.0 and info["r_safe"] == -10.0
 
 
+@given(fx=st.floats(-70.0, 5.0), d=st.floats(0.0, 0.3), d_prev=st.floats(0.0, 0.3), y_err=st.floats(-0.6, 0.6),
+       a=st.lists(st.floats(-1.0, 1.0), min_size=2, max_size=2), w_p=st.floats(0.0, 1.0), w=st.floats(0.0, 1.0))
+@settings(max_examples=60, deadline=None)
+def test_the_reward_function_is_task_5s_and_affine_in_the_position_weight(fx, d, d_prev, y_err, a, w_p, w):
+    """``fpctl.env.reward`` term by term against task §5 as written, and ``R(w) = R(w_p) + (w - w_p) dR/dw_p``."""
+    from fpctl.env.force_position import reward
+
+    env = ForcePositionEnv()
+    r, t, wall = env.config.reward, env.config.task, env.config.wall
+    env._set_weight(w_p)
+    value, terms = reward(env._c, fx, d, d_prev, y_err, a)
+    if abs(fx) > t.contact_threshold:
+        r_x = -(1 - w_p) * r.force * (fx - t.target_force) ** 2 + r.contact_bonus
+    else:
+        r_x = -r.distance * d**2 + r.progress * (d_prev - d)
+    expected = (r_x, -w_p * r.height * y_err**2, -r.safety_penalty if abs(fx) > r.safety_fraction * wall.f_max else 0.0,
+                -r.smooth * (a[0] ** 2 + a[1] ** 2))
+    assert terms[:4] == pytest.approx(expected, rel=1e-12, abs=1e-9) and value == pytest.approx(sum(expected))
+    env._set_weight(w)
+    other, _ = reward(env._c, fx, d, d_prev, y_err, a)
+    assert other == pytest.approx(value + (w - w_p) * terms.dR_dw_p, rel=1e-9, abs=1e-7)
+
+
 def test_phase_switches_when_force_crosses_threshold():
     env = ForcePositionEnv()
     # 0.2 mm in at rest: 0.4 N, below the 0.5 N contact threshold; 0.3 mm: 0.6 N, above.

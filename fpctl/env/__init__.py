@@ -1,6 +1,7 @@
 """The task as a Gymnasium environment, ``fpctl/ForcePosition-v0``, with its wrappers and frame.
 
-- :class:`ForcePositionEnv` (:mod:`fpctl.env.force_position`): the task of task §1–6;
+- :class:`ForcePositionEnv` (:mod:`fpctl.env.force_position`): the task of task §1–6, whose step's reward
+  is :func:`reward` (task §5: the value and its :class:`RewardTerms`);
 - :class:`WeightConditioned` (:mod:`fpctl.env.wrappers`): the reward's position
   weight as an extra observation; :class:`RewardScale` and :class:`InputScale`: the reward and the inputs
   scaled for learning; :class:`HeightPotential`: potential-based shaping of the height term; :class:`HeightPenalty`: a
@@ -11,12 +12,15 @@
 from fpctl.env.force_position import (
     ForcePositionEnv,
     ResetOptionError,
+    RewardTerms,
     SimulationDiverged,
     plant_scenario,
+    reward,
     task_arm,
     task_config,
 )
 from fpctl.env.wrappers import HeightPenalty, HeightPotential, InputScale, RewardScale, WeightConditioned
 
-__all__ = ["ForcePositionEnv", "HeightPenalty", "HeightPotential", "InputScale", "ResetOptionError", "RewardScale", "SimulationDiverged",
-           "WeightConditioned", "plant_scenario", "task_arm", "task_config"]
+__all__ = ["ForcePositionEnv", "HeightPenalty", "HeightPotential", "InputScale", "ResetOptionError", "RewardScale",
+           "RewardTerms", "SimulationDiverged", "WeightConditioned", "plant_scenario", "reward", "task_arm",
+           "task_config"]

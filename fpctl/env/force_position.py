@@ -6,7 +6,7 @@ import math
 import os
 from collections import deque
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -20,7 +20,8 @@ from fpctl.observation import Layout
 from fpctl.physics import make_stepper
 from fpctl.scenario import Scenario, generator, load_scenario
 
-__all__ = ["ForcePositionEnv", "ResetOptionError", "SimulationDiverged", "plant_scenario", "task_arm", "task_config"]
+__all__ = ["ForcePositionEnv", "ResetOptionError", "RewardTerms", "SimulationDiverged", "plant_scenario", "reward",
+           "task_arm", "task_config"]
 
 _OPTION_KEYS = ("q", "v", "target_y", "ee", "w_p")
 #: The largest magnitude each reset option may have (its unit): the config's own bound for the target height and
@@ -186,6 +187,47 @@ class _StepConstants:
     safety_penalty: float
     f_safe: float  # N, |F_x| above this is penalised
     k_smooth: float  # coefficient of -‖a‖²
+    height: float  # the coefficient of -y_err², before w_p: for dR/dw_p
+    force: float  # the coefficient of -(F_x - F_x*)², before w_F = 1 - w_p: for dR/dw_p
+
+
+class RewardTerms(NamedTuple):
+    """One step's reward terms (task §5), and the reward's derivative with respect to the position weight."""
+
+    r_x: float  # contact: force tracking and the bonus; free space: distance and progress
+    r_y: float  # height tracking
+    r_safe: float  # the safety penalty
+    r_smooth: float  # the action's size
+    dR_dw_p: float  # the reward is affine in w_p (w_F = 1 - w_p): R(w') = R(w_p) + (w' - w_p) dR/dw_p
+
+
+_new_terms = tuple.__new__
+
+
+def reward(c: _StepConstants, fx: float, d: float, d_prev: float, y_err: float,
+           action: list[float]) -> tuple[float, RewardTerms]:
+    """The reward of one step (task §5) and its terms, from the state reached.
+
+    ``fx`` the wall force (N), ``d`` and ``d_prev`` the distance to the wall now and
+    one step before (m, 0 in contact), ``y_err`` the target height less the height
+    (m), ``action`` the normalised torque (clipped, one number per joint).
+    """
+    dr_dw = -c.height * y_err * y_err
+    if abs(fx) > c.f_contact:
+        e = fx - c.f_star
+        r_x = -c.k_force * e * e + c.contact_bonus
+        dr_dw += c.force * e * e
+    else:
+        r_x = -c.k_distance * d * d + c.k_progress * (d_prev - d)
+    r_y = -c.k_height * y_err * y_err
+    r_safe = -c.safety_penalty if abs(fx) > c.f_safe else 0.0
+    a2 = 0.0
+    for x in action:
+        a2 += x * x
+    r_smooth = -c.k_smooth * a2
+    # tuple.__new__ builds the named tuple without its Python-level constructor, 0.4 of the 1.2 us per step
+    # this function costs (AMD EPYC; the step is about 16 us)
+    return r_x + r_y + r_safe + r_smooth, _new_terms(RewardTerms, (r_x, r_y, r_safe, r_smooth, dr_dw))
 
 
 class ForcePositionEnv(gym.Env):
@@ -367,8 +409,8 @@ class ForcePositionEnv(gym.Env):
             inv_velocity_scale=1.0 / t.velocity_scale, k_distance=r.distance, k_progress=r.progress,
             k_force=(1.0 - self.w_p) * r.force, contact_bonus=r.contact_bonus, k_height=self.w_p * r.height,
             safety_penalty=r.safety_penalty, f_safe=r.safety_fraction * config.wall.f_max, k_smooth=r.smooth,
+            height=r.height, force=r.force,
         )
-        self._k_height, self._k_force = r.height, r.force
 
     # -- Gymnasium API -----------------------------------------------------------
 
@@ -417,31 +459,13 @@ class ForcePositionEnv(gym.Env):
         for x in st.v.tolist():
             if not abs(x) < MAX_JOINT_SPEED:  # also catches NaN
                 self._diverged()
-        c = self._c
-        fx = float(st.force[0])
-        x, y = float(st.p[0]), float(st.p[1])
-        d = c.x_wall - x
-        d = max(d, 0.0)
-        ey = self._target_y - y
-        # dR/dw_p: the reward is affine in w_p (w_F = 1 - w_p), so R(w') = R(w_p) + (w' - w_p) dR/dw_p.
-        dr_dw = -self._k_height * ey * ey
-        if abs(fx) > c.f_contact:
-            e = fx - c.f_star
-            r_x = -c.k_force * e * e + c.contact_bonus
-            dr_dw += self._k_force * e * e
-        else:
-            r_x = -c.k_distance * d * d + c.k_progress * (self._d_prev - d)
+        d = max(self._c.x_wall - float(st.p[0]), 0.0)
+        value, terms = reward(self._c, float(st.force[0]), d, self._d_prev, self._target_y - float(st.p[1]),
+                              a.tolist())
         self._d_prev = d
-        r_y = -c.k_height * ey * ey
-        r_safe = -c.safety_penalty if abs(fx) > c.f_safe else 0.0
-        a2 = 0.0
-        for x in a.tolist():
-            a2 += x * x
-        r_smooth = -c.k_smooth * a2
-        reward = r_x + r_y + r_safe + r_smooth
         self._write_obs()
         truncated = self._t >= self._n_steps
-        return self._obs.copy(), reward, False, truncated, self._info(r_x, r_y, r_safe, r_smooth, dr_dw)
+        return self._obs.copy(), value, False, truncated, self._info(*terms)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
