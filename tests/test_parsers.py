@@ -305,7 +305,9 @@ def test_odd_keys_and_paths_stay_on_one_line(tmp_path):
 #: Examples per fuzz test in the default run; ``pytest -m slow`` runs :data:`LONG_FUZZ`.
 FUZZ = int(os.environ.get("FPCTL_FUZZ_EXAMPLES", "150"))
 LONG_FUZZ = 2000
-#: Seconds within which each example must finish: its hypothesis deadline, and (tenfold) a hard stop.
+#: An example that has used ten times this many seconds of CPU time is stopped as a hang. CPU time, not the
+#: clock's, so that a loaded machine is not taken for a hang; hypothesis's wall-clock deadline is off (on 2 cores
+#: shared with three training runs, an example of a 300-deep table took 3.9 s of the clock, past its 3 s).
 DEADLINE_S = 3.0
 
 _PLANT = [f"{s}.{f}" for s, fs in PLANT_FIELDS.items() for f in fs]
@@ -413,21 +415,22 @@ _OVERRIDES = st.builds(lambda key, value: f"{key}={value}",
 
 @contextmanager
 def _hard_stop(seconds: float):
-    """Fail, instead of hanging, when the block runs longer than ``seconds`` (where signals allow it)."""
+    """Fail, instead of hanging, when the block has used more than ``seconds`` of this process's CPU time (where
+    signals allow it): a parser caught in a loop spends CPU; a machine busy with other work does not count."""
     if not hasattr(signal, "setitimer") or threading.current_thread() is not threading.main_thread():
         yield
         return
 
     def stop(signum, frame):
-        raise TimeoutError(f"still running after {seconds:g} s: a hang")
+        raise TimeoutError(f"still running after {seconds:g} s of CPU time: a hang")
 
-    old = signal.signal(signal.SIGALRM, stop)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
+    old = signal.signal(signal.SIGPROF, stop)
+    signal.setitimer(signal.ITIMER_PROF, seconds)
     try:
         yield
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
+        signal.setitimer(signal.ITIMER_PROF, 0)
+        signal.signal(signal.SIGPROF, old)
 
 
 def _returns_or_says_why(load, *args):
@@ -464,7 +467,7 @@ def _check_override(item: str) -> None:
         assert found is None or isinstance(found, SACSettings)
 
 
-_FUZZ_SETTINGS = {"deadline": DEADLINE_S * 1000, "suppress_health_check": [
+_FUZZ_SETTINGS = {"deadline": None, "suppress_health_check": [
     HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.function_scoped_fixture]}
 
 
