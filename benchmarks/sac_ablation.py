@@ -119,8 +119,20 @@ def _evaluate_finished(names: list[str], seeds: list[int], steps: int, out: Path
     for n in names:
         for s in seeds:
             folder = out / n / f"seed{s}"
-            if _finished(folder, steps) and not _in_use(folder) and not (folder / "eval.json").is_file():
+            if not _finished(folder, steps) or _in_use(folder):
+                continue
+            if not (folder / "eval.json").is_file():
                 evaluate(folder)
+            elif _averaged(folder) and not (folder / "eval_actor.json").is_file():  # evaluated before there was one
+                from fpctl.config import Config
+
+                cfg = Config.from_dict(json.loads((folder / "settings.json").read_text())["config"])
+                _evaluate_trained_actor(folder, cfg, 30, 1000)
+
+
+def _averaged(folder: Path) -> bool:
+    """Whether the run's policy is an averaged actor (``sac.actor_average`` > 0)."""
+    return json.loads((folder / "settings.json").read_text())["sac"].get("actor_average", 0.0) > 0.0
 
 
 def evaluate(folder: Path, episodes: int = 30, seed: int = 1000) -> dict[str, Any]:
@@ -138,7 +150,7 @@ def evaluate(folder: Path, episodes: int = 30, seed: int = 1000) -> dict[str, An
             "seed": settings["seed"], "speed": _speed(folder)}
     write_atomic(folder / "eval.json", json.dumps(data, indent=1, default=float))
     print(f"evaluated {folder}: ss |y err| {np.mean([e.ss_y_error for e in r.episodes]):.4f} m", flush=True)
-    if settings["sac"].get("actor_average", 0.0) > 0.0:  # its policy is the averaged actor: the trained one too
+    if _averaged(folder):  # its policy is the averaged actor: the actor as trained too
         _evaluate_trained_actor(folder, cfg, episodes, seed)
     return data
 
