@@ -166,6 +166,7 @@ class PaperSAC(SAC):
             optimizer, self.actor.optimizer = self.actor.optimizer, None
             self.actor_average = copy.deepcopy(self.actor).requires_grad_(False)
             self.actor.optimizer = optimizer
+            self._average_pairs = (list(self.actor_average.parameters()), list(self.actor.parameters()))
 
     @property
     def deployed_actor(self) -> Any:
@@ -178,8 +179,7 @@ class PaperSAC(SAC):
         gradient step; nothing without a copy). The training never reads the copy."""
         if self.actor_average is not None:
             with th.no_grad():
-                th._foreach_lerp_(list(self.actor_average.parameters()), list(self.actor.parameters()),
-                                  self.settings.actor_average)
+                th._foreach_lerp_(*self._average_pairs, self.settings.actor_average)
 
     def _update_learning_rate(self, optimizers: Any) -> None:
         """Constant learning rates, each optimiser its own (SB3 would set all to one schedule)."""
