@@ -224,6 +224,11 @@ def prediction_radius(arm: Any, config: Config, settings: MPCSettings, q: np.nda
     arm held up in the task's region drift away slowly (a radius of 1.03–1.04 on the shipped
     and random arms); an integration too coarse for the arm's fastest mode gives far more.
     """
+    return _prediction_radii(arm, config, settings, [q])[0]
+
+
+def _prediction_radii(arm: Any, config: Config, settings: MPCSettings, postures: list[np.ndarray]) -> list[float]:
+    """:func:`prediction_radius` at each of ``postures``, from one prediction model and its Jacobian."""
     import casadi as ca
 
     step, _ = prediction_model(arm, config, settings)
@@ -231,7 +236,8 @@ def prediction_radius(arm: Any, config: Config, settings: MPCSettings, q: np.nda
     x = ca.SX.sym("x", 2 * n)
     zero = ca.DM.zeros(n)
     A = ca.Function("A", [x], [ca.jacobian(step(x, zero, config.wall.x, config.wall.stiffness, zero)[0], x)])
-    return float(np.abs(np.linalg.eigvals(np.array(A(np.concatenate([q, np.zeros(n)]))))).max())
+    return [float(np.abs(np.linalg.eigvals(np.array(A(np.concatenate([q, np.zeros(n)]))))).max())
+            for q in postures]
 
 
 def stable_substeps(arm: Any, config: Config, settings: MPCSettings) -> tuple[int, dict[str, list[float]]]:
@@ -253,7 +259,7 @@ def stable_substeps(arm: Any, config: Config, settings: MPCSettings) -> tuple[in
              arm.ik(press, cfg.task.target_y, cfg.init.elbow)]
 
     def radii(substeps: int) -> list[float]:
-        return [prediction_radius(arm, cfg, replace(settings, substeps=substeps), q) for q in poses]
+        return _prediction_radii(arm, cfg, replace(settings, substeps=substeps), poses)
 
     finest = radii(FINEST_SUBSTEPS)
     for substeps in range(settings.substeps, FINEST_SUBSTEPS):
