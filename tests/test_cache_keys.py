@@ -153,3 +153,21 @@ def test_robustness_and_sweep_key_their_jobs_for_the_tasks_arm(shipped_copy, tmp
         _edit(path, "[settings]", "[settings]\n# retuned")
         marks.append(sweep.make_jobs("mpc", (0.5,), tmp_path, config=THREE, episodes=1)[0].fingerprint)
     assert marks[1] == marks[0] and marks[2] != marks[1] and marks[3] == marks[2]
+
+
+@pytest.mark.parametrize("module", ["fpctl.controllers.mpc.estimators", "fpctl.controllers.mpc.problem"])
+def test_a_controller_written_as_a_package_is_fingerprinted_with_every_module_of_it(monkeypatch, module):
+    """The MPC's class lives in ``controller.py``, its problem and estimators beside it: editing either changes
+    what the controller does, so it changes the digest too (a single-file controller's siblings do not)."""
+    import inspect
+
+    before = {"mpc": fingerprint("mpc"), "pid": fingerprint("pid")}
+    real = inspect.getsource
+
+    def edited(obj):  # type: ignore[no-untyped-def]
+        text = real(obj)
+        return text + "\n# edited\n" if getattr(obj, "__name__", "") == module else text
+
+    monkeypatch.setattr(inspect, "getsource", edited)
+    assert fingerprint("mpc") != before["mpc"]
+    assert fingerprint("pid") == before["pid"]

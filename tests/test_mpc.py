@@ -11,7 +11,7 @@ import pytest
 from fpctl.config import Config
 from fpctl.contact import ContactLaw
 from fpctl.controllers import make
-from fpctl.controllers.mpc import _Iterate, smooth_wall_force
+from fpctl.controllers.mpc import Iterate, smooth_wall_force
 from fpctl.cpu import slow_clocks
 from fpctl.env import ForcePositionEnv
 from fpctl.physics import PinocchioStepper
@@ -200,7 +200,7 @@ def test_a_failed_qp_goes_to_the_backup_within_the_step():
 
     class Refusing:  # a primary QP solver that fails every QP
         def __call__(self, **kwargs):
-            return {"x": np.full(ctrl._nw, np.nan)}
+            return {"x": np.full(ctrl.transcription.nw, np.nan)}
 
         def stats(self):
             return {"success": False}
@@ -226,11 +226,11 @@ def test_a_failed_step_warm_starts_the_next_from_the_last_good_plan_shifted():
     solvers = ctrl._solvers
     seen = []
 
-    class Failing(_Iterate):
+    class Failing(Iterate):
         def __call__(self, w, p, budget=math.inf):
             return None, False, 1
 
-    class Spy(_Iterate):
+    class Spy(Iterate):
         def __call__(self, w, p, budget=math.inf):
             seen.append(w.copy())
             return super().__call__(w, p, budget)
@@ -241,7 +241,7 @@ def test_a_failed_step_warm_starts_the_next_from_the_last_good_plan_shifted():
     ctrl._solvers = {k: Spy(s.step, s.n) for k, s in solvers.items()}
     ctrl.act(obs)
     assert ctrl.failures == 1
-    np.testing.assert_array_equal(seen[0], ctrl._shift(ctrl._shift(good)))
+    np.testing.assert_array_equal(seen[0], ctrl.transcription.shift(ctrl.transcription.shift(good)))
 
 
 _ARMS = {
@@ -323,7 +323,7 @@ def test_each_solve_is_told_its_state_wall_commands_and_disturbance_by_one_named
         obs, *_ = env.step(ctrl.act(obs))
     seen = []
 
-    class Spy(_Iterate):
+    class Spy(Iterate):
         def __call__(self, w, p, budget=math.inf):
             seen.append(p.copy())
             return super().__call__(w, p, budget)
@@ -331,7 +331,7 @@ def test_each_solve_is_told_its_state_wall_commands_and_disturbance_by_one_named
     ctrl._solvers = {k: Spy(s.step, s.n) for k, s in ctrl._solvers.items()}
     q, v = np.array(env.unwrapped._stepper.q), np.array(env.unwrapped._stepper.v)  # sensed without noise
     commands = [c.copy() for c in ctrl._commands]
-    d = ctrl._d_hat + ctrl._tau_int
+    d = ctrl.disturbance.value + ctrl.force_integral.tau
     ctrl.act(obs)
     part = lay.split(seen[-1])
     np.testing.assert_allclose(part["x0"], np.concatenate([q, v]), rtol=0, atol=1e-12)

@@ -161,7 +161,8 @@ def fingerprint(controller: str, config: Config | None = None, settings: Any = N
     (:meth:`Controller.data_files`: a policy, the arm's own where one is shipped),
     the arm's description (the URDF's bytes; a robot's name and the version of
     ``example-robot-data``) and the source of the modules of its class and the
-    classes it derives from.
+    classes it derives from (and of every module of its entry point's package,
+    for a controller written as one, such as :mod:`fpctl.controllers.mpc`).
 
     Experiments that keep results (``fpctl robustness``, ``fpctl sweep``) store it with each, and evaluate
     again when it changes.
@@ -204,6 +205,12 @@ def fingerprint(controller: str, config: Config | None = None, settings: Any = N
         h.update(path.read_bytes() if path.is_file() else b"missing:" + str(path).encode())
     h.update(_arm_description(cfg))
     modules = dict.fromkeys(k.__module__ for k in cls.__mro__ if k.__module__ != "builtins")
+    package = sys.modules.get(get_spec(controller).entry_point.partition(":")[0])
+    if package is not None and hasattr(package, "__path__"):  # a controller written as a package: all of it
+        import pkgutil
+
+        for info in sorted(pkgutil.walk_packages(package.__path__, package.__name__ + "."), key=lambda m: m.name):
+            modules.setdefault(importlib.import_module(info.name).__name__)
     for name in modules:
         try:
             h.update(inspect.getsource(sys.modules[name]).encode())
