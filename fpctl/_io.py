@@ -269,6 +269,12 @@ def finished_result(path: Path, key: dict[str, Any],
     return old if normalise(old["job"]) == normalise(key) else None
 
 
+def write_result(path: Path, result: dict[str, Any]) -> None:
+    """Write a job's JSON ``result`` to ``path`` atomically (strict JSON: a NaN or infinity is an error);
+    :func:`finished_result` reads it back."""
+    write_atomic(path, json.dumps(result, indent=2, default=float, allow_nan=False))
+
+
 class FolderInUse(FpctlError, RuntimeError):
     """Another process is writing into the same run folder."""
 

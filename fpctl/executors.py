@@ -3,7 +3,9 @@
 The experiments (``fpctl compare``, ``fpctl sweep``) cut their work into jobs,
 plain picklable data handed to a module-level function; :func:`run` runs them
 in this process, in a pool of spawned processes (``local``), or as Ray tasks
-(``ray``), and reports each result as it arrives.
+(``ray``), and reports each result as it arrives. :func:`run_cached` does it for
+jobs that each keep their result in a file (``fpctl sweep``, ``fpctl robustness``):
+a job whose file holds its own result is not run again.
 
 >>> from fpctl.executors import run
 >>> got = {}
@@ -16,11 +18,13 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Sequence
-from typing import Any
+from pathlib import Path
+from typing import Any, Protocol, TypeVar
 
+from fpctl._io import finished_result, write_result
 from fpctl.errors import FpctlError
 
-__all__ = ["EXECUTORS", "ExecutorError", "run"]
+__all__ = ["EXECUTORS", "CachedJob", "ExecutorError", "run", "run_cached"]
 
 EXECUTORS = ("local", "ray")
 _THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -55,6 +59,76 @@ def run(fn: Callable[[Any], Any], jobs: Sequence[Any], done: Callable[[int, Any]
         _run_local(fn, jobs, done, workers)
     else:
         _run_ray(fn, jobs, done, workers, address)
+
+
+class CachedJob(Protocol):
+    """A job that keeps its result in a file: :func:`run_cached`'s items."""
+
+    @property
+    def path(self) -> Path:
+        """Its result's JSON file."""
+
+    def key(self) -> dict[str, Any]:
+        """What the result at :attr:`path` must hold as its ``"job"`` to be this job's (plain JSON data)."""
+
+
+J = TypeVar("J", bound=CachedJob)
+
+
+def run_cached(jobs: Sequence[J], run_unit: Callable[[list[J]], list[dict[str, Any]]], executor: str = "local", *,
+               workers: int | None = None, address: str | None = None,
+               on_done: Callable[[J, dict[str, Any]], None] | None = None,
+               units: Callable[[list[J]], list[list[int]]] | None = None,
+               normalise: Callable[[dict[str, Any]], dict[str, Any]] = dict) -> list[dict[str, Any]]:
+    """Run the jobs that have no result yet; every job's result, in order.
+
+    A job whose :attr:`~CachedJob.path` holds a result made by this very job
+    (its ``"job"`` equal to :meth:`~CachedJob.key`, both through ``normalise``)
+    is not run: that result is reported and returned. The others run in units,
+    ``run_unit(unit)`` in a worker (:func:`run`) returning the unit's results in
+    order; each is written to its job's file here, atomically, as its unit
+    finishes (also where a Ray worker's file system is not this one), so a run cut
+    short keeps what it finished.
+
+    Parameters
+    ----------
+    run_unit : callable
+        A module-level function (it is sent to worker processes) of a list of jobs.
+    executor, workers, address
+        As for :func:`run`.
+    on_done : callable, optional
+        Called with each job and its result, the reused ones first (progress display).
+    units : callable, optional
+        The jobs to run (a list) -> the units they run in, as lists of their
+        indices, in the order they start. Default: each job alone, in order.
+    normalise : callable, optional
+        Applied to both keys before they are compared (to fill in the defaults of
+        fields added since a result was written).
+    """
+    results: dict[int, dict[str, Any]] = {}
+    todo = []
+    for i, job in enumerate(jobs):
+        old = finished_result(job.path, job.key(), normalise)
+        if old is None:
+            todo.append(i)
+            continue
+        results[i] = old
+        if on_done:
+            on_done(job, old)
+    pending = [jobs[i] for i in todo]
+    groups = units(pending) if units else [[k] for k in range(len(pending))]
+
+    def unit_done(u: int, unit_results: list[dict[str, Any]]) -> None:
+        for k, result in zip(groups[u], unit_results):
+            i = todo[k]
+            write_result(jobs[i].path, result)
+            results[i] = result
+            if on_done:
+                on_done(jobs[i], result)
+
+    run(run_unit, [[pending[k] for k in group] for group in groups], unit_done, executor, workers=workers,
+        address=address)
+    return [results[i] for i in range(len(jobs))]
 
 
 def _run_local(fn: Callable[[Any], Any], jobs: Sequence[Any], done: Callable[[int, Any], None],

@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from fpctl import executors
-from fpctl._io import finished_result, write_atomic
+from fpctl._io import finished_result, write_atomic, write_result
 from fpctl.compare import checked_ctrl_set, evaluate, md_table, settings_fingerprint
 from fpctl.config import Config, ConfigError
 from fpctl.controllers import get_spec
@@ -226,7 +226,7 @@ def run_point(point: Point) -> dict[str, Any]:
     report = {k: v for k, v in res.info.items() if k.startswith("count_")}
     if report:
         result["report"] = report
-    _save(point, result)
+    write_result(point.path, result)
     return result
 
 
@@ -234,34 +234,23 @@ def _finite(v: float) -> float | None:
     return v if math.isfinite(v) else None
 
 
-def _save(point: Point, result: dict[str, Any]) -> None:
-    write_atomic(point.path, json.dumps(result, indent=2, allow_nan=False))
+def run_points(points: list[Point]) -> list[dict[str, Any]]:
+    """:func:`run_point` of each (a unit of :func:`fpctl.executors.run_cached`)."""
+    return [run_point(p) for p in points]
+
+
+def _optimising_first(points: list[Point]) -> list[list[int]]:
+    """Each point alone, the optimising controllers' first (the longest jobs start first)."""
+    order = sorted(range(len(points)), key=lambda i: not get_spec(points[i].controller).load().optimises)
+    return [[i] for i in order]
 
 
 def run_plan(plan: Plan, executor: str = "local", *, workers: int | None = None, address: str | None = None,
              on_done: Callable[[Point, dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
-    """Run the points that have no result yet (the optimising controllers first); every point's result, in order."""
-    results: dict[int, dict[str, Any]] = {}
-    todo = []
-    for i, point in enumerate(plan.points):
-        old = finished_result(point.path, point.key())
-        if old is None:
-            todo.append(i)
-        else:
-            results[i] = old
-            if on_done:
-                on_done(point, old)
-    todo.sort(key=lambda i: not get_spec(plan.points[i].controller).load().optimises)
-
-    def done(k: int, result: dict[str, Any]) -> None:
-        i = todo[k]
-        _save(plan.points[i], result)  # also where a Ray worker's file system is not this one
-        results[i] = result
-        if on_done:
-            on_done(plan.points[i], result)
-
-    executors.run(run_point, [plan.points[i] for i in todo], done, executor, workers=workers, address=address)
-    return [results[i] for i in range(len(plan.points))]
+    """Run the points that have no result yet (the optimising controllers first); every point's result, in order
+    (:func:`fpctl.executors.run_cached`)."""
+    return executors.run_cached(plan.points, run_points, executor, workers=workers, address=address,
+                                on_done=on_done, units=_optimising_first)
 
 
 def collect(plan: Plan, results: Sequence[dict[str, Any]]) -> dict[str, Any]:

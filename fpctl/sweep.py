@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from fpctl import executors
-from fpctl._io import finished_result, write_atomic
+from fpctl._io import finished_result, write_atomic, write_result
 from fpctl.compare import checked_ctrl_set, evaluate, md_table, settings_fingerprint, settings_with
 from fpctl.config import Config, ConfigError
 from fpctl.controllers import Controller, make
@@ -100,6 +100,11 @@ class Job:
     @property
     def dir(self) -> Path:
         return Path(self.out) / self.family / f"wp{self.w_p:.3f}_seed{self.seed}"
+
+    @property
+    def path(self) -> Path:
+        """The point's ``result.json``."""
+        return self.dir / "result.json"
 
     def key(self) -> dict[str, Any]:
         """What a finished result must match to be reused."""
@@ -190,7 +195,7 @@ def _mean(values: Sequence[float | None]) -> float | None:
 
 def _finished(job: Job) -> dict[str, Any] | None:
     """The job's ``result.json`` when it exists and was made by this very job, else ``None``."""
-    return finished_result(job.dir / "result.json", job.key(), _normalised)
+    return finished_result(job.path, job.key(), _normalised)
 
 
 def _normalised(key: dict[str, Any]) -> dict[str, Any]:
@@ -279,7 +284,7 @@ def _evaluate_point(job: Job, cfg: Config, ctrl: Controller, extra: dict[str, An
               if isinstance(v, str) or (isinstance(v, (int, float)) and math.isfinite(v))}
     if report:
         result["report"] = report
-    _save_result(job, result)
+    write_result(job.path, result)
     return result
 
 
@@ -354,52 +359,23 @@ def groups(jobs: Sequence[Job]) -> list[list[int]]:
     return list(units.values())
 
 
-def _save_result(job: Job, result: dict[str, Any]) -> None:
-    path = job.dir / "result.json"
-    job.dir.mkdir(parents=True, exist_ok=True)
-    write_atomic(path, json.dumps(result, indent=2, default=float, allow_nan=False))
-
-
 def run_jobs(jobs: Sequence[Job], executor: str = "local", *, workers: int | None = None,
              address: str | None = None, on_done: Callable[[Job, dict[str, Any]], None] | None = None
              ) -> list[dict[str, Any]]:
-    """Run the jobs that have no result yet; return every job's result, in order.
+    """Run the jobs that have no result yet; return every job's result, in order
+    (:func:`fpctl.executors.run_cached`, in the units of :func:`groups`).
 
     Parameters
     ----------
     executor : {"local", "ray"}
         ``local``: a pool of ``workers`` processes (default: the number of CPU
-        cores; 1 runs in this process). ``ray``: one Ray task per job (1 CPU
+        cores; 1 runs in this process). ``ray``: one Ray task per unit (1 CPU
         each) on the cluster at ``address`` (default: a local Ray instance).
     on_done : callable, optional
         Called with each job and its result as it finishes (progress display).
     """
-    results: dict[int, dict[str, Any]] = {}
-    todo = []
-    for i, job in enumerate(jobs):
-        old = _finished(job)
-        if old is None:
-            todo.append(i)
-            continue
-        results[i] = old
-        if on_done:
-            on_done(job, old)
-
-    def done(i: int, result: dict[str, Any]) -> None:
-        _save_result(jobs[i], result)
-        results[i] = result
-        if on_done:
-            on_done(jobs[i], result)
-
-    units = groups([jobs[i] for i in todo])
-
-    def unit_done(k: int, unit_results: list[dict[str, Any]]) -> None:
-        for i, result in zip(units[k], unit_results):
-            done(todo[i], result)
-
-    executors.run(run_group, [[jobs[todo[i]] for i in unit] for unit in units], unit_done, executor,
-                  workers=workers, address=address)
-    return [results[i] for i in range(len(jobs))]
+    return executors.run_cached(jobs, run_group, executor, workers=workers, address=address, on_done=on_done,
+                                units=groups, normalise=_normalised)
 
 
 def collect(out: str | Path) -> dict[str, list[dict[str, Any]]]:
