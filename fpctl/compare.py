@@ -45,14 +45,14 @@ from fpctl._io import check_output, output_lock, whole_folder, write_atomic
 from fpctl.config import Config, ConfigError, Settings, check_keys, load_settings
 from fpctl.controllers import Controller, fingerprint, get_spec, make
 from fpctl.env import ForcePositionEnv, task_arm
-from fpctl.metrics import Aggregate, EpisodeMetrics, aggregate, aggregate_seeds, episode_metrics
+from fpctl.metrics import CATALOGUE, Aggregate, EpisodeMetrics, aggregate, aggregate_seeds, episode_metrics
 from fpctl.model import arm_name
 from fpctl.plots import fig8
 from fpctl.resources import source_commit
 from fpctl.rollout import run_episode
 from fpctl.scenario import Scenario
 
-__all__ = ["PAPER", "ControllerResult", "checked_ctrl_set", "compare", "designed_lines", "evaluate", "markdown_table",
+__all__ = ["PAPER", "ControllerResult", "build", "checked_ctrl_set", "compare", "designed_lines", "evaluate", "markdown_table",
            "md_table", "overridden", "paper_rows_absent", "recorded_absent", "settings_fingerprint", "settings_with",
            "solve_time_lines"]
 
@@ -101,10 +101,7 @@ def evaluate(name: str, config: Config, episodes: int = 30, seed: int = 1000,
     (:func:`settings_with`), and the result's provenance names them.
     """
     env = ForcePositionEnv(config, curriculum=False, scenario=scenario)
-    provenance = None
-    if controller is None and overrides:
-        settings, provenance = settings_with(name, config, overrides, settings)
-    ctrl = controller if controller is not None else make(name, config, settings=settings)
+    ctrl = controller if controller is not None else build(name, config, settings, overrides)
     seeds = [seed + i for i in range(episodes)]
     eps, plants = [], []
     for s in seeds:
@@ -113,9 +110,21 @@ def evaluate(name: str, config: Config, episodes: int = 30, seed: int = 1000,
         plants.append(ro.extra["drawn"])
         if progress is not None:
             progress()
-    info = {"settings": _plain(ctrl.settings), "provenance": ctrl.provenance if provenance is None else provenance}
+    info = {"settings": _plain(ctrl.settings), "provenance": ctrl.provenance}
     info |= ctrl.report()
     return ControllerResult(name, eps, seeds, info=info, plants=plants if scenario is not None else [])
+
+
+def build(name: str, config: Config, settings: Any = None, overrides: Mapping[str, Any] | None = None
+          ) -> Controller:
+    """Controller ``name`` for the task ``config``, from ``settings`` (what :func:`fpctl.controllers.make`
+    takes) with ``overrides`` on top (:func:`settings_with`); its ``provenance`` names the overrides."""
+    if not overrides:
+        return make(name, config, settings=settings)
+    settings, provenance = settings_with(name, config, overrides, settings)
+    ctrl = make(name, config, settings=settings)
+    ctrl.provenance = provenance
+    return ctrl
 
 
 def settings_with(name: str, config: Config, overrides: Mapping[str, Any] | None, source: Any = None
@@ -200,10 +209,11 @@ def _plain(settings: Any) -> Any:
 
 
 def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int = 1000,
-            out: Path | None = None, show_progress: bool = True,
-            sac_seeds: Sequence[int] | None = None, scenario: Scenario | None = None,
+            out: Path | None = None, sac_seeds: Sequence[int] | None = None, scenario: Scenario | None = None,
             workers: int | None = 1, executor: str = "local", address: str | None = None,
-            ctrl_set: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, ControllerResult]:
+            ctrl_set: Mapping[str, Mapping[str, Any]] | None = None,
+            on_start: Callable[[dict[str, int]], None] | None = None,
+            on_done: Callable[[str, int], None] | None = None) -> dict[str, ControllerResult]:
     """Evaluate each controller and (with ``out``) write CSV, JSON, Markdown and Fig. 8.
 
     Every controller is told the nominal task ``config``; with ``scenario`` the
@@ -227,6 +237,12 @@ def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int 
     ``out`` has one writer: the run holds its :func:`~fpctl._io.output_lock` from
     start to end, so a second run into the same folder stops at once
     (:class:`~fpctl._io.FolderInUse`).
+
+    Every controller is built before the first episode, so a controller that
+    cannot be built fails before any work. Then ``on_start`` is called once with
+    each controller's number of episodes (the training seeds' together), and
+    ``on_done(name, k)`` each time ``k`` more of ``name``'s are finished (progress
+    display: ``fpctl compare`` draws its bars from them).
     """
     for n in names:
         get_spec(n)  # unknown names fail before any work
@@ -237,8 +253,8 @@ def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int 
         if sac_seeds and chosen and get_spec(n).load().trained:
             raise ConfigError(f"--ctrl-set {n}.{chosen[0]}: --sac-seeds chooses {n}'s policies; give one or the "
                               "other")
-    run = functools.partial(_compare, names, config, episodes, seed, out, show_progress, sac_seeds, scenario,
-                            workers, executor, address, overrides)
+    run = functools.partial(_compare, names, config, episodes, seed, out, sac_seeds, scenario,
+                            workers, executor, address, overrides, on_start, on_done)
     if out is None:
         return run()
     check_output(out)  # so does an output folder that cannot be written
@@ -247,25 +263,30 @@ def compare(names: Sequence[str], config: Config, episodes: int = 30, seed: int 
 
 
 def _compare(names: Sequence[str], config: Config, episodes: int, seed: int, out: Path | None,
-             show_progress: bool, sac_seeds: Sequence[int] | None, scenario: Scenario | None,
+             sac_seeds: Sequence[int] | None, scenario: Scenario | None,
              workers: int | None, executor: str, address: str | None,
-             overrides: dict[str, dict[str, Any]]) -> dict[str, ControllerResult]:
+             overrides: dict[str, dict[str, Any]], on_start: Callable[[dict[str, int]], None] | None,
+             on_done: Callable[[str, int], None] | None) -> dict[str, ControllerResult]:
     """:func:`compare`'s work, with ``out``'s lock held."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
     seeded = {n for n in names if sac_seeds and get_spec(n).load().trained}
     units = [(n, s) for n in names for s in (list(sac_seeds) if n in seeded else [None])]
-    with Progress(TextColumn("{task.description:>12}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                  disable=not show_progress, transient=False) as bar:
-        tasks = {n: bar.add_task(n, total=episodes * sum(1 for m, _ in units if m == n)) for n in names}
-        if workers == 1 and executor == "local":
-            per_unit = {(n, s): evaluate(n, config, episodes, seed, settings=None if s is None else {"seed": s},
-                                         progress=lambda t=tasks[n]: bar.advance(t), scenario=scenario,
-                                         overrides=overrides.get(n))
-                        for n, s in units}
-        else:
-            per_unit = _evaluate_in_chunks(units, config, episodes, seed, scenario, workers, executor, address,
-                                           lambda n, k: bar.advance(tasks[n], k), overrides)
+    # Built here, in this process, before any episode: a controller that cannot be built fails now (in a pool the
+    # workers build their own, this one's warms the caches they load: compiled code, policies).
+    built = {(n, s): build(n, config, None if s is None else {"seed": s}, overrides.get(n)) for n, s in units}
+    if on_start:
+        on_start({n: episodes * sum(1 for m, _ in units if m == n) for n in names})
+
+    def advance(name: str, k: int = 1) -> None:
+        if on_done:
+            on_done(name, k)
+
+    if workers == 1 and executor == "local":
+        per_unit = {(n, s): evaluate(n, config, episodes, seed, controller=built[(n, s)],
+                                     progress=lambda n=n: advance(n), scenario=scenario)
+                    for n, s in units}
+    else:
+        per_unit = _evaluate_in_chunks(units, config, episodes, seed, scenario, workers, executor, address,
+                                       advance, overrides)
     results: dict[str, ControllerResult] = {}
     for n in names:
         if n in seeded:
@@ -425,22 +446,18 @@ def _pm(a: Aggregate) -> str:
     return f"{a.mean:.4g} ± {a.std:.2g}"
 
 
-_SHORT = {"pos_error": ".4f", "force_error": ".3f", "contact_ratio": ".3f", "ret": ".0f", "safety_steps": ".2f"}
-
-
 def _short(a: Aggregate, metric: str) -> str:
-    """The compact table's cell: mean and std in the metric's fixed format."""
+    """The compact table's cell: mean and std in the metric's fixed format (:data:`fpctl.metrics.CATALOGUE`)."""
     if a.n == 0:
         return "–"
-    fmt = _SHORT[metric]
+    fmt = CATALOGUE[metric].fmt
     return f"{a.mean:{fmt}} ±{a.std:{fmt}}"
 
 
-HEADERS = ["controller", "pos err (m)", "force err (N)", "contact", "return", "1st contact (s)", "peak |F| (N)",
-           "safety steps", "ss |y err| (m)", "ss F rms (N)", "mean |τ| (N m)"]
+HEADERS = ["controller", *(CATALOGUE[m].column for m in TABLE_METRICS)]
 #: The columns of the terminal table without ``--wide`` (the paper's four, and the safety steps).
 COMPACT_METRICS = ("pos_error", "force_error", "contact_ratio", "ret", "safety_steps")
-COMPACT_HEADERS = ["controller", "pos err (m)", "force err (N)", "contact", "return", "safety"]
+COMPACT_HEADERS = ["controller", *(CATALOGUE[m].compact_column for m in COMPACT_METRICS)]
 
 
 def solve_time_lines(results: dict[str, ControllerResult]) -> list[str]:

@@ -28,12 +28,14 @@ import numpy as np
 from fpctl.config import Config
 
 __all__ = [
+    "CATALOGUE",
     "METRIC_UNITS",
     "OFFSET_CONTACT",
     "OFFSET_EVALS",
     "OFFSET_HEIGHT",
     "Aggregate",
     "EpisodeMetrics",
+    "Metric",
     "Rollout",
     "SeedAggregate",
     "aggregate",
@@ -83,20 +85,63 @@ class Rollout:
         return (np.arange(len(self.x)) + 1) * self.dt
 
 
-METRIC_UNITS = {
-    "pos_error": "m",
-    "force_error": "N",
-    "contact_ratio": "",
-    "ret": "",
-    "first_contact_time": "s",
-    "peak_force": "N",
-    "safety_steps": "steps",
-    "ss_y_error": "m",
-    "ss_force_rms": "N",
-    "mean_torque": "N m",
-    "solve_time_median": "s",
-    "solve_time_p99": "s",
-}
+@dataclass(frozen=True)
+class Metric:
+    """How a metric is named and shown, wherever it is: the one catalogue (:data:`CATALOGUE`).
+
+    Attributes
+    ----------
+    name : str
+        The :class:`EpisodeMetrics` field (a column of ``episodes.csv``).
+    title : str
+        Its name with its unit, for a figure's axis or a report's column (``"position error (m)"``).
+    column : str
+        Its heading in ``fpctl compare``'s wide table (``"pos err (m)"``).
+    compact : str
+        Its heading in the compact table (default: ``column``).
+    unit : str
+        SI unit (``""``: none).
+    fmt : str
+        The tables' fixed format of a mean (``".4f"``).
+    """
+
+    name: str
+    title: str
+    column: str
+    unit: str
+    fmt: str
+    compact: str = ""
+
+    @property
+    def compact_column(self) -> str:
+        """The compact table's heading."""
+        return self.compact or self.column
+
+    def format(self, value: float | None) -> str:
+        """``value`` in :attr:`fmt`; ``–`` for none (``None`` or NaN)."""
+        if value is None or not math.isfinite(value):
+            return "–"
+        return f"{value:{self.fmt}}"
+
+
+#: Every metric of an episode, by name: its headings, unit and format (compare, robustness, plots, sweep).
+CATALOGUE: dict[str, Metric] = {m.name: m for m in (
+    Metric("pos_error", "position error (m)", "pos err (m)", "m", ".4f"),
+    Metric("force_error", "force error (N)", "force err (N)", "N", ".3f"),
+    Metric("contact_ratio", "contact ratio", "contact", "", ".3f"),
+    Metric("ret", "return", "return", "", ".0f"),
+    Metric("first_contact_time", "first contact time (s)", "1st contact (s)", "s", ".3f"),
+    Metric("peak_force", "peak wall force (N)", "peak |F| (N)", "N", ".2f"),
+    Metric("safety_steps", "safety steps per episode", "safety steps", "steps", ".2f", compact="safety"),
+    Metric("ss_y_error", "steady-state height error (m)", "ss |y err| (m)", "m", ".4f"),
+    Metric("ss_force_rms", "steady-state force error, rms (N)", "ss F rms (N)", "N", ".3f"),
+    Metric("mean_torque", "mean torque norm (N m)", "mean |τ| (N m)", "N m", ".3f"),
+    Metric("solve_time_median", "solve time per step, median (s)", "solve median (s)", "s", ".3g"),
+    Metric("solve_time_p99", "solve time per step, 99th percentile (s)", "solve p99 (s)", "s", ".3g"),
+)}
+
+#: Each metric's SI unit (``""``: none), from :data:`CATALOGUE`.
+METRIC_UNITS = {m.name: m.unit for m in CATALOGUE.values()}
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ import numpy as np
 
 from fpctl._io import write_atomic
 from fpctl.errors import FpctlError
+from fpctl.metrics import CATALOGUE
 
 if TYPE_CHECKING:  # pragma: no cover
     from collections.abc import Mapping, Sequence
@@ -28,8 +29,8 @@ __all__ = ["FIG8_METRICS", "NotAResultsFolder", "fig6", "fig7", "fig8", "fig9", 
 
 #: Fig. 8's panels: the metric (an :class:`~fpctl.metrics.EpisodeMetrics` field, a column of ``episodes.csv``),
 #: its axis label and its scale (``log``, or ``zoom`` on the controllers that reach the wall).
-FIG8_METRICS = (("pos_error", "position error (m)", "log"), ("force_error", "force error (N)", "log"),
-                ("contact_ratio", "contact ratio", "zoom"), ("ret", "return", "zoom"))
+FIG8_METRICS = tuple((m, CATALOGUE[m].title, scale) for m, scale in (("pos_error", "log"), ("force_error", "log"),
+                                                                       ("contact_ratio", "zoom"), ("ret", "zoom")))
 
 
 class NotAResultsFolder(FpctlError, ValueError):
@@ -270,9 +271,9 @@ def training_figures(runs: list, out) -> list:
         evals.append(list(csv.DictReader(io.StringIO((r / "evals.csv").read_text()))))
     written = []
     n = min(len(rows) for rows in logs)
-    for fig_no, (key, label) in enumerate([("return", "episode return"), ("pos_error", "position error (m)"),
-                                           ("force_error", "force error (N)"),
-                                           ("contact_ratio", "contact ratio")], start=1):
+    for fig_no, (key, label) in enumerate([("return", "episode return"),
+                                           *((m, CATALOGUE[m].title) for m in ("pos_error", "force_error",
+                                                                               "contact_ratio"))], start=1):
         data = np.array([[float(row[key]) for row in rows[:n]] for rows in logs])
         mean, std = data.mean(axis=0), data.std(axis=0)
         ep = np.arange(1, n + 1)
@@ -291,8 +292,8 @@ def training_figures(runs: list, out) -> list:
     if m:
         fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
         steps = np.array([float(row["step"]) for row in evals[0][:m]])
-        for ax, (key, label) in zip(axes, [("return", "return"), ("pos_error", "position error (m)"),
-                                           ("contact_ratio", "contact ratio")]):
+        for ax, (key, label) in zip(axes, [("return", "return"),
+                                           *((m, CATALOGUE[m].title) for m in ("pos_error", "contact_ratio"))]):
             data = np.array([[float(row[key]) for row in rows[:m]] for rows in evals])
             for d in data:
                 ax.plot(steps, d, alpha=0.35, lw=1)
@@ -395,8 +396,8 @@ def fig9(fronts: Mapping[str, Sequence[dict]], path, *, knees: Mapping[str, int]
         axis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
         axis.set_major_formatter(plain)
         axis.set_minor_formatter(plain)
-    ax.set_xlabel("position error (m)")
-    ax.set_ylabel("force error (N)")
+    ax.set_xlabel(CATALOGUE["pos_error"].title)
+    ax.set_ylabel(CATALOGUE["force_error"].title)
     ax.grid(alpha=0.3, which="both")
     ax.legend(loc="best", fontsize=8)
     ax.set_title("Position–force trade-off (Fig. 9), greedy, task §7 protocol")

@@ -44,7 +44,7 @@ from fpctl._io import finished_result, write_atomic, write_result
 from fpctl.compare import checked_ctrl_set, evaluate, md_table, settings_fingerprint
 from fpctl.config import Config, ConfigError
 from fpctl.controllers import get_spec
-from fpctl.metrics import mean_interval
+from fpctl.metrics import CATALOGUE, mean_interval
 from fpctl.plots import robustness_figures
 from fpctl.resources import source_commit
 from fpctl.scenario import FAMILIES, Scenario
@@ -54,8 +54,7 @@ __all__ = ["METRICS", "Plan", "Point", "Row", "collect", "fmt", "make_plan", "ma
 
 #: The metrics a point records, in the order of the tables (mean and 95 % bootstrap interval of each).
 METRICS = ("force_error", "contact_ratio", "pos_error", "safety_steps", "ret")
-LABELS = {"force_error": "force error (N)", "contact_ratio": "contact ratio", "pos_error": "position error (m)",
-          "safety_steps": "safety steps per episode", "ret": "return"}
+LABELS = {m: CATALOGUE[m].title for m in METRICS}
 #: A row's family for a whole scenario (its magnitude is the scenario's name).
 SCENARIO = "scenario"
 
@@ -280,11 +279,7 @@ def collect(plan: Plan, results: Sequence[dict[str, Any]]) -> dict[str, Any]:
 
 def fmt(m: dict[str, Any] | None, metric: str) -> str:
     """A point's mean of ``metric`` as the tables print it (``–`` where it has none)."""
-    if m is None or m.get("mean") is None:
-        return "–"
-    v = m["mean"]
-    return {"force_error": f"{v:.3f}", "contact_ratio": f"{v:.3f}", "pos_error": f"{v:.4f}",
-            "safety_steps": f"{v:.2f}", "ret": f"{v:.0f}"}[metric]
+    return CATALOGUE[metric].format(None if m is None else m.get("mean"))
 
 
 def markdown(report: dict[str, Any]) -> str:

@@ -40,8 +40,8 @@ from fpctl._io import write_atomic
 from fpctl.compare import PAPER, evaluate, overridden
 from fpctl.config import Config, ConfigError, in_range, range_text
 from fpctl.controllers import ControllerError, get_spec
-from fpctl.controllers._taskspace import contact_inertia
-from fpctl.controllers.hybrid import force_loop_gains
+from fpctl.controllers._taskspace import contact_inertia, design_y_loop
+from fpctl.controllers.hybrid import design_force_loop
 from fpctl.model import arm_name
 from fpctl.resources import shipped, source_commit
 
@@ -52,36 +52,10 @@ TRAIN_SEEDS = 8  # training starts used by the search
 MAXITER = 6
 
 
-def design_y_loop(q_weight: float = 1e4, r_weight: float = 1.0, v_weight: float = 0.0) -> tuple[float, float]:
-    """LQR gains ``(kp, kd)`` of the double integrator ``ÿ = u`` (per unit mass, 1/s², 1/s)."""
-    import control
-
-    A = np.array([[0.0, 1.0], [0.0, 0.0]])
-    B = np.array([[0.0], [1.0]])
-    K, _, _ = control.lqr(A, B, np.diag([q_weight, v_weight]), np.array([[r_weight]]))
-    return float(K[0, 0]), float(K[0, 1])
-
-
 def nominal_Lambda(config: Config) -> np.ndarray:
     """Operational-space inertia (kg) at the nominal contact pose ``(x_wall, y*)``, at rest
     (:func:`fpctl.controllers._taskspace.contact_inertia`)."""
     return contact_inertia(config)
-
-
-def design_force_loop(config: Config, omega: float = 30.0) -> dict[str, float]:
-    r"""Pole placement of the hybrid controller's force loop.
-
-    Along the wall normal, with penetration :math:`\delta` and :math:`z = \int e_F`,
-    :math:`\Lambda_{xx}\ddot\delta = (1 + k_{fp}) e_F + k_{fi} z - k_{fd}\dot\delta`
-    with :math:`e_F = 15 - k_c\delta - d_c\dot\delta` (deviations), a 3-state loop whose
-    state feedback :math:`K` maps one to one onto :math:`(k_{fp}, k_{fd}, k_{fi})`
-    (:func:`fpctl.controllers.hybrid.force_loop_gains`).
-    The poles are a third-order Butterworth pattern of radius ``omega`` (rad/s).
-    """
-    m = float(nominal_Lambda(config)[0, 0])
-    poles = omega * np.array([-1.0, np.exp(1j * 2 * np.pi / 3), np.exp(-1j * 2 * np.pi / 3)])
-    gains = force_loop_gains(m, config.wall.stiffness, config.wall.damping, poles)  # the state feedback's, 1:1
-    return {"k_fp": gains["k_fp"], "k_fd": gains["k_fd"], "k_fi": gains["k_fi"], "Lambda_xx": m, "omega": omega}
 
 
 def objective(metrics: dict[str, float]) -> float:
@@ -172,38 +146,22 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
     space = search_space(name, search)
     if require and name == "pid":
         raise ControllerError("--require: pid is tuned to the paper's reported behaviour on a fixed grid")
-    _check_held(name, overrides, set(space) | set(_DESIGNED.get(name, ())))
     if name == "pid":
+        _check_held(name, overrides, _PID_GRID)
         settings, prov = _tune_pid(cfg, n_train)
-    elif name == "hybrid":
-        kp, kd = design_y_loop()
-        f = design_force_loop(cfg)
-        # A light end effector (small Lambda_xx) needs less force feedthrough than the 1 the law has built in:
-        # the placement then asks for k_fp < 0, which the setting does not allow; it is clipped at 0.
-        designed = {"kp_y": kp, "kd_y": kd, "k_fp": max(f["k_fp"], 0.0), "k_fi": f["k_fi"], "k_fd": f["k_fd"]}
-        settings, prov = _search(name, cfg, replace(base, **designed), space, n_train, maxiter, progress,
-                                 require)
-        clipped = f" (k_fp {f['k_fp']:.4g} clipped at 0)" if f["k_fp"] < 0.0 else ""
-        prov["designed"] = designed | {"method": "LQR on y (Q = diag(1e4, 0), R = 1); force loop pole placement, "
-                                                 f"Butterworth radius {f['omega']} rad/s at Lambda_xx = "
-                                                 f"{f['Lambda_xx']:.4f} kg{clipped}"}
-    elif name == "impedance":
-        # A faster y loop than the hybrid's: the impedance's y spring also carries the sliding contact.
-        kp, kd = design_y_loop(q_weight=1e5)
-        # y: impedance stiffness/damping for the LQR natural frequency at the nominal Lambda_yy.
-        lam = nominal_Lambda(cfg)
-        designed = {"k_y": kp * lam[1, 1], "d_y": kd * lam[1, 1]}
-        settings, prov = _search(name, cfg, replace(base, **designed), space, n_train, maxiter, progress,
-                                 require)
-        prov["designed"] = designed | {"method": "LQR on y (Q = diag(1e5, 0), R = 1) scaled by Lambda_yy = "
-                                                 f"{lam[1, 1]:.4f} kg"}
-    elif name == "mpc":
-        settings, prov = _search(name, cfg, base, space, n_train, maxiter, progress, require)
-        prov["method"] = ("cost weights and the approach envelope searched by differential evolution (scipy, "
-                          "seed 0) on training starts; horizon, sub-steps, smoothing and solver as set in "
-                          "fpctl.controllers.mpc.MPCSettings")
     else:
-        raise ControllerError(f"fpctl tune knows pid, impedance, hybrid and mpc, not {name!r}")
+        if not space:
+            raise ControllerError(f"fpctl tune: {name} declares no settings to search (its class's "
+                                  "search_space() is empty; impedance, hybrid and mpc declare theirs, pid is "
+                                  "tuned on a grid)")
+        designed, how = cls.designed(cfg)
+        _check_held(name, overrides, set(space) | set(designed))
+        settings, prov = _search(name, cfg, replace(base, **designed), space, n_train, maxiter, progress,
+                                 require)
+        if designed:
+            prov["designed"] = designed | {"method": how}
+        if cls.search_method:
+            prov["method"] = cls.search_method
     if command:
         prov["command"] = command
     else:
@@ -224,10 +182,8 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
     return settings, prov
 
 
-#: The settings ``fpctl tune`` designs from the model (or, for ``pid``, takes from its grid), beside those it
-#: searches (:data:`_SEARCH_SPACE`): a ``--ctrl-set`` of any of them would be overwritten.
-_DESIGNED = {"pid": ("kp_x", "kp_y", "kd_x", "kd_y", "ki_x", "ki_y"),
-             "hybrid": ("kp_y", "kd_y", "k_fp", "k_fi", "k_fd"), "impedance": ("k_y", "d_y")}
+#: The PID's gains, taken from its grid (:func:`_tune_pid`): a ``--ctrl-set`` of any of them would be overwritten.
+_PID_GRID = ("kp_x", "kp_y", "kd_x", "kd_y", "ki_x", "ki_y")
 
 
 def _check_held(name: str, overrides: Mapping[str, Any] | None, tuned: Iterable[str]) -> None:
@@ -245,28 +201,20 @@ def _toml_value(value: Any) -> str:
     return tomli_w.dumps({"v": value}).partition("=")[2].strip()
 
 
-_SEARCH_SPACE = {
-    "hybrid": {"v_impact": (0.05, 0.6), "a_brake": (3.0, 15.0), "k_v": (10.0, 80.0), "v_max": (1.0, 3.0)},
-    "impedance": {"v_impact": (0.05, 0.6), "a_brake": (3.0, 15.0), "d_x": (40.0, 250.0), "k_a": (0.0, 0.01)},
-    "mpc": {"w_y": (100.0, 3000.0), "w_d": (100.0, 3000.0), "w_F": (0.1, 2.0), "v_impact": (0.2, 0.7),
-            "envelope_rate": (10.0, 40.0)},
-}
-
-
 def search_space(name: str, extra: dict[str, tuple[float, float]] | None = None) -> dict[str, tuple[float, float]]:
     """The fields ``fpctl tune name`` searches, with their bounds; ``extra`` replaces or adds bounds.
 
     Each added field must be a number of the controller's settings, with ``low < high`` inside its
     allowed range.
     """
-    if not extra:
-        return dict(_SEARCH_SPACE.get(name, {}))
-    if name not in _SEARCH_SPACE:
-        raise ControllerError(f"--search: {name} is tuned on a fixed grid; only "
-                              f"{', '.join(_SEARCH_SPACE)} have a searched space")
     cls = get_spec(name).load()
+    space = dict(cls.search_space())
+    if not extra:
+        return space
+    if not space:
+        raise ControllerError(f"--search: {name} has no searched space (its class's search_space() is empty"
+                              f"{'; it is tuned on a fixed grid' if name == 'pid' else ''})")
     known = {f.name: f for f in fields(cls.Settings) if f.type in (float, "float")}
-    space = dict(_SEARCH_SPACE[name])
     for key, (lo, hi) in extra.items():
         if key not in known:
             raise ControllerError(f"--search: {key} is not a number of the {name} settings; "

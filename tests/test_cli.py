@@ -140,6 +140,37 @@ def test_compare_bad_input(capsys):
     assert "reward.w_p: must be >= 0 and <= 1" in capsys.readouterr().err
 
 
+def test_a_controller_that_cannot_be_built_fails_before_any_episode_or_progress_bar(tmp_path, capsys):
+    """Every controller is built before the first episode: the two-joint arm's policy on the three-joint arm
+    stops the run before the PID's episode, and the command prints one line, no bar."""
+    from fpctl.compare import compare
+
+    cfg = Config().with_overrides(["arm.urdf=planar_3dof"])
+    calls = []
+    with pytest.raises(Exception, match="is for 9 observations and 2 actions; on this 3-joint arm the task has 11"):
+        compare(["pid", "sac"], cfg, episodes=1, ctrl_set={"sac": {"policy": "rl/policies/sac_seed42"}},
+                on_start=calls.append, on_done=lambda n, k: calls.append((n, k)))
+    assert calls == []
+    out = tmp_path / "cmp"
+    assert main(["compare", "--controllers", "pid,sac", "--episodes", "1", "--set", "arm.urdf=planar_3dof",
+                 "--ctrl-set", "sac.policy=rl/policies/sac_seed42", "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    assert captured.err.count("\n") == 1 and "is for 9 observations" in captured.err
+    assert "pid" not in captured.out and not out.exists()
+
+
+def test_compare_reports_its_work_to_whoever_draws_the_progress(tmp_path):
+    """``on_start`` gets each controller's episodes (the training seeds' together), ``on_done`` each episode
+    finished; serial and in a pool alike."""
+    from fpctl.compare import compare
+
+    for workers in (1, 2):
+        started, done = [], {}
+        compare(["pid", "sac"], Config(), episodes=2, sac_seeds=[42, 43], workers=workers, on_start=started.append,
+                on_done=lambda n, k: done.__setitem__(n, done.get(n, 0) + k))
+        assert started == [{"pid": 2, "sac": 4}] and done == {"pid": 2, "sac": 4}
+
+
 def test_rollout_figures(tmp_path, capsys):
     out = tmp_path / "ro"
     assert main(["rollout", "--controller", "hybrid", "--seed", "1001", "--out", str(out), "--gif"]) == 0

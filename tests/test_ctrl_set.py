@@ -94,7 +94,7 @@ def test_values_are_taken_as_their_field_takes_them():
     (["sweep", "pareto", "--controller", "mpc", "--ctrl-set", "mpc.w_F=-1"], ["--ctrl-set mpc.w_F: must be >= 0"]),
     (["sweep", "pareto", "--controller", "mpc", "--ctrl-set", "hybrid.k_v=1"],
      ["--ctrl-set hybrid.k_v: hybrid is not in --controller (mpc)"]),
-    (["sweep", "pareto", "--ctrl-set", "sac.w_p=0.3"], ["--ctrl-set: only with --controller mpc"]),
+    (["sweep", "pareto", "--ctrl-set", "sac.w_p=0.3"], ["--ctrl-set: only with --controller NAME"]),
     (["tune", "hybrid", "--ctrl-set", "hybrid.v_impact=0.2"],
      ["--ctrl-set hybrid.v_impact: fpctl tune hybrid sets it", "v_impact, v_max"]),
     (["tune", "hybrid", "--ctrl-set", "impedance.k_x=800"], ["--ctrl-set impedance.k_x: fpctl tune hybrid tunes hybrid"]),
@@ -166,7 +166,7 @@ def test_a_sweep_of_the_mpc_with_overrides_is_its_own(tmp_path):
     assert changed[0].ctrl_set == {"w_y": 1200.0} and changed[0].fingerprint != plain[0].fingerprint
     old_key = plain[0].key()
     del old_key["ctrl_set"]  # a result written before overrides existed is still this job's
-    assert sweep._normalised(old_key) == sweep._normalised(plain[0].key())
+    assert sweep.jobs._normalised(old_key) == sweep.jobs._normalised(plain[0].key())
     first, second = sweep.run_jobs(plain, workers=1)[0], sweep.run_jobs(changed, workers=1)[0]
     shipped = tomllib.loads((ROOT / "baselines" / "mpc.toml").read_text())["settings"]["w_y"]
     assert (first["w_y"], second["w_y"]) == (pytest.approx(shipped), pytest.approx(1200.0))  # w_p = 0.5 keeps them

@@ -153,7 +153,7 @@ def test_compare_replaces_its_folder_as_a_whole(tmp_path, monkeypatch):
     from fpctl import compare
 
     out = tmp_path / "cmp"
-    compare.compare(["pid"], Config(), episodes=1, out=out, show_progress=False)
+    compare.compare(["pid"], Config(), episodes=1, out=out)
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     assert set(before) == {"episodes.csv", "summary.json", "table1.md", "fig8.png"}
 
@@ -162,11 +162,11 @@ def test_compare_replaces_its_folder_as_a_whole(tmp_path, monkeypatch):
 
     monkeypatch.setattr(compare, "fig8", killed)
     with pytest.raises(KeyboardInterrupt):
-        compare.compare(["pid"], Config(), episodes=2, out=out, show_progress=False)
+        compare.compare(["pid"], Config(), episodes=2, out=out)
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # the old result, whole
     assert not list(tmp_path.glob(".cmp.*"))  # and nothing half-written beside it
     monkeypatch.undo()
-    compare.compare(["pid"], Config(), episodes=2, out=out, show_progress=False)
+    compare.compare(["pid"], Config(), episodes=2, out=out)
     assert json.loads((out / "summary.json").read_text())["protocol"]["episodes"] == 2
 
 

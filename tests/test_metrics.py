@@ -80,3 +80,23 @@ def test_aggregate_seeds_bootstrap():
     assert 0.0 <= agg.low < 1.5 < agg.high <= 3.0
     one = aggregate_seeds({42: per_seed[1]})["force_error"]
     assert one.mean == one.low == one.high == 1.0
+
+
+def test_every_metric_of_an_episode_is_in_the_one_catalogue_and_the_tables_read_it():
+    """One catalogue of names, headings, units and formats: every :class:`EpisodeMetrics` field is in it, and
+    compare's headers, robustness's labels and Fig. 8's axes are its entries."""
+    from dataclasses import fields
+
+    from fpctl import compare, plots, robustness
+    from fpctl.metrics import CATALOGUE, METRIC_UNITS, EpisodeMetrics
+
+    assert set(CATALOGUE) == {f.name for f in fields(EpisodeMetrics)}
+    assert METRIC_UNITS == {n: m.unit for n, m in CATALOGUE.items()}
+    assert compare.HEADERS[1:] == [CATALOGUE[m].column for m in compare.TABLE_METRICS]
+    assert compare.COMPACT_HEADERS == ["controller", "pos err (m)", "force err (N)", "contact", "return", "safety"]
+    assert robustness.LABELS == {m: CATALOGUE[m].title for m in robustness.METRICS}
+    assert [label for _, label, _ in plots.FIG8_METRICS] == ["position error (m)", "force error (N)",
+                                                            "contact ratio", "return"]
+    assert CATALOGUE["pos_error"].format(0.012345) == "0.0123" and CATALOGUE["ret"].format(3845.4) == "3845"
+    assert CATALOGUE["force_error"].format(None) == CATALOGUE["force_error"].format(float("nan")) == "–"
+    assert robustness.fmt({"mean": 0.5}, "safety_steps") == "0.50" and robustness.fmt(None, "ret") == "–"

@@ -58,7 +58,7 @@ def test_markdown_table_without_a_verdict_reads_the_protocol_from_the_results():
     from fpctl.scenario import load_scenario, plant_overrides
 
     def table(**kw) -> str:
-        return markdown_table(compare(["pid"], Config(), show_progress=False, **kw))
+        return markdown_table(compare(["pid"], Config(), **kw))
 
     assert PID_ROW in table(episodes=30) and PID_ROW in table(episodes=30, scenario=load_scenario("nominal"))
     assert "(paper) |" not in table(episodes=10) and "this run: 10 episodes" in table(episodes=10)

@@ -92,3 +92,81 @@ def test_an_installed_entry_point_is_a_controller_name(tmp_path, monkeypatch, ca
     monkeypatch.setattr(sys, "path", [p for p in sys.path if p != str(site)])
     with pytest.raises(ControllerError, match="unknown controller 'joint_pd'"):
         get_spec("joint_pd")
+
+
+# -- a plug-in controller that is tuned and swept like a shipped one ------------------------------------------
+
+from dataclasses import dataclass, replace  # noqa: E402
+
+from fpctl.config import Settings, param  # noqa: E402
+from fpctl.controllers import Controller  # noqa: E402
+
+
+@dataclass(frozen=True)
+class WeightedPDSettings(Settings):
+    _name = "weighted_pd"
+    kp: float = param(60.0, "N m/rad", "Joint stiffness towards the goal.", lo=0.0)
+    kd: float = param(6.0, "N m s/rad", "Joint damping.", lo=0.0)
+
+
+class WeightedPD(Controller):
+    """A joint PD towards a point behind the wall, which says how to tune it and how to weight it."""
+
+    name = "weighted_pd"
+    Settings = WeightedPDSettings
+
+    @classmethod
+    def search_space(cls):  # type: ignore[no-untyped-def]
+        return {"kp": (30.0, 90.0)}
+
+    @classmethod
+    def designed(cls, config):  # type: ignore[no-untyped-def]
+        return {"kd": 5.0}, "kd set by hand"
+
+    @classmethod
+    def settings_for_weight(cls, settings, w_p):  # type: ignore[no-untyped-def]
+        return replace(settings, kp=settings.kp * w_p / 0.5)
+
+    def _reset(self):  # type: ignore[no-untyped-def]
+        self.q_goal = None
+
+    def _act(self, obs):  # type: ignore[no-untyped-def]
+        s = self.state(obs)
+        if self.q_goal is None:
+            self.q_goal = self.arm.ik(self.config.wall.x + 0.01, self.arm.fk(s.q)[1] + s.y_err)
+        g = self.settings
+        return self.arm.G(s.q) + g.kp * (self.q_goal - s.q) - g.kd * s.v
+
+
+@pytest.fixture
+def weighted_pd(monkeypatch):
+    from fpctl import controllers
+
+    monkeypatch.setitem(controllers._REGISTRY, "weighted_pd",
+                        controllers.ControllerSpec("weighted_pd", f"{__name__}:WeightedPD", ""))
+    return "weighted_pd"
+
+
+def test_a_plug_in_controller_declares_its_tuning_and_is_tuned_like_a_shipped_one(tmp_path, weighted_pd):
+    from fpctl.tune import search_space, tune
+
+    assert search_space(weighted_pd) == {"kp": (30.0, 90.0)}
+    settings, prov = tune(weighted_pd, n_train=1, maxiter=0, out=tmp_path / "weighted_pd.toml", progress=False)
+    assert 30.0 <= settings.kp <= 90.0 and settings.kd == 5.0
+    assert prov["designed"] == {"kd": 5.0, "method": "kd set by hand"} and set(prov["searched"]) == {"kp"}
+    assert "kp = " in (tmp_path / "weighted_pd.toml").read_text()
+    with pytest.raises(ControllerError, match="pid has no searched space .*fixed grid"):
+        search_space("pid", {"kp_x": (1.0, 2.0)})
+
+
+def test_a_plug_in_controller_with_settings_for_a_weight_is_swept_like_the_mpc(tmp_path, weighted_pd):
+    from fpctl import sweep
+
+    jobs = sweep.make_jobs(weighted_pd, (0.2, 0.8), tmp_path / "s", episodes=1)
+    results = sweep.run_jobs(jobs, workers=1)
+    assert [r["kp"] for r in results] == [pytest.approx(60.0 * 0.4), pytest.approx(60.0 * 1.6)]
+    fronts = sweep.write_report(tmp_path / "s")
+    assert [r["w_p"] for r in fronts[weighted_pd]] == [0.2, 0.8]
+    assert "### weighted_pd (settings for each weight)" in (tmp_path / "s" / "pareto.md").read_text()
+    with pytest.raises(sweep.SweepError, match="pid has no weighted front"):
+        sweep.make_jobs("pid", (0.5,), tmp_path / "p")

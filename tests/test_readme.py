@@ -83,7 +83,7 @@ def test_the_table_is_what_make_demo_prints():
         rows[cells[0]] = cells[1:]
     assert set(rows) >= {"pid", "impedance", "hybrid", "mpc", "sac"}
     # The command the README names (make demo's): --sac-seeds 42,43,44
-    got = compare(["pid", "impedance", "hybrid", "mpc", "sac"], Config(), episodes=30, show_progress=False,
+    got = compare(["pid", "impedance", "hybrid", "mpc", "sac"], Config(), episodes=30,
                   sac_seeds=[42, 43, 44], workers=2)
     for name, res in got.items():
         a = res.aggregates
@@ -92,6 +92,6 @@ def test_the_table_is_what_make_demo_prints():
     # ... and the seed-42 policy alone, which a plain `fpctl compare` runs
     m = re.search(r"the best of the three \(([\d.]+) m, ([\d.]+) N, contact ([\d.]+),\s+return (\d+)\)", text)
     assert m, "the README's seed-42 numbers"
-    alone = compare(["sac"], Config(), episodes=30, show_progress=False)["sac"].aggregates
+    alone = compare(["sac"], Config(), episodes=30)["sac"].aggregates
     for metric, shown in zip(("pos_error", "force_error", "contact_ratio", "ret"), m.groups()):
         assert _matches(alone[metric].mean, shown), (metric, alone[metric].mean, shown)

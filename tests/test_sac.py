@@ -323,7 +323,7 @@ def test_compare_aggregates_over_sac_seeds():
     seeds = [s for s in (42, 43, 44) if shipped_policy(s).with_suffix(".json").is_file()]
     if len(seeds) < 2:
         pytest.skip("needs two shipped policies")
-    res = compare(["sac"], Config(), episodes=2, sac_seeds=seeds, show_progress=False)["sac"]
+    res = compare(["sac"], Config(), episodes=2, sac_seeds=seeds)["sac"]
     over = res.info["over_seeds"]["contact_ratio"]
     per_seed = [res.info["per_seed"][s]["contact_ratio"] for s in seeds]
     assert over["mean"] == pytest.approx(np.mean(per_seed))
@@ -346,7 +346,7 @@ def test_compare_evaluates_sac_dr_once_per_training_seed(tmp_path):
     from fpctl.compare import compare
     from fpctl.config import Config
 
-    res = compare(["sac_dr", "pid"], Config(), episodes=1, sac_seeds=[42], show_progress=False)
+    res = compare(["sac_dr", "pid"], Config(), episodes=1, sac_seeds=[42])
     assert res["sac_dr"].info["train_seeds"] == [42] and "over_seeds" not in res["pid"].info
     assert main(["compare", "--controllers", "sac_dr", "--sac-seeds", "42,9999", "--episodes", "1", "--quiet",
                  "--workers", "1", "--out", str(tmp_path)]) == 2  # seed 9999 has no policy: one line, not a traceback

@@ -227,7 +227,7 @@ def test_checker_and_pickling_with_a_scenario():
 
 def test_compare_records_each_episodes_plant_and_every_controller_meets_it(tmp_path):
     out = tmp_path / "cmp"
-    compare(["pid", "hybrid"], Config(), episodes=3, out=out, show_progress=False,
+    compare(["pid", "hybrid"], Config(), episodes=3, out=out,
             scenario=load_scenario("wall_shift"))
     rows = list(csv.DictReader(io.StringIO((out / "episodes.csv").read_text())))
     by_seed: dict[str, set] = {}

@@ -256,7 +256,7 @@ def test_the_seeds_of_a_weight_train_side_by_side_and_resume_so(tmp_path):
     alone = sweep.make_jobs("sac", (0.5,), tmp_path, seeds=(1, 2), steps=200, settings=settings, episodes=1)
     train(alone[0].dir, seed=1, steps=100, config=Config().with_overrides(["reward.w_p=0.5"]),
           settings=SACSettings(**TINY), progress=False)
-    assert sweep._stackable(alone) is None
+    assert sweep.jobs._stackable(alone) is None
     results = sweep.run_jobs(alone, workers=1)
     assert results[0]["resumed"] is True and "stacked_with" not in results[0] and results[1]["resumed"] is False
 

@@ -45,7 +45,7 @@ class JointPD(Controller):
 
 register("joint_pd", JointPD, "joint-space PD to a point behind the wall (example)")
 
-results = compare(["joint_pd", "hybrid"], Config(), episodes=5, show_progress=False)
+results = compare(["joint_pd", "hybrid"], Config(), episodes=5)
 for name, r in results.items():
     a = r.aggregates
     print(f"{name:10s} pos err {a['pos_error'].mean:.4f} m, force err {a['force_error'].mean:.3f} N, "
@@ -99,7 +99,7 @@ info.mkdir()
 sys.path.insert(0, str(site))
 
 print("known controllers:", ", ".join(names()))
-pkg = compare(["jacobian_push"], Config(), episodes=5, show_progress=False)["jacobian_push"].aggregates
+pkg = compare(["jacobian_push"], Config(), episodes=5)["jacobian_push"].aggregates
 print(f"jacobian_push (an installed entry point): pos err {pkg['pos_error'].mean:.4f} m, "
       f"force err {pkg['force_error'].mean:.3f} N, contact {pkg['contact_ratio'].mean:.3f}")
 

@@ -17,7 +17,7 @@ from fpctl.compare import compare, markdown_table
 from fpctl.config import Config
 from fpctl.plots import fig8
 
-results = compare(["pid", "impedance", "hybrid", "mpc"], Config(), episodes=10, show_progress=False)
+results = compare(["pid", "impedance", "hybrid", "mpc"], Config(), episodes=10)
 print(markdown_table(results))
 
 # %%

@@ -18,7 +18,7 @@ from fpctl.compare import compare, markdown_table
 from fpctl.config import Config
 from fpctl.plots import fig8
 
-results = compare(["sac", "pid", "impedance", "hybrid", "mpc"], Config(), episodes=30, show_progress=False,
+results = compare(["sac", "pid", "impedance", "hybrid", "mpc"], Config(), episodes=30,
                   sac_seeds=[42, 43, 44])
 print(markdown_table(results))
 out = Path(tempfile.mkdtemp())  # the figures are written here, not into the source tree

@@ -27,7 +27,7 @@ arms = {"three links": Config().with_overrides(["arm.urdf=planar_3dof"]),
         "UR5 sub-chain": Config.from_toml(root / "tasks" / "ur5.toml")}
 for label, cfg in arms.items():
     env = ForcePositionEnv(cfg)
-    res = compare(["hybrid"], cfg, episodes=3, show_progress=False)["hybrid"].aggregates
+    res = compare(["hybrid"], cfg, episodes=3)["hybrid"].aggregates
     print(f"{label}: {env.arm.nq} joints, observation {env.observation_space.shape}, action {env.action_space.shape}; "
           f"hybrid over 3 episodes: pos err {res['pos_error'].mean:.4f} m, force err {res['force_error'].mean:.3f} N, "
           f"contact {res['contact_ratio'].mean:.3f}")

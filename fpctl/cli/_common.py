@@ -23,6 +23,7 @@ __all__ = [
     "controller_names",
     "ctrl_set_from",
     "floats",
+    "progress_bar",
     "sac_settings",
     "scenario_from",
     "seeds_from",
@@ -48,6 +49,16 @@ def floats(text: str, n: int, name: str, what: str = "") -> np.ndarray:
     if len(vals) != n or not np.all(np.isfinite(vals)):
         raise CLIError(f"{name}: expected {n} finite numbers{what}, got {text!r}")
     return np.array(vals)
+
+
+def progress_bar(label: str, quiet: bool = False, console: Any = None) -> Any:
+    """The commands' progress display (a :class:`rich.progress.Progress`, used as a context): the label (a
+    format of the task, e.g. ``"{task.description:>12}"``), a bar, done of total and the time elapsed.
+    ``quiet`` (``--quiet``) shows nothing."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    return Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console,
+                    disable=quiet, transient=False)
 
 
 def config_from(args: argparse.Namespace) -> Config:

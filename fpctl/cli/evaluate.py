@@ -19,6 +19,7 @@ from fpctl.cli._common import (
     config_from,
     controller_names,
     ctrl_set_from,
+    progress_bar,
     scenario_from,
     seeds_from,
 )
@@ -48,9 +49,16 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("results") / ("compare__" + "_".join(names) + f"__seed{args.seed}")
     sac_seeds = list(seeds_from(args.sac_seeds, "--sac-seeds")) if args.sac_seeds else None
     scenario = scenario_from(args)
-    results = compare(names, cfg, episodes=args.episodes, seed=args.seed, out=out, show_progress=not args.quiet,
-                      sac_seeds=sac_seeds, scenario=scenario, workers=args.workers,
-                      executor=args.executor, address=args.address, ctrl_set=ctrl_set_from(args))
+    with progress_bar("{task.description:>12}", args.quiet) as bar:
+        tasks: dict[str, Any] = {}
+
+        def start(totals: dict[str, int]) -> None:
+            tasks.update({n: bar.add_task(n, total=total) for n, total in totals.items()})
+
+        results = compare(names, cfg, episodes=args.episodes, seed=args.seed, out=out, sac_seeds=sac_seeds,
+                          scenario=scenario, workers=args.workers, executor=args.executor, address=args.address,
+                          ctrl_set=ctrl_set_from(args), on_start=start,
+                          on_done=lambda n, k: bar.advance(tasks[n], k))
     absent = paper_rows_absent(cfg, args.episodes, args.seed, scenario)
     paper = "" if absent else "; the paper's values in their own rows"
     table = Table(title=f"{args.episodes} episodes, seeds {args.seed}..{args.seed + args.episodes - 1} "
@@ -89,7 +97,6 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 def _cmd_robustness(args: argparse.Namespace) -> int:
     from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
 
     from fpctl import robustness
@@ -103,8 +110,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     base = plant_overrides(args.plant_set) if args.plant_set else None
     plan = robustness.make_plan(names, cfg, families, scenarios, out, episodes=args.episodes, seed=args.seed,
                                 base=base, ctrl_set=ctrl_set_from(args))
-    with output_lock(out), Progress(TextColumn("robustness {task.description}"), BarColumn(),
-                                    MofNCompleteColumn(), TimeElapsedColumn(), disable=args.quiet) as bar:
+    with output_lock(out), progress_bar("robustness {task.description}", args.quiet) as bar:
         task = bar.add_task("", total=len(plan.points))
 
         def done(point: Any, result: dict[str, Any]) -> None:

@@ -15,6 +15,7 @@ from fpctl.cli._common import (
     add_plant_args,
     config_from,
     ctrl_set_from,
+    progress_bar,
     sac_settings,
     scenario_from,
     seeds_from,
@@ -85,9 +86,7 @@ def _sweep_jobs(args: argparse.Namespace) -> list[Any]:
         return sweep.make_jobs("conditioned", weights, out, policy=policies, config=cfg,
                                episodes=args.episodes, ctrl_set=ctrl_set)
     if args.controller:
-        if args.controller != "mpc":
-            raise CLIError(f"--controller: only mpc has a weighted front so far, got {args.controller!r}")
-        return sweep.make_jobs("mpc", weights, out, config=cfg, episodes=args.episodes, ctrl_set=ctrl_set)
+        return sweep.make_jobs(args.controller, weights, out, config=cfg, episodes=args.episodes, ctrl_set=ctrl_set)
     settings = sac_settings(args)
     steps = args.steps if args.steps is not None else settings.steps
     return sweep.make_jobs("sac", weights, out, seeds=seeds, steps=steps, config=cfg,
@@ -100,7 +99,6 @@ def _sweep_out(args: argparse.Namespace) -> Path:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from fpctl import sweep
     from fpctl._io import check_output, folder_lock
@@ -108,8 +106,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     jobs = _sweep_jobs(args)
     out = check_output(_sweep_out(args))
     console = Console(stderr=True)
-    with folder_lock(out), Progress(TextColumn(f"pareto {jobs[0].family}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                  console=console, disable=args.quiet) as bar:
+    with folder_lock(out), progress_bar(f"pareto {jobs[0].family}", args.quiet, console) as bar:
         task = bar.add_task("jobs", total=len(jobs))
 
         def done(job: Any, r: dict[str, Any]) -> None:
@@ -218,7 +215,8 @@ def add_parsers(sub: Any) -> None:
                                    "train one SAC per weight and seed (the seeds of a weight side by side in one "
                                    "process); --conditioned POLICY,... evaluates weight-conditioned policies "
                                    "at every weight; --controller mpc rescales the "
-                                   "MPC's cost weights. Finished points are kept and skipped when run again. "
+                                   "MPC's cost weights (any controller whose class makes its settings for a "
+                                   "weight can be named). Finished points are kept and skipped when run again. "
                                    "Writes pareto.md, pareto.json and fig9.png (every family found in --out).")
     p.add_argument("what", choices=("pareto",), help="pareto: the position-force front")
     p.add_argument("--weights", default="0.1:0.9:0.1", help="start:stop:step or w1,w2,... in [0, 1] "
@@ -229,7 +227,8 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--conditioned", metavar="POLICY[,POLICY...]",
                    help="evaluate these weight-conditioned policies (no training; one per training seed, "
                         "e.g. runs/c/seed42/policy,runs/c/seed43/policy)")
-    p.add_argument("--controller", help="evaluate a classical controller's front instead (mpc)")
+    p.add_argument("--controller", help="evaluate a controller's front instead: mpc, or one whose class has "
+                                        "settings_for_weight")
     p.add_argument("--episodes", type=int, default=30, help="evaluation episodes per point (default 30)")
     p.add_argument("--out", help="sweep folder (default runs/pareto)")
     p.add_argument("--sac-settings", metavar="FILE", help="SAC hyperparameters (TOML; default rl/sac.toml)")

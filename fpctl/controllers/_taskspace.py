@@ -86,6 +86,17 @@ def contact_inertia(config: Config) -> np.ndarray:
     return operational_inertia(arm.J(q), arm.M(q))
 
 
+def design_y_loop(q_weight: float = 1e4, r_weight: float = 1.0, v_weight: float = 0.0) -> tuple[float, float]:
+    """LQR gains ``(kp, kd)`` of the double integrator ``ÿ = u`` (per unit mass, 1/s², 1/s): the ``y`` position
+    loop once the model's dynamics are cancelled (:func:`control.lqr`)."""
+    import control
+
+    A = np.array([[0.0, 1.0], [0.0, 0.0]])
+    B = np.array([[0.0], [1.0]])
+    K, _, _ = control.lqr(A, B, np.diag([q_weight, v_weight]), np.array([[r_weight]]))
+    return float(K[0, 0]), float(K[0, 1])
+
+
 @functools.cache
 def _paper_contact_inertia() -> np.ndarray:
     return contact_inertia(Config())

@@ -61,6 +61,12 @@ class Controller:
     trained: ClassVar[bool] = False
     #: :meth:`state` removes the force sensor's offset, measured away from the wall (:class:`ForceTare`).
     tares_force: ClassVar[bool] = False
+    #: How ``fpctl tune`` says it tuned this controller (its provenance's ``method``; empty: the default text,
+    #: designed gains and a searched approach).
+    search_method: ClassVar[str] = ""
+    #: The settings :meth:`settings_for_weight` sets: each sweep point records their values (empty: those
+    #: that differ from the settings it was given).
+    weighted_settings: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, config: Config | None = None, settings: Any = None) -> None:
         self.config = config if config is not None else Config()
@@ -105,6 +111,27 @@ class Controller:
         (maxima) are printed by ``fpctl compare``; the base class counts nothing.
         """
         return {}
+
+    # -- what the experiments ask of a controller class (fpctl tune, fpctl sweep) --------------------------
+
+    @classmethod
+    def search_space(cls) -> dict[str, tuple[float, float]]:
+        """The settings ``fpctl tune`` searches (differential evolution on training starts), with their bounds;
+        empty (the default): the controller is not tuned by a search."""
+        return {}
+
+    @classmethod
+    def designed(cls, config: Config) -> tuple[dict[str, float], str]:
+        """Settings ``fpctl tune`` designs from the nominal model of ``config``'s arm before the search, and
+        how (for the provenance); none by default."""
+        return {}, ""
+
+    @classmethod
+    def settings_for_weight(cls, settings: Any, w_p: float) -> Any:
+        """These ``settings`` made for the reward's position weight ``w_p`` (its force weight ``1 - w_p``; the
+        task's is 0.5): a point of ``fpctl sweep --controller NAME``'s Pareto front. ``None`` (the default):
+        the controller has no weighted front."""
+        return None
 
     @classmethod
     def data_files(cls, settings: Any, arm: str = "") -> list[Path]:

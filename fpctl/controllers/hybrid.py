@@ -42,7 +42,13 @@ from typing import Any
 import numpy as np
 
 from fpctl.config import Config, param
-from fpctl.controllers._taskspace import PostureSettings, TaskSpaceController, contact_inertia, paper_contact_inertia
+from fpctl.controllers._taskspace import (
+    PostureSettings,
+    TaskSpaceController,
+    contact_inertia,
+    design_y_loop,
+    paper_contact_inertia,
+)
 from fpctl.controllers.base import WallEstimate
 
 
@@ -153,6 +159,23 @@ def force_loop_gains_without_k_fp(m: float, k_c: float, d_c: float, poles: Any) 
     return {"k_fp": 0.0, "k_fi": m * p * omega * omega / k_c, "k_fd": m * (2.0 * zeta * omega + p) - d_c}
 
 
+def design_force_loop(config: Config, omega: float = 30.0) -> dict[str, float]:
+    r"""Pole placement of the hybrid controller's force loop.
+
+    Along the wall normal, with penetration :math:`\delta` and :math:`z = \int e_F`,
+    :math:`\Lambda_{xx}\ddot\delta = (1 + k_{fp}) e_F + k_{fi} z - k_{fd}\dot\delta`
+    with :math:`e_F = 15 - k_c\delta - d_c\dot\delta` (deviations), a 3-state loop whose
+    state feedback :math:`K` maps one to one onto :math:`(k_{fp}, k_{fd}, k_{fi})`
+    (:func:`force_loop_gains`). The poles are a third-order Butterworth pattern of
+    radius ``omega`` (rad/s), :math:`\Lambda_{xx}` the end effector's inertia at the
+    nominal contact pose (:func:`~fpctl.controllers._taskspace.contact_inertia`).
+    """
+    m = float(contact_inertia(config)[0, 0])
+    poles = omega * np.array([-1.0, np.exp(1j * 2 * np.pi / 3), np.exp(-1j * 2 * np.pi / 3)])
+    gains = force_loop_gains(m, config.wall.stiffness, config.wall.damping, poles)  # the state feedback's, 1:1
+    return {"k_fp": gains["k_fp"], "k_fd": gains["k_fd"], "k_fi": gains["k_fi"], "Lambda_xx": m, "omega": omega}
+
+
 def _pole_text(p: complex) -> str:
     """A pole as the provenance records it (``-8.796`` or ``-24.98+13.81j``, rad/s)."""
     return f"{p.real:.4g}" if abs(p.imag) < 1e-9 * max(abs(p), 1.0) else f"{p.real:.4g}{p.imag:+.4g}j"
@@ -164,6 +187,24 @@ class Hybrid(TaskSpaceController):
     name = "hybrid"
     Settings = HybridSettings
     tares_force = True
+
+    @classmethod
+    def search_space(cls) -> dict[str, tuple[float, float]]:
+        """The approach profile: top and impact speeds, braking, the speed loop's gain."""
+        return {"v_impact": (0.05, 0.6), "a_brake": (3.0, 15.0), "k_v": (10.0, 80.0), "v_max": (1.0, 3.0)}
+
+    @classmethod
+    def designed(cls, config: Config) -> tuple[dict[str, float], str]:
+        """The ``y`` loop by LQR (:func:`~fpctl.controllers._taskspace.design_y_loop`), the force loop by pole
+        placement (:func:`design_force_loop`)."""
+        kp, kd = design_y_loop()
+        f = design_force_loop(config)
+        # A light end effector (small Lambda_xx) needs less force feedthrough than the 1 the law has built in:
+        # the placement then asks for k_fp < 0, which the setting does not allow; it is clipped at 0.
+        designed = {"kp_y": kp, "kd_y": kd, "k_fp": max(f["k_fp"], 0.0), "k_fi": f["k_fi"], "k_fd": f["k_fd"]}
+        clipped = f" (k_fp {f['k_fp']:.4g} clipped at 0)" if f["k_fp"] < 0.0 else ""
+        return designed, ("LQR on y (Q = diag(1e4, 0), R = 1); force loop pole placement, Butterworth radius "
+                          f"{f['omega']} rad/s at Lambda_xx = {f['Lambda_xx']:.4f} kg{clipped}")
 
     def _reset(self) -> None:
         self._in_contact = False

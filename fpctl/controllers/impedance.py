@@ -29,7 +29,13 @@ from typing import Any
 import numpy as np
 
 from fpctl.config import Config, param
-from fpctl.controllers._taskspace import PostureSettings, TaskSpaceController, contact_inertia, paper_contact_inertia
+from fpctl.controllers._taskspace import (
+    PostureSettings,
+    TaskSpaceController,
+    contact_inertia,
+    design_y_loop,
+    paper_contact_inertia,
+)
 from fpctl.controllers.base import WallEstimate
 
 #: The largest ``v_impact`` the settings allow (m/s), the most :meth:`ImpedanceSettings.design` gives.
@@ -104,6 +110,20 @@ class Impedance(TaskSpaceController):
     name = "impedance"
     Settings = ImpedanceSettings
     tares_force = True
+
+    @classmethod
+    def search_space(cls) -> dict[str, tuple[float, float]]:
+        """The approach profile, the ``x`` damping and the set-point's adaptation rate."""
+        return {"v_impact": (0.05, 0.6), "a_brake": (3.0, 15.0), "d_x": (40.0, 250.0), "k_a": (0.0, 0.01)}
+
+    @classmethod
+    def designed(cls, config: Config) -> tuple[dict[str, float], str]:
+        """The ``y`` impedance: the LQR loop's natural frequency at the nominal contact pose's ``Lambda_yy``."""
+        # A faster y loop than the hybrid's: the impedance's y spring also carries the sliding contact.
+        kp, kd = design_y_loop(q_weight=1e5)
+        lam = contact_inertia(config)
+        designed = {"k_y": kp * lam[1, 1], "d_y": kd * lam[1, 1]}
+        return designed, f"LQR on y (Q = diag(1e5, 0), R = 1) scaled by Lambda_yy = {lam[1, 1]:.4f} kg"
 
     def _reset(self) -> None:
         self._ref = None  # (x_r, y_r, vx_r, vy_r)

@@ -10,6 +10,7 @@ by one interval (or gravity compensation without one).
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -30,6 +31,22 @@ class MPC(Controller):
     returns_torque = True
     optimises = True
     tares_force = True
+    search_method = ("cost weights and the approach envelope searched by differential evolution (scipy, seed 0) on "
+                     "training starts; horizon, sub-steps, smoothing and solver as set in "
+                     "fpctl.controllers.mpc.MPCSettings")
+    weighted_settings = ("w_y", "w_F")
+
+    @classmethod
+    def search_space(cls) -> dict[str, tuple[float, float]]:
+        """The cost weights of height, force and distance, and the approach envelope."""
+        return {"w_y": (100.0, 3000.0), "w_d": (100.0, 3000.0), "w_F": (0.1, 2.0), "v_impact": (0.2, 0.7),
+                "envelope_rate": (10.0, 40.0)}
+
+    @classmethod
+    def settings_for_weight(cls, settings: MPCSettings, w_p: float) -> MPCSettings:
+        """The tuned cost weights rescaled: ``w_y · w_p / 0.5`` and ``w_F · (1 - w_p) / 0.5``, so that
+        ``w_p = 0.5`` (the task's) is the tuning itself."""
+        return replace(settings, w_y=settings.w_y * w_p / 0.5, w_F=settings.w_F * (1.0 - w_p) / 0.5)
 
     def _setup(self) -> None:
         """The counters over all episodes, the problem and the estimators. On a wall of another law

@@ -1,32 +1,9 @@
-"""The position–force Pareto front (paper section 4.9, Fig. 9) as a sweep of jobs.
+"""A Pareto sweep's jobs: one point each (a family at one weight and training seed), run and cached.
 
-A sweep evaluates one *family* of controllers at a set of position weights
-``w_p`` (the reward's ``w_F = 1 - w_p``):
-
-``sac``
-    One SAC per weight (and training seed), trained with the weight in its reward
-    by :func:`fpctl.train.train` — the paper's sweep.
-``conditioned``
-    One weight-conditioned policy (:class:`fpctl.env.WeightConditioned`),
-    evaluated at every weight with no retraining.
-``mpc``
-    The MPC with its tuned cost weights rescaled: ``w_y ← w_y · w_p / 0.5`` and
-    ``w_F ← w_F · (1 - w_p) / 0.5``, so that ``w_p = 0.5`` is the shipped tuning
-    (with ``--ctrl-set mpc.FIELD=VALUE`` overrides on top of it, before the rescaling).
-
-Every point is an independent job whose result is written atomically to
-``OUT/<family>/wp<w>_seed<s>/result.json``; a sweep that is run again skips the
-points whose result exists (and resumes half-trained SAC runs from their
-checkpoints). Jobs run in parallel processes on this machine (``local``) or on a
-Ray cluster (``ray``; ``pip install 'fpctl[ray]'``). On a multi-machine cluster
-``OUT`` must be on a file system every node sees, for checkpoints and resume;
-results are also returned to the driver, which writes them itself.
-
-After the jobs, :func:`write_report` gathers every family found under ``OUT``
-and writes ``pareto.json``, ``pareto.md`` and ``fig9.png``.
-
-The command line's ``--weights`` and ``--seeds`` are read by
-``fpctl.cli._common.weights_from`` and ``seeds_from``.
+:func:`make_jobs` makes the points of a family over the weights, :func:`run_jobs`
+runs those without a result yet (:func:`fpctl.executors.run_cached`; the seeds of
+one weight of a SAC sweep trained side by side), each writing its
+``OUT/<family>/wp<w>_seed<s>/result.json``. :mod:`fpctl.sweep.report` reads them.
 """
 
 from __future__ import annotations
@@ -43,32 +20,18 @@ from typing import Any
 import numpy as np
 
 from fpctl import executors
-from fpctl._io import finished_result, write_atomic, write_result
-from fpctl.compare import checked_ctrl_set, evaluate, md_table, settings_fingerprint, settings_with
+from fpctl._io import finished_result, write_result
+from fpctl.compare import checked_ctrl_set, evaluate, settings_fingerprint, settings_with
 from fpctl.config import Config, ConfigError
-from fpctl.controllers import Controller, make
+from fpctl.controllers import Controller, get_spec, make, names
 from fpctl.errors import FpctlError
 from fpctl.learn.settings import SACSettings
-from fpctl.metrics import mean_interval
-from fpctl.plots import fig9
 from fpctl.resources import source_commit
 
-__all__ = [
-    "FAMILIES",
-    "PAPER_RANGE",
-    "Job",
-    "SweepError",
-    "collect",
-    "knee",
-    "make_jobs",
-    "run_job",
-    "run_jobs",
-    "write_report",
-]
+__all__ = ["FAMILIES", "METRICS", "Job", "SweepError", "check_config", "groups", "make_jobs", "run_group", "run_job",
+           "run_jobs", "weighted"]
 
 FAMILIES = ("sac", "conditioned", "mpc")
-#: The paper's reported range of its front (section 4.9): position (m), force (N).
-PAPER_RANGE = {"pos_error": (0.046, 0.052), "force_error": (0.453, 0.493)}
 METRICS = ("pos_error", "force_error", "contact_ratio", "ret", "safety_steps", "first_contact_time")
 
 
@@ -123,12 +86,18 @@ def make_jobs(family: str, weights: Sequence[float], out: str | Path, *, seeds: 
     ``ctrl_set`` (``{"mpc": {field: value}}``, ``--ctrl-set``): overrides of the MPC's settings, for the
     ``mpc`` family only (the SAC's settings are the sweep's own: its policies and weights).
     """
-    if family not in FAMILIES:
-        raise SweepError(f"family must be one of {', '.join(FAMILIES)}, got {family!r}")
+    learned = family in ("sac", "conditioned")
+    if not learned:
+        if family not in names():
+            raise SweepError(f"family must be sac, conditioned or a controller's name ({', '.join(names())}), "
+                             f"got {family!r}")
+        if not weighted(family):
+            raise SweepError(f"--controller: {family} has no weighted front (its class's settings_for_weight "
+                             "gives none); mpc has one")
     if episodes < 1:
         raise SweepError(f"--episodes: must be >= 1, got {episodes}")
-    if any(ctrl_set.values() if ctrl_set else ()) and family != "mpc":
-        raise SweepError("--ctrl-set: only with --controller mpc (a SAC's settings in the sweep are its own: the "
+    if any(ctrl_set.values() if ctrl_set else ()) and learned:
+        raise SweepError("--ctrl-set: only with --controller NAME (a SAC's settings in the sweep are its own: the "
                          "policy it trains or is given, and the weight)")
     cfg = (config or Config()).to_dict()
     if family == "sac":
@@ -138,10 +107,10 @@ def make_jobs(family: str, weights: Sequence[float], out: str | Path, *, seeds: 
                     episodes=episodes, eval_seed=eval_seed) for w in weights for s in seeds]
     if family == "conditioned":
         return _conditioned_jobs(weights, out, policy, cfg, settings, episodes, eval_seed)
-    # The MPC as loaded for the task's arm, and the paper's tuning, which _mpc_point rescales: both, so that
-    # an edit of either runs the points again; and the overrides.
-    own = checked_ctrl_set(ctrl_set, ["mpc"], config or Config(), "--controller").get("mpc", {})
-    mark = settings_fingerprint("mpc", config or Config(), own)
+    # The controller as loaded for the task's arm, and its tuning, which _weighted_point makes for each weight:
+    # both, so that an edit of either runs the points again; and the overrides.
+    own = checked_ctrl_set(ctrl_set, [family], config or Config(), "--controller").get(family, {})
+    mark = settings_fingerprint(family, config or Config(), own)
     return [Job(family, w, str(out), config=cfg, settings=dict(settings or {}), episodes=episodes,
                 eval_seed=eval_seed, fingerprint=mark, ctrl_set=dict(own)) for w in weights]
 
@@ -186,11 +155,6 @@ def _summary(result: Any) -> dict[str, float | None]:
             math.isfinite(getattr(e, m)) for e in result.episodes) else None
         out[m] = v
     return out
-
-
-def _mean(values: Sequence[float | None]) -> float | None:
-    vals = [v for v in values if v is not None]
-    return float(np.mean(vals)) if vals else None
 
 
 def _finished(job: Job) -> dict[str, Any] | None:
@@ -240,18 +204,28 @@ def _conditioned_point(job: Job, cfg: Config) -> tuple[Controller, dict[str, Any
                   "policy_seed": int(ctrl.description.get("seed", 0))}
 
 
-def _mpc_point(job: Job, cfg: Config) -> tuple[Controller, dict[str, Any]]:
-    """The MPC with its tuned cost weights rescaled to the job's weight (0.5: the shipped tuning, with the job's
-    overrides)."""
-    base, _ = settings_with("mpc", cfg, job.ctrl_set, job.settings or None)  # the arm's own tuning
-    scaled = asdict(base) | {"w_y": base.w_y * job.w_p / 0.5, "w_F": base.w_F * (1.0 - job.w_p) / 0.5}
-    return make("mpc", cfg, settings=scaled), {"w_y": scaled["w_y"], "w_F": scaled["w_F"]}
+def _weighted_point(job: Job, cfg: Config) -> tuple[Controller, dict[str, Any]]:
+    """A controller's settings made for the job's weight by its class (:meth:`Controller.settings_for_weight`;
+    the MPC's: its tuned cost weights rescaled, 0.5 the shipped tuning), from the arm's own with the job's
+    overrides; the result records the weighted settings' values."""
+    cls = get_spec(job.family).load()
+    base, _ = settings_with(job.family, cfg, job.ctrl_set, job.settings or None)  # the arm's own tuning
+    weighted = cls.settings_for_weight(base, job.w_p)
+    plain, before = asdict(weighted), asdict(base)
+    names = cls.weighted_settings or tuple(k for k in plain if plain[k] != before[k])
+    return make(job.family, cfg, settings=plain), {k: plain[k] for k in names}
+
+
+def weighted(name: str) -> bool:
+    """Whether controller ``name`` has a weighted front (its class's :meth:`Controller.settings_for_weight`)."""
+    cls = get_spec(name).load()
+    return cls.settings_for_weight(cls.Settings(), 0.5) is not None
 
 
 #: How each family makes the controller of one point (and what it adds to the result).
 _POINTS: dict[str, Callable[[Job, Config], tuple[Controller, dict[str, Any]]]] = {
-    "sac": _sac_point, "conditioned": _conditioned_point, "mpc": _mpc_point,
-}
+    "sac": _sac_point, "conditioned": _conditioned_point,
+}  # any other family: a controller's name, its settings made for each weight (_weighted_point)
 
 
 def run_job(job: Job) -> dict[str, Any]:
@@ -268,7 +242,7 @@ def run_job(job: Job) -> dict[str, Any]:
     job.dir.mkdir(parents=True, exist_ok=True)
     cfg = Config.from_dict(job.config)
     t0 = time.perf_counter()
-    ctrl, extra = _POINTS[job.family](job, cfg)
+    ctrl, extra = _POINTS.get(job.family, _weighted_point)(job, cfg)
     return _evaluate_point(job, cfg, ctrl, extra, t0)
 
 
@@ -376,174 +350,6 @@ def run_jobs(jobs: Sequence[Job], executor: str = "local", *, workers: int | Non
     """
     return executors.run_cached(jobs, run_group, executor, workers=workers, address=address, on_done=on_done,
                                 units=groups, normalise=_normalised)
-
-
-def collect(out: str | Path) -> dict[str, list[dict[str, Any]]]:
-    """Every family's front found under ``out``: per weight, the mean over training seeds.
-
-    Returns ``{family: [{"w_p", "seeds", "train_steps", <metric>: mean, "ci": {<metric>: [low, high]},
-    "by_seed": {<metric>: [value per seed]}, ...}, ...]}`` sorted by weight; ``ci`` (95 % bootstrap
-    interval over seeds, :func:`fpctl.metrics.mean_interval`) is empty with one seed. A point made with
-    ``--ctrl-set`` overrides has them as ``ctrl_set``.
-    """
-    out = Path(out)
-    fronts: dict[str, list[dict[str, Any]]] = {}
-    for family in FAMILIES:
-        by_w: dict[float, list[dict[str, Any]]] = {}
-        for p in sorted((out / family).glob("wp*_seed*/result.json")):
-            try:
-                r = json.loads(p.read_text())
-            except (json.JSONDecodeError, OSError):
-                continue
-            by_w.setdefault(float(r["w_p"]), []).append(r)
-        rows = []
-        for w in sorted(by_w):
-            rs = sorted(by_w[w], key=lambda r: int(r.get("policy_seed", r["seed"])))
-            row: dict[str, Any] = {"w_p": w, "seeds": [int(r.get("policy_seed", r["seed"])) for r in rs],
-                                   "train_steps": int(sum(r.get("train_steps", 0) for r in rs))}
-            row["ci"], row["by_seed"] = {}, {}
-            overrides = next((r["job"]["ctrl_set"] for r in rs if r.get("job", {}).get("ctrl_set")), None)
-            if overrides:
-                row["ctrl_set"] = overrides
-            for m in METRICS:
-                vals = [r["metrics"].get(m) for r in rs]
-                row[m] = _mean(vals)
-                row["by_seed"][m] = vals
-                known = [v for v in vals if v is not None]
-                if len(known) >= 2:  # an interval says something from two seeds on
-                    row["ci"][m] = list(mean_interval(known)[1:])
-            rows.append(row)
-        if rows:
-            fronts[family] = rows
-    return fronts
-
-
-def knee(rows: Sequence[dict[str, Any]]) -> int:
-    """Index of a front's knee: the point nearest the utopia point after normalisation.
-
-    Both errors are scaled to ``[0, 1]`` by their range over the front; the knee
-    minimises the Euclidean distance to ``(0, 0)`` (the best position and force
-    error of the front together).
-    """
-    p = np.array([[r["pos_error"], r["force_error"]] for r in rows], dtype=float)
-    lo, span = p.min(axis=0), np.ptp(p, axis=0)
-    span[span == 0] = 1.0
-    return int(np.argmin(np.linalg.norm((p - lo) / span, axis=1)))
-
-
-LABELS = {"sac": "SAC, one per weight", "conditioned": "SAC, weight-conditioned", "mpc": "MPC (rescaled weights)"}
-
-
-def _ratio(a: float, b: float) -> float:
-    if b == 0.0:
-        return 1.0 if a == 0.0 else math.inf
-    return a / b
-
-
-def _matches(cond: float, per: dict[str, Any], m: str) -> bool:
-    """The conditioned error is no worse than the per-weight one: at most the top of its 95 % interval
-    over seeds, or at most 10 % above its mean."""
-    top = per["ci"].get(m, [per[m], per[m]])[1] if per.get("ci") else per[m]
-    return bool(cond <= max(top, 1.1 * per[m]))
-
-
-def comparison_rows(fronts: dict[str, list[dict[str, Any]]]) -> list[dict[str, Any]]:
-    """The conditioned policies against the per-weight sweep, at the weights both have.
-
-    Each row has both errors of both (means over seeds), their ratios (conditioned /
-    per-weight) and the per-weight 95 % intervals; ``within_10pct`` is true when
-    neither conditioned error is more than 10 % worse, ``matches`` when neither is
-    above the per-weight interval's top or 10 % above its mean.
-    """
-    if "sac" not in fronts or "conditioned" not in fronts:
-        return []
-    per = {r["w_p"]: r for r in fronts["sac"]}
-    rows = []
-    for c in fronts["conditioned"]:
-        s = per.get(c["w_p"])
-        if s is None:
-            continue
-        rp, rf = _ratio(c["pos_error"], s["pos_error"]), _ratio(c["force_error"], s["force_error"])
-        rows.append({"w_p": c["w_p"], "pos_sac": s["pos_error"], "pos_cond": c["pos_error"], "pos_ratio": rp,
-                     "force_sac": s["force_error"], "force_cond": c["force_error"], "force_ratio": rf,
-                     "pos_sac_ci": s.get("ci", {}).get("pos_error"),
-                     "force_sac_ci": s.get("ci", {}).get("force_error"),
-                     "pos_cond_ci": c.get("ci", {}).get("pos_error"),
-                     "force_cond_ci": c.get("ci", {}).get("force_error"),
-                     "within_10pct": bool(rp <= 1.1 and rf <= 1.1),
-                     "matches": _matches(c["pos_error"], s, "pos_error") and _matches(c["force_error"], s,
-                                                                                     "force_error")})
-    return rows
-
-
-def _ci(mean: float, ci: list[float] | None, fmt: str) -> str:
-    """A mean, with its 95 % interval over seeds when there is one."""
-    return f"{mean:{fmt}}" + (f" [{ci[0]:{fmt}}, {ci[1]:{fmt}}]" if ci else "")
-
-
-def _cell(row: dict[str, Any], m: str, fmt: str) -> str:
-    return _ci(row[m], row.get("ci", {}).get(m), fmt)
-
-
-def markdown(fronts: dict[str, list[dict[str, Any]]]) -> str:
-    """The fronts as Markdown tables (one per family, the knee in bold), and the comparison."""
-    lines = []
-    for family, rows in fronts.items():
-        k = knee(rows)
-        lines += [f"### {LABELS[family]}", ""]
-        if any(r.get("ci") for r in rows):
-            lines += ["Means over the training seeds, with 95 % bootstrap intervals over seeds in brackets.", ""]
-        changed = sorted({f"{n}={v}" for r in rows for n, v in r.get("ctrl_set", {}).items()})
-        if changed:
-            lines += [f"Settings changed (--ctrl-set): {', '.join(changed)}.", ""]
-        cells = []
-        for i, r in enumerate(rows):
-            w = f"**{r['w_p']:g} (knee)**" if i == k else f"{r['w_p']:g}"
-            seeds = "—" if family == "mpc" else ",".join(map(str, r["seeds"]))
-            steps = "—" if family == "mpc" else str(r["train_steps"])
-            cells.append([w, _cell(r, "pos_error", ".4f"), _cell(r, "force_error", ".3f"), f"{r['contact_ratio']:.4f}",
-                          f"{r['ret']:.1f}", f"{r['safety_steps']:.2f}", seeds, steps])
-        lines += md_table(["w_p", "pos err (m)", "force err (N)", "contact", "return", "safety steps",
-                           "training seeds", "train steps"], cells)
-        lines.append("")
-    comp = comparison_rows(fronts)
-    if comp:
-        total = sum(r["train_steps"] for r in fronts["sac"])
-        cond_steps = max(r["train_steps"] for r in fronts["conditioned"])
-        ok = sum(r["within_10pct"] for r in comp)
-        match = sum(r["matches"] for r in comp)
-        lines += ["### Conditioned policy vs one SAC per weight", "",
-                  (f"Training steps: {cond_steps} (the conditioned runs) vs {total} (the per-weight sweep). "
-                   f"Within 10 % on both errors at {ok} of {len(comp)} weights; no worse than the per-weight "
-                   f"95 % interval's top (or 10 % above its mean) on both errors at {match} of {len(comp)}."), ""]
-        cells = [[f"{r['w_p']:g}", _ci(r["pos_sac"], r["pos_sac_ci"], ".4f"), _ci(r["pos_cond"], r["pos_cond_ci"], ".4f"),
-                  f"{r['pos_ratio']:.2f}", _ci(r["force_sac"], r["force_sac_ci"], ".3f"),
-                  _ci(r["force_cond"], r["force_cond_ci"], ".3f"), f"{r['force_ratio']:.2f}",
-                  "yes" if r["within_10pct"] else "no", "yes" if r["matches"] else "no"] for r in comp]
-        lines += md_table(["w_p", "pos per-weight", "pos conditioned", "ratio", "force per-weight",
-                           "force conditioned", "ratio", "within 10 %", "within interval or 10 %"], cells)
-        lines.append("")
-    lines.append(f"Paper's reported range: position {PAPER_RANGE['pos_error'][0]}–{PAPER_RANGE['pos_error'][1]} m, "
-                 f"force {PAPER_RANGE['force_error'][0]}–{PAPER_RANGE['force_error'][1]} N.")
-    return "\n".join(lines) + "\n"
-
-
-def write_report(out: str | Path) -> dict[str, list[dict[str, Any]]]:
-    """Gather every family under ``out``; write ``pareto.json``, ``pareto.md`` and ``fig9.png``."""
-    out = Path(out)
-    fronts = collect(out)
-    if not fronts:
-        raise SweepError(f"no sweep results under {out}")
-    knees = {f: knee(r) for f, r in fronts.items()}
-    from fpctl import __version__
-
-    write_atomic(out / "pareto.json", json.dumps({"fpctl_version": __version__, "fpctl_commit": source_commit(),
-                                                  "fronts": fronts, "knees": knees,
-                                                  "comparison": comparison_rows(fronts),
-                                                  "paper_range": PAPER_RANGE}, indent=2))
-    write_atomic(out / "pareto.md", markdown(fronts))
-    fig9(fronts, out / "fig9.png", knees=knees, paper_range=PAPER_RANGE, labels=LABELS)
-    return fronts
 
 
 def check_config(config: Config) -> None:
