@@ -82,6 +82,7 @@ __all__ = [
     "load_settings",
     "load_toml",
     "param",
+    "plant_fields",
     "range_text",
     "read_bounded",
     "shown",
@@ -161,6 +162,7 @@ def param(
     hi_open: bool = False,
     choices: tuple[str, ...] | None = None,
     spec: str = "",
+    plant: bool = False,
 ) -> Any:
     """A config field with its unit, documentation and allowed range.
 
@@ -170,8 +172,13 @@ def param(
     ``lo``/``hi``), or ``bool | str``: a switch that also takes the
     words of ``choices`` (``true``, ``false`` or ``"auto"``, resolved where the
     field is used).
+
+    ``plant=True`` marks a field of the simulated plant that the controllers are
+    not told of when it differs from the task: what a scenario or ``--plant-set``
+    may change (:func:`plant_fields`).
     """
     meta = {
+        "plant": plant,
         "unit": unit,
         "doc": doc,
         "lo": lo,
@@ -321,11 +328,11 @@ class ArmConfig(Section):
     gravity: float = param(-9.81, "m/s²", "Gravity along world y (the arm moves in a vertical plane).",
                         lo=-100.0, hi=100.0, spec="§1 (choice: vertical plane)")
     payload: float = param(0.0, "kg", "A point mass at the end-effector frame, added to the URDF's model.",
-                           lo=0.0, hi=100.0, spec="extension (robustness)")
+                           lo=0.0, hi=100.0, spec="extension (robustness)", plant=True)
     mass_scale: float = param(1.0, "", "Every link's mass and inertia times this.", lo=0.0, lo_open=True,
-                              hi=10.0, spec="extension (robustness)")
+                              hi=10.0, spec="extension (robustness)", plant=True)
     damping_scale: float = param(1.0, "", "Every joint's viscous damping times this.", lo=0.0, hi=100.0,
-                                 spec="extension (robustness)")
+                                 spec="extension (robustness)", plant=True)
 
 
 @dataclass(frozen=True)
@@ -334,19 +341,23 @@ class WallConfig(Section):
 
     _name = "wall"
     model: str = param("paper", "", "Contact law: the paper's linear spring-damper, or Hunt–Crossley.",
-                    choices=("paper", "hunt_crossley"), spec="§2")
-    x: float = param(0.72, "m", "Position of the wall plane x = x_wall.", lo=0.0, lo_open=True, hi=10.0, spec="§2")
-    stiffness: float = param(2000.0, "N/m", "Wall stiffness k_c of the paper's law.", lo=0.0, lo_open=True, spec="§2")
+                    choices=("paper", "hunt_crossley"), spec="§2", plant=True)
+    x: float = param(0.72, "m", "Position of the wall plane x = x_wall.", lo=0.0, lo_open=True, hi=10.0, spec="§2",
+                     plant=True)
+    stiffness: float = param(2000.0, "N/m", "Wall stiffness k_c of the paper's law.", lo=0.0, lo_open=True, spec="§2",
+                             plant=True)
     damping: float = param(50.0, "N·s/m", "Wall damping d_c of the paper's law (acts only while pressing in).",
-                        lo=0.0, spec="§2")
-    f_max: float = param(60.0, "N", "Clip of the normal force magnitude F_max.", lo=0.0, lo_open=True, spec="§2")
+                        lo=0.0, spec="§2", plant=True)
+    f_max: float = param(60.0, "N", "Clip of the normal force magnitude F_max.", lo=0.0, lo_open=True, spec="§2",
+                         plant=True)
     hc_stiffness: float = param(2000.0, "N/m^n", "Hunt–Crossley stiffness k (extension, off by default).",
-                             lo=0.0, lo_open=True, spec="§2 (extension)")
-    hc_exponent: float = param(1.5, "", "Hunt–Crossley exponent n.", lo=1.0, hi=3.0, spec="§2 (extension)")
+                             lo=0.0, lo_open=True, spec="§2 (extension)", plant=True)
+    hc_exponent: float = param(1.5, "", "Hunt–Crossley exponent n.", lo=1.0, hi=3.0, spec="§2 (extension)",
+                               plant=True)
     hc_alpha: float = param(0.2, "s/m", "Hunt–Crossley restitution parameter α in k δ^n (1 + 3/2 α v_n).",
-                         lo=0.0, spec="§2 (choice of default)")
+                         lo=0.0, spec="§2 (choice of default)", plant=True)
     friction: float = param(0.0, "", "Coulomb friction coefficient μ along the wall (F_y); 0: frictionless.",
-                         lo=0.0, hi=1.0, spec="§2 (extension)")
+                         lo=0.0, hi=1.0, spec="§2 (extension)", plant=True)
 
 
 @dataclass(frozen=True)
@@ -435,13 +446,13 @@ class SensorConfig(Section):
 
     _name = "sensor"
     force_noise: float = param(0.0, "N", "Standard deviation of the noise on the measured F_x and F_y.", lo=0.0,
-                               hi=100.0, spec="extension (robustness)")
+                               hi=100.0, spec="extension (robustness)", plant=True)
     force_bias: float = param(0.0, "N", "Constant offset of the measured F_x and F_y.", lo=-100.0, hi=100.0,
-                              spec="extension (robustness)")
+                              spec="extension (robustness)", plant=True)
     q_noise: float = param(0.0, "rad", "Standard deviation of the noise on the measured joint angles.", lo=0.0,
-                           hi=1.0, spec="extension (robustness)")
+                           hi=1.0, spec="extension (robustness)", plant=True)
     v_noise: float = param(0.0, "rad/s", "Standard deviation of the noise on the measured joint velocities.",
-                           lo=0.0, hi=10.0, spec="extension (robustness)")
+                           lo=0.0, hi=10.0, spec="extension (robustness)", plant=True)
 
 
 @dataclass(frozen=True)
@@ -450,9 +461,9 @@ class ActuatorConfig(Section):
 
     _name = "actuator"
     delay: int = param(0, "steps", "Whole control steps between a command and its torque (zero torque before "
-                       "the first command arrives).", lo=0, hi=3, spec="extension (robustness)")
+                       "the first command arrives).", lo=0, hi=3, spec="extension (robustness)", plant=True)
     torque_noise: float = param(0.0, "", "Standard deviation of Gaussian torque noise, as a fraction of each "
-                                "joint's effort limit.", lo=0.0, hi=1.0, spec="extension (robustness)")
+                                "joint's effort limit.", lo=0.0, hi=1.0, spec="extension (robustness)", plant=True)
     speed_limit: bool = param(False, "", "Drives that hold each joint within its URDF velocity limit, at every "
                               "physics sub-step: the torque along a joint's motion is capped from 90 % of the limit, "
                               "to none at it, and beyond it the drive brakes (the effort limit at 110 %).",
@@ -556,6 +567,21 @@ class Config:
         default = Config().to_dict()
         return [f"{section}.{name}={_override_text(value)}" for section, values in self.to_dict().items()
                 for name, value in values.items() if value != default[section][name]]
+
+
+def plant_fields() -> dict[str, tuple[str, ...]]:
+    """The plant's fields (:func:`param` with ``plant=True``) by section, in the config's order: what a
+    scenario or ``--plant-set`` may change, and what the environment draws per episode.
+
+    >>> plant_fields()["actuator"]
+    ('delay', 'torque_noise')
+    """
+    out: dict[str, tuple[str, ...]] = {}
+    for section in fields(Config):
+        names = tuple(f.name for f in fields(section.default_factory) if f.metadata.get("plant"))
+        if names:
+            out[section.name] = names
+    return out
 
 
 def _override_text(value: Any) -> str:

@@ -34,14 +34,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import Any
 
-from fpctl.config import WallConfig
+from fpctl.config import WallConfig, plant_fields
 
 __all__ = ["WALL_PARAMETERS", "ContactLaw"]
 
-#: The wall's numbers that the compiled physics takes as inputs (the law, ``model``, is compiled in).
-WALL_PARAMETERS = ("x", "stiffness", "damping", "f_max", "hc_stiffness", "hc_exponent", "hc_alpha", "friction")
+#: The wall's numbers that the compiled physics takes as inputs: its plant fields but the law, ``model``, which
+#: is compiled in (:func:`fpctl.config.plant_fields`).
+WALL_PARAMETERS = tuple(name for name in plant_fields()["wall"] if name != "model")
 
 
 class _FloatOps:
@@ -116,7 +118,9 @@ class ContactLaw:
         """
         wall = self.wall
         if parameters is not None:
-            wall = _SymbolicWall(self.wall.model, *(parameters[i] for i in range(len(WALL_PARAMETERS))))
+            # A wall whose numbers are CasADi symbols (the law is fixed).
+            wall = SimpleNamespace(model=self.wall.model,
+                                   **{name: parameters[i] for i, name in enumerate(WALL_PARAMETERS)})
         return self._law(x, vx, vy, _CasadiOps(), wall)
 
     def parameters(self) -> list[float]:
@@ -136,18 +140,3 @@ class ContactLaw:
         frictionless = isinstance(w.friction, (int, float)) and w.friction <= 0.0
         fy = 0.0 * mag if frictionless else -w.friction * mag * ops.sign(vy)
         return -mag, fy
-
-
-@dataclass(frozen=True)
-class _SymbolicWall:
-    """A wall whose numbers are CasADi symbols (the law is fixed)."""
-
-    model: str
-    x: Any
-    stiffness: Any
-    damping: Any
-    f_max: Any
-    hc_stiffness: Any
-    hc_exponent: Any
-    hc_alpha: Any
-    friction: Any

@@ -47,6 +47,7 @@ from fpctl.config import (
     check_keys,
     field_type,
     load_toml,
+    plant_fields,
     shown,
     shown_name,
     split_override,
@@ -55,13 +56,9 @@ from fpctl.config import (
 __all__ = ["FAMILIES", "MAX_CHOICES", "PLANT_FIELDS", "Distribution", "Family", "Scenario", "generator",
            "load_scenario", "plant_overrides", "scenario_names"]
 
-#: The config fields a scenario (or ``--plant-set``) may change: the plant, not the task.
-PLANT_FIELDS: dict[str, tuple[str, ...]] = {
-    "arm": ("payload", "mass_scale", "damping_scale"),
-    "wall": ("model", "x", "stiffness", "damping", "f_max", "hc_stiffness", "hc_exponent", "hc_alpha", "friction"),
-    "sensor": ("force_noise", "force_bias", "q_noise", "v_noise"),
-    "actuator": ("delay", "torque_noise"),
-}
+#: The config fields a scenario (or ``--plant-set``) may change: the plant, not the task (the fields declared
+#: ``plant=True``, :func:`fpctl.config.plant_fields`).
+PLANT_FIELDS: dict[str, tuple[str, ...]] = plant_fields()
 
 _KINDS = ("uniform", "log_uniform", "choice")
 #: The most values a ``choice`` may list (each distinct one is checked once, in time linear in their number).

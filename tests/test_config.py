@@ -129,3 +129,24 @@ def test_overrides_are_one_line_of_bounded_length():
     with pytest.raises(ConfigError, match=r"override wall.x: line 1: arrays and tables nested deeper than 32"):
         split_override("wall.x=" + "[" * 33 + "]" * 33)
     assert split_override("wall.x=" + "[" * 32 + "]" * 32)[0] == "wall.x"  # at the cap: parsed (and later refused)
+
+
+def test_the_plant_is_declared_once_and_every_list_of_its_fields_derives_from_it():
+    """``param(..., plant=True)`` marks what a scenario may change; the scenario's fields, the wall's compiled
+    parameters and the symbolic wall come from those marks, in the config's order."""
+    import dataclasses
+
+    import casadi as ca
+
+    from fpctl.config import WallConfig, plant_fields
+    from fpctl.contact import WALL_PARAMETERS, ContactLaw
+    from fpctl.scenario import PLANT_FIELDS
+
+    assert PLANT_FIELDS == plant_fields() and list(plant_fields()) == ["arm", "wall", "sensor", "actuator"]
+    assert plant_fields()["actuator"] == ("delay", "torque_noise")  # speed_limit is a drive the task chooses
+    assert WALL_PARAMETERS == tuple(f for f in plant_fields()["wall"] if f != "model")
+    assert set(plant_fields()["wall"]) == {f.name for f in dataclasses.fields(WallConfig)}
+    law = ContactLaw(WallConfig(stiffness=3000.0, x=0.7))
+    p = ca.SX.sym("p", len(WALL_PARAMETERS))
+    fx = ca.Function("fx", [p], [law.symbolic(0.71, 0.0, 0.0, p)[0]])
+    assert float(fx(law.parameters())) == pytest.approx(law.force(0.71, 0.0, 0.0, 0.0)[0]) == pytest.approx(-30.0)

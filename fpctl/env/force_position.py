@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import os
-from collections import deque
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -12,8 +11,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from fpctl.config import Config, ConfigError
+from fpctl.config import Config, ConfigError, plant_fields
 from fpctl.contact import ContactLaw
+from fpctl.env.plant import Actuator, Sensor
 from fpctl.errors import FpctlError
 from fpctl.model import ArmModel, arm_from_config
 from fpctl.observation import Layout
@@ -387,15 +387,14 @@ class ForcePositionEnv(gym.Env):
         """Simulate ``plant`` from now on (its arm, wall, sensors and actuators); ``built``: the stepper has it."""
         self.plant = plant
         if not built:
-            key = (plant.arm.payload, plant.arm.mass_scale, plant.arm.damping_scale)
+            key = tuple(getattr(plant.arm, name) for name in plant_fields()["arm"])
             if key not in self._arms:
                 self._arms[key] = arm_from_config(plant)
             self.law = ContactLaw(plant.wall)
             self._stepper.set_plant(self._arms[key], self.law)
-        s, a = plant.sensor, plant.actuator
-        self._sensed = any((s.force_noise, s.force_bias, s.q_noise, s.v_noise))
-        self._delay = deque([np.zeros(self._n)] * a.delay, maxlen=a.delay) if a.delay else None
-        self._torque_noise = a.torque_noise * self.tau_max if a.torque_noise else None
+        a = plant.actuator
+        self.sensor = Sensor(plant.sensor, self.arm, self.layout)
+        self.actuator = Actuator(a, self.tau_max)
         # The stepper keeps each drive's compiled step: switching costs a look-up.
         self._stepper.set_drives(self.arm.speed_limits("actuator.speed_limit") if a.speed_limit else None,
                                  self.tau_max)
@@ -436,8 +435,8 @@ class ForcePositionEnv(gym.Env):
         self._t = 0
         self._d_prev = max(self.plant.wall.x - float(self._stepper.p[0]), 0.0)
         self._tau[:] = 0.0
-        if self._delay is not None:
-            self._delay.extend([np.zeros(self._n)] * self._delay.maxlen)
+        self.actuator.reset(self.np_random)
+        self.sensor.reset(self.np_random)
         self._write_obs()
         return self._obs.copy(), self._info(0.0, 0.0, 0.0, 0.0, 0.0)
 
@@ -451,8 +450,8 @@ class ForcePositionEnv(gym.Env):
             raise ValueError(f"action must be finite, got {action!r}")
         a = np.clip(a, -1.0, 1.0)
         np.multiply(a, self.tau_max, out=self._tau)
-        if self._delay is not None or self._torque_noise is not None:
-            self._actuate()
+        if self.actuator.active:
+            self.actuator.apply(self._tau, self.np_random)
         st = self._stepper
         st.step(self._tau)
         self._t += 1
@@ -477,17 +476,6 @@ class ForcePositionEnv(gym.Env):
 
     # -- internals -------------------------------------------------------------
 
-    def _actuate(self) -> None:
-        """The applied torque from the commanded one: delayed, noisy and saturated at the effort limits (the
-        drives of ``actuator.speed_limit`` act in the stepper, at every physics sub-step)."""
-        if self._delay is not None:
-            commanded = self._tau.copy()
-            self._tau[:] = self._delay[0]
-            self._delay.append(commanded)
-        if self._torque_noise is not None:
-            self._tau += self._torque_noise * self.np_random.standard_normal(self._n)
-            np.clip(self._tau, -self.tau_max, self.tau_max, out=self._tau)
-
     def _diverged(self) -> None:
         st, sub = self._stepper, self.config.task.dt / self.config.task.substeps
         q, v = (", ".join(f"{x:.3g}" for x in a.tolist()) for a in (st.q, st.v))
@@ -508,29 +496,8 @@ class ForcePositionEnv(gym.Env):
         dw = c.x_wall - float(st.p[0])
         o[lay.d_wall] = 0.0 if dw < 0.0 else (min(dw, 1.0))
         o[lay.contact] = 1.0 if abs(fx) > c.f_contact else 0.0
-        if self._sensed:
-            self._sense()
-
-    def _sense(self) -> None:
-        """What the sensors report instead of the true state: noise and bias on the observation only.
-
-        The joint angles and velocities get their noise, the end-effector quantities
-        (height error, distance to the wall) follow from the measured angles, and the
-        contact flag from the measured force.
-        """
-        s, o, c, rng, lay = self.plant.sensor, self._obs, self._c, self.np_random, self.layout
-        f = np.array([o[lay.fx], o[lay.fy]]) * c.f_max + s.force_bias
-        if s.force_noise:
-            f += s.force_noise * rng.standard_normal(2)
-        o[lay.fx], o[lay.fy] = np.clip(f / c.f_max, -1.0, 1.0)
-        o[lay.contact] = 1.0 if abs(f[0]) > c.f_contact else 0.0
-        if s.q_noise:
-            o[lay.q] += s.q_noise * rng.standard_normal(self._n)
-            x, y = self.arm.fk(o[lay.q])
-            o[lay.y_err] = float(np.clip(self._target_y - y, -1.0, 1.0))
-            o[lay.d_wall] = float(np.clip(c.x_wall - x, 0.0, 1.0))
-        if s.v_noise:
-            o[lay.v] += s.v_noise * c.inv_velocity_scale * rng.standard_normal(self._n)
+        if self.sensor.active:
+            self.sensor.apply(o, c, self._target_y, self.np_random)
 
     def _info(self, r_x: float, r_y: float, r_safe: float, r_smooth: float, dr_dw: float) -> dict[str, Any]:
         st = self._stepper
@@ -615,7 +582,7 @@ class ForcePositionEnv(gym.Env):
             "plant": self.plant,
             "drawn": self.drawn,
             "scenario_rng": self._scenario_rng,
-            "delay": None if self._delay is None else list(self._delay),
+            "delay": self.actuator.state(),
             "obs": self._obs.copy(),
             "q": np.array(st.q),
             "v": np.array(st.v),
@@ -634,8 +601,7 @@ class ForcePositionEnv(gym.Env):
             self._use_plant(state["plant"])
         self.drawn = state.get("drawn", {})
         self._scenario_rng = state.get("scenario_rng", self._scenario_rng)
-        if state.get("delay") is not None:
-            self._delay.extend(state["delay"])
+        self.actuator.restore(state.get("delay"))
         self._stepper.set_state(state["q"], state["v"])
         self._target_y, self._d_prev, self._t = state["target_y"], state["d_prev"], state["t"]
         self._set_weight(state.get("w_p", self.w_p))
