@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fpctl.config import Config
+from fpctl.physics import DRIVE_BAND
 
 __all__ = ["DRIVES_SPEED_FRACTION", "ContactBound", "contact_ratio_bound", "min_time_to_wall"]
 
@@ -75,8 +76,8 @@ def _start(config: Config, seed: int) -> np.ndarray:
 
 
 #: Joint speeds of the bound on an arm with drives, as a fraction of the URDF's velocity limits: where the
-#: drives' brake reaches the effort limit (:mod:`fpctl.physics`).
-DRIVES_SPEED_FRACTION = 1.1
+#: drives' brake reaches the effort limit (:data:`fpctl.physics.DRIVE_BAND`).
+DRIVES_SPEED_FRACTION = 1.0 + DRIVE_BAND
 
 
 def min_time_to_wall(seed: int | None = None, config: Config | None = None, q0: np.ndarray | None = None,

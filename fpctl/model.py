@@ -61,7 +61,7 @@ import re
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 import pinocchio as pin
@@ -75,7 +75,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from fpctl.config import Config
 
-__all__ = ["ArmModel", "CasadiArm", "ModelError", "arm_from_config", "default_urdf", "inertial_parameters"]
+__all__ = ["ArmModel", "CasadiArm", "InertialLayout", "ModelError", "arm_from_config", "default_urdf",
+           "inertial_parameters"]
 
 _AXES = "xyz"
 
@@ -901,13 +902,14 @@ class CasadiArm:
         import casadi as ca
 
         n = arm.nq
-        theta = ca.SX.sym("theta", 11 * n)
+        layout = InertialLayout(n)
+        theta = ca.SX.sym("theta", layout.size)
         inertias = []
         for i in range(n):
-            m, c, (xx, xy, yy, xz, yz, zz) = theta[10 * i], theta[10 * i + 1:10 * i + 4], ca.vertsplit(
-                theta[10 * i + 4:10 * i + 10])
+            m, c, six = layout.link(theta, i)
+            xx, xy, yy, xz, yz, zz = ca.vertsplit(six)
             inertias.append((m, c, ca.blockcat([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])))
-        return cls._build(arm, inertias, theta[10 * n:], extra_inputs=theta, implicit=implicit)
+        return cls._build(arm, inertias, layout.damping(theta), extra_inputs=theta, implicit=implicit)
 
     @classmethod
     def _build(cls, arm: ArmModel, inertias: list, damping: Any, extra_inputs: Any = None,
@@ -1023,9 +1025,39 @@ class CasadiArm:
         )
 
 
+@dataclass(frozen=True)
+class InertialLayout:
+    """The inertial parameters ``theta`` of an ``n``-joint arm, by name (:func:`inertial_parameters`).
+
+    Per link :data:`PER_LINK` numbers, ``m, c_x, c_y, c_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz`` (kg, m,
+    kg m²; ``I`` about the centre of mass, in the link frame), then one damping per joint (N m s/rad).
+
+    >>> InertialLayout(2).size
+    22
+    """
+
+    n: int
+    #: Numbers of one link: its mass, centre of mass and inertia.
+    PER_LINK: ClassVar[int] = 10
+
+    @property
+    def size(self) -> int:
+        return (self.PER_LINK + 1) * self.n
+
+    def link(self, theta: Any, i: int) -> tuple[Any, Any, Any]:
+        """Link ``i``'s mass, centre of mass (3) and inertia (6, in the order above) in ``theta``."""
+        at = self.PER_LINK * i
+        return theta[at], theta[at + 1:at + 4], theta[at + 4:at + self.PER_LINK]
+
+    def damping(self, theta: Any) -> Any:
+        """The joints' damping in ``theta``."""
+        return theta[self.PER_LINK * self.n:]
+
+
 def inertial_parameters(arm: ArmModel) -> np.ndarray:
-    """``theta`` of :meth:`CasadiArm.parametric_fd`: per link ``m, c, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz``
-    (kg, m, kg m²; ``I`` about the centre of mass, in the link frame), then the joints' damping."""
+    """``theta`` of :meth:`CasadiArm.parametric_fd`, laid out by :class:`InertialLayout`: per link
+    ``m, c, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz`` (kg, m, kg m²; ``I`` about the centre of mass, in the link
+    frame), then the joints' damping."""
     rows = []
     for j in range(1, arm.model.njoints):
         inertia = arm.model.inertias[j]

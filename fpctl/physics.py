@@ -64,9 +64,87 @@ import pinocchio as pin
 
 from fpctl._codegen import load_compiled
 from fpctl.contact import WALL_PARAMETERS, ContactLaw
-from fpctl.model import ArmModel, CasadiArm, inertial_parameters
+from fpctl.model import ArmModel, CasadiArm, InertialLayout, inertial_parameters
 
-__all__ = ["BACKENDS", "CompiledStepper", "PinocchioStepper", "make_stepper"]
+__all__ = ["BACKENDS", "DRIVE_BAND", "CompiledStepper", "PinocchioStepper", "drive", "make_stepper",
+           "semi_implicit_euler"]
+
+#: The drives' band around each joint's speed limit, as a fraction of it: the cap falls from the effort limit
+#: at ``1 - DRIVE_BAND`` of the limit to none at it, and the brake reaches the effort limit at ``1 + DRIVE_BAND``.
+DRIVE_BAND = 0.1
+
+
+class _ArrayOps:
+    """Element-wise operations on NumPy arrays (the reference stepper)."""
+
+    where = staticmethod(np.where)
+    abs = staticmethod(np.abs)
+    logical_and = staticmethod(np.logical_and)
+
+    @staticmethod
+    def clip(x: Any, lo: float, hi: float) -> Any:
+        return np.clip(x, lo, hi)
+
+
+class _SymbolicOps:
+    """The same on CasADi expressions (the compiled stepper)."""
+
+    @staticmethod
+    def where(c: Any, a: Any, b: Any) -> Any:
+        import casadi as ca
+
+        return ca.if_else(c, a, b)
+
+    @staticmethod
+    def abs(x: Any) -> Any:
+        import casadi as ca
+
+        return ca.fabs(x)
+
+    @staticmethod
+    def logical_and(a: Any, b: Any) -> Any:
+        import casadi as ca
+
+        return ca.logic_and(a, b)
+
+    @staticmethod
+    def clip(x: Any, lo: float, hi: float) -> Any:
+        import casadi as ca
+
+        return ca.fmin(ca.fmax(x, lo), hi)
+
+
+def semi_implicit_euler(q: Any, v: Any, a: Any, h: float) -> tuple[Any, Any]:
+    """One sub-step of task §3's integration: ``v + h a``, then ``q + h v`` with the new ``v`` (arrays or
+    CasADi expressions; the reference stepper does the same in place)."""
+    v = v + h * a
+    return q + h * v, v
+
+
+def drive(tau: Any, v: Any, limit: Any, tau_max: Any, ops: Any = _ArrayOps, stiffness_scale: Any = 1.0
+          ) -> tuple[Any, Any]:
+    """The drives at joint speeds ``v`` (module docstring), written once for arrays and CasADi expressions.
+
+    Returns the torque they let through of ``tau``, evaluated at ``v``, and
+    ``stiffness_scale`` times ``K_i`` of the joints on the cap's slope (0
+    elsewhere), whose part ``-K_i h a_i`` is integrated implicitly. ``ops`` is
+    ``_ArrayOps`` (NumPy) or ``_SymbolicOps`` (CasADi).
+
+    A joint whose speed limit is 1 rad/s and effort limit 10 N m, pushed with 8 N m
+    along its motion: at rest, at 95 % of the limit (on the slope), at 120 % (braking):
+
+    >>> tau, limit, tau_max = np.full(3, 8.0), np.ones(3), np.full(3, 10.0)
+    >>> driven, K = drive(tau, np.array([0.0, 0.95, 1.2]), limit, tau_max)
+    >>> driven.round(9).tolist(), K.tolist()
+    ([8.0, 5.0, -10.0], [0.0, 100.0, 0.0])
+    """
+    band = DRIVE_BAND * limit
+    s = ops.where(v >= 0.0, 1.0, -1.0)
+    speed = ops.abs(v)
+    cap = tau_max * ops.clip((limit - speed) / band, -1.0, 1.0)
+    capped = s * tau > cap
+    slope = ops.logical_and(capped, speed < (1.0 + DRIVE_BAND) * limit)
+    return ops.where(capped, s * cap, tau), ops.where(slope, stiffness_scale * tau_max / band, 0.0)
 
 BACKENDS = ("auto", "compiled", "pinocchio")
 
@@ -126,13 +204,9 @@ class PinocchioStepper:
         """The drives at joint speeds ``v`` (module docstring): the torque they let through, evaluated at ``v``,
         and ``K_i`` of the joints on the cap's slope (0 elsewhere), whose part ``-K_i h a_i`` is implicit."""
         limit, tau_max = self.drives
-        s = np.where(v >= 0.0, 1.0, -1.0)
-        speed = np.abs(v)
-        cap = tau_max * np.clip((limit - speed) / (0.1 * limit), -1.0, 1.0)
-        capped = s * tau > cap
-        slope = capped & (speed < 1.1 * limit)
-        np.copyto(self._driven, np.where(capped, s * cap, tau))
-        return self._driven, np.where(slope, tau_max / (0.1 * limit), 0.0)
+        driven, stiffness = drive(tau, v, limit, tau_max)
+        np.copyto(self._driven, driven)
+        return self._driven, stiffness
 
     def set_state(self, q: np.ndarray, v: np.ndarray) -> None:
         """Set ``q`` and ``v`` and refresh the end-effector quantities."""
@@ -229,7 +303,7 @@ class CompiledStepper(PinocchioStepper):
         self._bufs = [np.zeros(2 * n), np.zeros(2 * n)]
         self._out = np.zeros(6)  # p (2), pdot (2), force (2) at the end state
         self._tau_in = np.zeros(n)
-        self._theta = np.zeros(11 * n)
+        self._theta = np.zeros(InertialLayout(n).size)
         self._wall = np.zeros(len(WALL_PARAMETERS))
         self._cur = 0
         self._n = n
@@ -289,7 +363,7 @@ class CompiledStepper(PinocchioStepper):
         n = arm.nq
         s = ca.SX.sym("s", 2 * n)
         tau = ca.SX.sym("tau", n)
-        theta = ca.SX.sym("theta", 11 * n)
+        theta = ca.SX.sym("theta", InertialLayout(n).size)
         wall = ca.SX.sym("wall", len(WALL_PARAMETERS))
 
         def ee(q: Any, v: Any) -> tuple[Any, Any, Any]:
@@ -298,14 +372,9 @@ class CompiledStepper(PinocchioStepper):
             fx, fy = law.symbolic(p[0], pdot[0], pdot[1], wall)
             return p, pdot, ca.vertcat(fx, fy)
 
-        def drive(v: Any) -> tuple[Any, Any]:  # as PinocchioStepper._drive (module docstring)
+        def drives_at(v: Any) -> tuple[Any, Any]:  # the same kernel as PinocchioStepper._drive
             limit, tau_max = (ca.DM(a) for a in drives)
-            sgn = ca.if_else(v >= 0, 1.0, -1.0)
-            speed = ca.fabs(v)
-            cap = tau_max * ca.fmin(ca.fmax((limit - speed) / (0.1 * limit), -1.0), 1.0)
-            capped = sgn * tau > cap
-            slope = ca.logic_and(capped, speed < 1.1 * limit)
-            return ca.if_else(capped, sgn * cap, tau), ca.if_else(slope, h * tau_max / (0.1 * limit), 0.0)
+            return drive(tau, v, limit, tau_max, _SymbolicOps, stiffness_scale=h)
 
         q, v = s[:n], s[n:]
         for _ in range(substeps):
@@ -313,10 +382,9 @@ class CompiledStepper(PinocchioStepper):
             if drives is None:
                 a = fd(q, v, tau, f, theta)
             else:
-                driven, hd = drive(v)
+                driven, hd = drives_at(v)
                 a = fd(q, v, driven, f, theta, hd)
-            v = v + h * a
-            q = q + h * v
+            q, v = semi_implicit_euler(q, v, a, h)
         p, pdot, f = ee(q, v)
         return ca.Function("fpctl_step", [s, tau, theta, wall], [ca.vertcat(q, v), ca.vertcat(p, pdot, f)],
                            ["s", "tau", "theta", "wall"], ["s_next", "ee"])

@@ -28,6 +28,7 @@ import numpy as np
 
 from fpctl._io import captured_fd
 from fpctl.config import Config
+from fpctl.physics import semi_implicit_euler
 
 __all__ = ["GaussNewton", "Iterate", "ParameterLayout", "Transcription", "ipopt_solver", "joint_speed_limit",
            "prediction_model", "qp_solver", "smooth_wall_force", "solvers", "transcribe"]
@@ -145,8 +146,7 @@ def prediction_model(arm: Any, config: Config, settings: Any) -> tuple[Any, Any]
         _, _, fx, _ = ee(q, v)
         forces.append(fx)
         a = sym.fd(q, v, u * tau_max + dist, ca.vertcat(fx, 0))
-        v = v + h * a
-        q = q + h * v
+        q, v = semi_implicit_euler(q, v, a, h)  # as the plant (fpctl.physics)
     # The wall force at every sub-step of the interval: the safety constraint holds on all of them,
     # since an impact's damping spike comes and goes within one control period.
     step = ca.Function("mpc_step", [x, u, x_w, k_w, dist], [ca.vertcat(q, v), ca.vertcat(*forces)])
