@@ -657,13 +657,13 @@ class SeedStack:
         """Every seed's stochastic action at its observation, noise from its own generator."""
         import torch as th
 
-        from fpctl.learn.fast import _sample
+        from fpctl.learn.fast import sample_actions
 
         with th.no_grad():
             x = th.as_tensor(np.stack(self.obs), dtype=th.float32).unsqueeze(1)
             shape = (1, self.models[0].action_space.shape[0])
             eps = th.stack([th.empty(shape).normal_(generator=g) for g, _ in self.gens])
-            return _sample(self._actors, x, eps)[0][:, 0].numpy()
+            return sample_actions(self._actors, x, eps)[0][:, 0].numpy()
 
     def run(self, until: int) -> None:
         """Train every seed up to step ``until`` (logged, evaluated and checkpointed as :func:`train` does)."""

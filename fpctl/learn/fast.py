@@ -42,7 +42,7 @@ import numpy as np
 import torch as th
 from torch.nn import functional as F
 
-__all__ = ["FastUpdate", "actor_params", "critic_params", "private_compile_cache"]
+__all__ = ["FastUpdate", "actor_params", "critic_params", "private_compile_cache", "sample_actions"]
 
 _LOG_STD = (-20.0, 2.0)  # stable-baselines3's clamp of the actor's log standard deviation
 _EPS = 1e-6  # and its epsilon in the tanh correction
@@ -91,7 +91,7 @@ def _head(x: th.Tensor, w: th.Tensor, b: th.Tensor, float32: bool) -> th.Tensor:
         return _dense(x.float(), w, b)
 
 
-def _sample(p: list[th.Tensor], obs: th.Tensor, eps: th.Tensor,
+def sample_actions(p: list[th.Tensor], obs: th.Tensor, eps: th.Tensor,
             heads32: bool = False) -> tuple[th.Tensor, th.Tensor]:
     """Squashed-Gaussian actions and their log-densities (stable-baselines3's formulas) of every seed's
     actor: ``obs`` ``[S, B, n_obs]``, ``eps`` ``[S, B, n_act]``; returns ``[S, B, n_act]``, ``[S, B, 1]``.
@@ -129,7 +129,7 @@ def critic_loss(cp: list[th.Tensor], tp: list[th.Tensor], ap: list[th.Tensor], o
     """
     with th.autocast("cpu", dtype=th.bfloat16, enabled=bf16):
         with th.no_grad():
-            next_a, next_logp = _sample(ap, nobs, eps2, heads32)
+            next_a, next_logp = sample_actions(ap, nobs, eps2, heads32)
             next_q = _q(tp, nobs, next_a, heads32).min(1).values - alpha * next_logp
             target = rew + (1 - dones) * gamma * next_q
         current = _q(cp, obs, act, heads32)
@@ -142,7 +142,7 @@ def actor_loss(ap: list[th.Tensor], cp: list[th.Tensor], obs: th.Tensor, eps1: t
     """Σ_seeds mean(α log π - min_j Q_j(s, a_π)) through the critics ``cp`` (detached); also each seed's
     loss and log π (detached); ``bf16``, ``heads32`` as :func:`critic_loss`'s."""
     with th.autocast("cpu", dtype=th.bfloat16, enabled=bf16):
-        a, logp = _sample(ap, obs, eps1, heads32)
+        a, logp = sample_actions(ap, obs, eps1, heads32)
         min_q = _q(cp, obs, a, heads32).min(1).values
     per_seed = (alpha * logp - min_q).mean(dim=(1, 2))
     return per_seed.sum(), per_seed.detach(), logp.detach()
