@@ -29,7 +29,7 @@ its model to keep the paper's arm's closed loops (each settings class's
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import asdict, fields, replace
 from pathlib import Path
 from typing import Any
@@ -111,11 +111,13 @@ def _mean_metrics(name: str, config: Config, settings: Any, n: int) -> dict[str,
 
 
 def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, maxiter: int = MAXITER,
-         out: Path | None = None, progress: bool = True,
+         out: Path | None = None,
          search: dict[str, tuple[float, float]] | None = None,
          command: str | None = None,
          require: dict[str, tuple[str, float]] | None = None,
-         overrides: Mapping[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+         overrides: Mapping[str, Any] | None = None,
+         on_start: Callable[[int], None] | None = None,
+         on_done: Callable[[int], None] | None = None) -> tuple[Any, dict[str, Any]]:
     """Tune ``name`` (``pid``, ``impedance``, ``hybrid`` or ``mpc``) and write ``baselines/<name>.toml``
     (``baselines/<arm>/<name>.toml`` for an arm other than the paper's, :func:`fpctl.model.arm_name`).
 
@@ -148,7 +150,7 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
         raise ControllerError("--require: pid is tuned to the paper's reported behaviour on a fixed grid")
     if name == "pid":
         _check_held(name, overrides, _PID_GRID)
-        settings, prov = _tune_pid(cfg, n_train)
+        settings, prov = _tune_pid(cfg, n_train, on_start, on_done)
     else:
         if not space:
             raise ControllerError(f"fpctl tune: {name} declares no settings to search (its class's "
@@ -156,8 +158,8 @@ def tune(name: str, config: Config | None = None, n_train: int = TRAIN_SEEDS, ma
                                   "tuned on a grid)")
         designed, how = cls.designed(cfg)
         _check_held(name, overrides, set(space) | set(designed))
-        settings, prov = _search(name, cfg, replace(base, **designed), space, n_train, maxiter, progress,
-                                 require)
+        settings, prov = _search(name, cfg, replace(base, **designed), space, n_train, maxiter, require,
+                                 on_start, on_done)
         if designed:
             prov["designed"] = designed | {"method": how}
         if cls.search_method:
@@ -230,8 +232,8 @@ def search_space(name: str, extra: dict[str, tuple[float, float]] | None = None)
 
 
 def _search(name: str, cfg: Config, start: Any, space: dict[str, tuple[float, float]], n_train: int, maxiter: int,
-            progress: bool, require: dict[str, tuple[str, float]] | None = None) -> tuple[Any, dict]:
-    from rich.progress import Progress
+            require: dict[str, tuple[str, float]] | None = None, on_start: Callable[[int], None] | None = None,
+            on_done: Callable[[int], None] | None = None) -> tuple[Any, dict]:
     from scipy.optimize import differential_evolution
 
     keys = list(space)
@@ -240,18 +242,21 @@ def _search(name: str, cfg: Config, start: Any, space: dict[str, tuple[float, fl
         start = replace(start, codegen=False)
     bounds = [space[k] for k in keys]
     popsize = 5
-    total = popsize * len(keys) * (maxiter + 1)
-    with Progress(disable=not progress) as bar:
-        task = bar.add_task(f"tuning {name}", total=total)
+    # Candidates evaluated: the population (a Sobol' initialisation rounds it up to a power of two, as scipy
+    # documents) in the first generation and each of the maxiter after it (polish off).
+    total = 2 ** math.ceil(math.log2(popsize * len(keys))) * (maxiter + 1)
+    if on_start:
+        on_start(total)
 
-        def cost(x: np.ndarray) -> float:
-            s = replace(start, **dict(zip(keys, map(float, x))))
-            bar.advance(task)
-            m = _mean_metrics(name, cfg, s, n_train)
-            return objective(m) + penalty(m, require)
+    def cost(x: np.ndarray) -> float:
+        s = replace(start, **dict(zip(keys, map(float, x))))
+        m = _mean_metrics(name, cfg, s, n_train)
+        if on_done:
+            on_done(1)
+        return objective(m) + penalty(m, require)
 
-        res = differential_evolution(cost, bounds, maxiter=maxiter, popsize=popsize, seed=0, polish=False,
-                                     tol=0.0, init="sobol")
+    res = differential_evolution(cost, bounds, maxiter=maxiter, popsize=popsize, seed=0, polish=False,
+                                 tol=0.0, init="sobol")
     best = replace(final, **dict(zip(keys, map(float, res.x))))
     m = _mean_metrics(name, cfg, best, n_train)
     prov = {
@@ -270,16 +275,22 @@ def _search(name: str, cfg: Config, start: Any, space: dict[str, tuple[float, fl
     return best, prov
 
 
-def _tune_pid(cfg: Config, n_train: int) -> tuple[Any, dict]:
+def _tune_pid(cfg: Config, n_train: int, on_start: Callable[[int], None] | None = None,
+              on_done: Callable[[int], None] | None = None) -> tuple[Any, dict]:
     from fpctl.controllers.pid import PIDSettings
 
     paper = PAPER["pid"]
     best, best_cost, best_m = None, np.inf, None
-    for kp in (10.0, 15.0, 20.0, 25.0, 30.0):
-        for kd in (2.0, 4.0, 6.0):
-            for ki in (0.0, 1.0, 2.0):
+    kps, kds, kis = (10.0, 15.0, 20.0, 25.0, 30.0), (2.0, 4.0, 6.0), (0.0, 1.0, 2.0)
+    if on_start:
+        on_start(len(kps) * len(kds) * len(kis))
+    for kp in kps:
+        for kd in kds:
+            for ki in kis:
                 s = PIDSettings(kp_x=kp, kp_y=kp, kd_x=kd, kd_y=kd, ki_x=ki, ki_y=ki)
                 m = _mean_metrics("pid", cfg, s, n_train)
+                if on_done:
+                    on_done(1)
                 c = abs(m["pos_error"] - paper["pos_error"]) / paper["pos_error"] + abs(
                     m["contact_ratio"] - paper["contact_ratio"]) / 0.01
                 if c < best_cost:

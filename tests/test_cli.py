@@ -156,7 +156,7 @@ def test_a_controller_that_cannot_be_built_fails_before_any_episode_or_progress_
                  "--ctrl-set", "sac.policy=rl/policies/sac_seed42", "--out", str(out)]) == 2
     captured = capsys.readouterr()
     assert captured.err.count("\n") == 1 and "is for 9 observations" in captured.err
-    assert "pid" not in captured.out and not out.exists()
+    assert captured.out == "" and not out.exists()
 
 
 def test_compare_reports_its_work_to_whoever_draws_the_progress(tmp_path):

@@ -151,7 +151,10 @@ def test_a_plug_in_controller_declares_its_tuning_and_is_tuned_like_a_shipped_on
     from fpctl.tune import search_space, tune
 
     assert search_space(weighted_pd) == {"kp": (30.0, 90.0)}
-    settings, prov = tune(weighted_pd, n_train=1, maxiter=0, out=tmp_path / "weighted_pd.toml", progress=False)
+    totals, done = [], []
+    settings, prov = tune(weighted_pd, n_train=1, maxiter=0, out=tmp_path / "weighted_pd.toml",
+                          on_start=totals.append, on_done=done.append)
+    assert totals == [sum(done)] == [8]  # the progress total is the candidates evaluated: 5 x 1 field, Sobol' 8
     assert 30.0 <= settings.kp <= 90.0 and settings.kd == 5.0
     assert prov["designed"] == {"kd": 5.0, "method": "kd set by hand"} and set(prov["searched"]) == {"kp"}
     assert "kp = " in (tmp_path / "weighted_pd.toml").read_text()

@@ -54,11 +54,25 @@ def floats(text: str, n: int, name: str, what: str = "") -> np.ndarray:
 def progress_bar(label: str, quiet: bool = False, console: Any = None) -> Any:
     """The commands' progress display (a :class:`rich.progress.Progress`, used as a context): the label (a
     format of the task, e.g. ``"{task.description:>12}"``), a bar, done of total and the time elapsed.
-    ``quiet`` (``--quiet``) shows nothing."""
+    ``quiet`` (``--quiet``) shows nothing. It draws nothing until its first task is added, so a command that
+    stops before its work starts prints its one line of error alone."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    return Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console,
-                    disable=quiet, transient=False)
+    class _Lazy(Progress):
+        def __enter__(self) -> Any:
+            return self
+
+        def __exit__(self, *exc: object) -> None:
+            if self.live.is_started:
+                self.stop()
+
+        def add_task(self, *args: Any, **kwargs: Any) -> Any:
+            if not self.live.is_started:
+                self.start()
+            return super().add_task(*args, **kwargs)
+
+    return _Lazy(TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console,
+                 disable=quiet, transient=False)
 
 
 def config_from(args: argparse.Namespace) -> Config:

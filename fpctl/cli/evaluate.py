@@ -227,10 +227,14 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     for name, items in ctrl_set.items():
         if name != args.name:
             raise CLIError(f"--ctrl-set {name}.{next(iter(items))}: fpctl tune {args.name} tunes {args.name} only")
-    with output_lock(args.out) if args.out else contextlib.nullcontext():
+    with (output_lock(args.out) if args.out else contextlib.nullcontext(),
+          progress_bar("tuning {task.description}") as bar):
+        tasks: list[Any] = []  # the bar's task, added once the tuning starts (its checks passed)
         settings, prov = tune(args.name, cfg, n_train=args.train_episodes, maxiter=args.maxiter,
                               out=Path(args.out) if args.out else None, search=search,
-                              command=_tune_command(args), require=require, overrides=ctrl_set.get(args.name))
+                              command=_tune_command(args), require=require, overrides=ctrl_set.get(args.name),
+                              on_start=lambda total: tasks.append(bar.add_task(args.name, total=total)),
+                              on_done=lambda k: bar.advance(tasks[0], k))
     print(settings)
     print(json.dumps(prov.get("training_metrics", {}), indent=2))
     return 0
