@@ -481,7 +481,7 @@ def test_the_parsers_reason_is_the_error_and_its_words_are_kept_from_the_termina
     successful parse's messages become Python warnings: nothing reaches the terminal either way."""
     import pinocchio as pin
 
-    from fpctl.model import _parser_reason
+    from fpctl.model.urdf import _parser_reason
 
     no_limit = ET.parse(default_urdf())
     joint = next(j for j in no_limit.iter("joint") if j.get("type") == "revolute")
