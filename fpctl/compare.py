@@ -43,14 +43,14 @@ import numpy as np
 from fpctl import executors
 from fpctl._io import check_output, output_lock, whole_folder, write_atomic
 from fpctl.config import Config, ConfigError, Settings, check_keys, load_settings
-from fpctl.controllers import Controller, fingerprint, get_spec, make
+from fpctl.controllers import Controller, ControllerError, fingerprint, get_spec, make
 from fpctl.env import ForcePositionEnv, task_arm
 from fpctl.metrics import CATALOGUE, Aggregate, EpisodeMetrics, aggregate, aggregate_seeds, episode_metrics
 from fpctl.model import arm_name
 from fpctl.plots import fig8
 from fpctl.resources import source_commit
 from fpctl.rollout import run_episode
-from fpctl.scenario import Scenario
+from fpctl.scenario import Scenario, generator
 
 __all__ = ["PAPER", "ControllerResult", "build", "checked_ctrl_set", "compare", "designed_lines", "evaluate", "markdown_table",
            "md_table", "overridden", "paper_rows_absent", "recorded_absent", "settings_fingerprint", "settings_with",
@@ -105,7 +105,13 @@ def evaluate(name: str, config: Config, episodes: int = 30, seed: int = 1000,
     seeds = [seed + i for i in range(episodes)]
     eps, plants = [], []
     for s in seeds:
+        told = None
+        if ctrl.oracle:  # told the plant this episode will draw (the environment's own draw for its seed)
+            told = scenario.draw(env.config, generator(s))[0] if scenario is not None else env.config
+            ctrl.tell_plant(told)
         ro = run_episode(env, ctrl, s)
+        if told is not None and told != ro.extra["plant"]:
+            raise RuntimeError(f"{name}: told another plant than episode {s} simulated")  # never, by construction
         eps.append(episode_metrics(ro, ro.extra["plant"], target_y=ro.extra["target_y"]))
         plants.append(ro.extra["drawn"])
         if progress is not None:
@@ -143,7 +149,8 @@ def settings_with(name: str, config: Config, overrides: Mapping[str, Any] | None
         out of range, or a controller without settings.
     """
     cls = get_spec(name).load()
-    base, provenance = load_settings(cls.Settings, source, cls.name, arm=arm_name(config), config=config)
+    base, provenance = load_settings(cls.Settings, source, cls.settings_name or cls.name, arm=arm_name(config),
+                                     config=config)
     if not overrides:
         return base, provenance
     settings = overridden(name, base, overrides)
@@ -398,6 +405,25 @@ def paper_rows_absent(config: Config, episodes: int, seed: int, scenario: Scenar
             f"plant; this run: {', '.join(differs)}")
 
 
+def is_bound(name: str) -> bool:
+    """Whether controller ``name`` is a reference told the plant (``oracle``), not a controller: tables mark it."""
+    try:
+        return bool(get_spec(name).load().oracle)
+    except ControllerError:  # a name no longer loadable (a report read back): a controller
+        return False
+
+
+def row_name(name: str) -> str:
+    """How a table names controller ``name``: a bound (:func:`is_bound`) is marked ``(bound)``."""
+    return f"{name} (bound)" if is_bound(name) else name
+
+
+def bound_notes(names: Sequence[str]) -> list[str]:
+    """One line per bound among ``names``, saying what it is."""
+    return [f"{n} (bound): told each episode's simulated plant, which no controller is; a floor for the "
+            "model-based controllers, not a controller a robot could run." for n in names if is_bound(n)]
+
+
 def table_rows(results: dict[str, ControllerResult], wide: bool = True, paper: bool = True) -> list[list[str]]:
     """Rows of Table 1: each metric's mean ± std, and (``paper``) the paper's value where it reports one.
 
@@ -408,7 +434,8 @@ def table_rows(results: dict[str, ControllerResult], wide: bool = True, paper: b
     metrics = TABLE_METRICS if wide else COMPACT_METRICS
     rows = []
     for name, res in results.items():
-        rows.append([name] + [_pm(res.aggregates[m]) if wide else _short(res.aggregates[m], m) for m in metrics])
+        rows.append([row_name(name)] + [_pm(res.aggregates[m]) if wide else _short(res.aggregates[m], m)
+                                        for m in metrics])
         if paper and name in PAPER:
             rows.append([f"{name} (paper)"] + [_num(PAPER[name].get(m, math.nan)) for m in metrics])
     return rows
@@ -516,6 +543,7 @@ def markdown_table(results: dict[str, ControllerResult], absent: str | None = No
     note = paper_note(results, absent)
     if note:
         lines += ["", note]
+    lines += [line for bound in bound_notes(list(results)) for line in ("", bound)]
     extra = [f"- {line}" for line in solve_time_lines(results)]
     return "\n".join(lines + ([""] + extra if extra else [])) + "\n"
 

@@ -41,7 +41,7 @@ from typing import Any
 
 from fpctl import executors
 from fpctl._io import finished_result, write_atomic, write_result
-from fpctl.compare import checked_ctrl_set, evaluate, md_table, settings_fingerprint
+from fpctl.compare import bound_notes, checked_ctrl_set, evaluate, md_table, row_name, settings_fingerprint
 from fpctl.config import Config, ConfigError
 from fpctl.controllers import get_spec
 from fpctl.metrics import CATALOGUE, mean_interval
@@ -293,6 +293,7 @@ def markdown(report: dict[str, Any]) -> str:
     changed = [f"{c}.{k}={v}" for c, items in report.get("ctrl_set", {}).items() for k, v in items.items()]
     if changed:
         lines += [f"Controller settings changed (--ctrl-set): {', '.join(changed)}.", ""]
+    lines += [line for bound in bound_notes(ctrls) for line in (bound, "")]
     for name, fam in report["families"].items():
         rows = []
         for mag in fam["magnitudes"]:
@@ -303,9 +304,10 @@ def markdown(report: dict[str, Any]) -> str:
                 cells.append(f"{fmt(m.get('force_error'), 'force_error')} / "
                              f"{fmt(m.get('contact_ratio'), 'contact_ratio')}")
             rows.append([label, *cells])
-        lines += [f"### {name}: {fam['label']}", "", *md_table([fam["label"], *ctrls], rows), ""]
+        lines += [f"### {name}: {fam['label']}", "", *md_table([fam["label"], *map(row_name, ctrls)], rows), ""]
     for s in report["scenarios"]:
-        rows = [[c, *(fmt(by.get((c, SCENARIO, s["name"]), {}).get(k), k) for k in METRICS)] for c in ctrls]
+        rows = [[row_name(c), *(fmt(by.get((c, SCENARIO, s["name"]), {}).get(k), k) for k in METRICS)]
+                for c in ctrls]
         lines += [f"### scenario {s['name']}: {s['description']}", "",
                   *md_table(["controller", *(LABELS[m] for m in METRICS)], rows), ""]
     return "\n".join(lines)

@@ -345,3 +345,70 @@ def test_each_solve_is_told_its_state_wall_commands_and_disturbance_by_one_named
     with pytest.raises(ValueError, match="older has 2 values, the layout 4"):
         lay.pack(x0=np.zeros(4), y_star=0.2, u_prev=np.zeros(2), x_wall=0.7, k_wall=1.0, older=np.zeros(2),
                  disturbance=np.zeros(2))
+
+
+# -- the oracle: the MPC told each episode's plant --------------------------------------------------------------
+
+
+def test_the_smooth_hunt_crossley_law_matches_the_plants_away_from_the_kink():
+    """What the oracle plans with on a Hunt–Crossley wall: the plant's law, smoothed at the contact."""
+    import casadi as ca
+
+    from fpctl.config import WallConfig
+
+    law = ContactLaw(WallConfig(model="hunt_crossley", hc_stiffness=3000.0))
+    beta = 2000.0
+    x, vx = ca.SX.sym("x"), ca.SX.sym("vx")
+    f = ca.Function("f", [x, vx], [smooth_wall_force(law, beta, beta, x, vx, plant_law=True)[0]])
+    rng = np.random.default_rng(2)
+    for _ in range(300):
+        delta, v = rng.uniform(5 / beta, 0.02), rng.uniform(-0.5, 0.5)
+        exact = law.force(0.72 + delta, 0.0, v, 0.0)[0]
+        # The smooth penetration differs by at most e^-5 / beta (relative to delta: n times that), the
+        # factor's smooth max by e^-5 / 50 of one, where 1 + 1.5 alpha v >= 0.85 here.
+        rel = 1.5 * np.exp(-5) / (beta * delta) + np.exp(-42.5) / 50 + 1e-12
+        assert abs(float(f(0.72 + delta, v)) - exact) <= abs(exact) * rel * 1.01 + 1e-9, (delta, v)
+    assert abs(float(f(0.72 - 5 / beta, 0.1))) < 3000.0 * (np.exp(-5) / beta) ** 1.5 * 1.2  # off the wall: ~0
+    paper = ContactLaw(WallConfig(model="hunt_crossley"))  # without plant_law, the paper's law, as the MPC plans
+    g = ca.Function("g", [x, vx], [smooth_wall_force(paper, beta, beta, x, vx)[0]])
+    assert float(g(0.73, 0.0)) == pytest.approx(-2000.0 * 0.01 - 50.0 * np.log(2) / beta, rel=1e-6)  # spring + bias
+
+
+def test_the_oracle_is_told_each_episodes_plant_and_plans_against_it():
+    from dataclasses import replace
+
+    from fpctl.compare import evaluate, markdown_table
+    from fpctl.scenario import Scenario
+
+    oracle = make("mpc_oracle")
+    assert oracle.settings.codegen is False and oracle.settings.w_y == make("mpc").settings.w_y
+    plant = Config().with_overrides(["wall.x=0.735", "wall.model=hunt_crossley", "wall.hc_stiffness=5000",
+                                     "arm.payload=0.4", "arm.damping_scale=1.5", "actuator.delay=2"])
+    oracle.tell_plant(plant)
+    oracle.reset()
+    assert oracle.model_config.wall == plant.wall and oracle.config == Config()  # told, not its task
+    assert oracle.arm.perturbation == (0.4, 1.0, 1.5) and oracle.delay == 2 and not oracle.delay_detector.detecting
+    assert oracle.wall_observer.update(None, 0.0, 0.0) == (0.735, 5000.0)
+    # Told in evaluate, before each episode, the plant that episode simulates (a mismatch raises).
+    told = []
+    spy = type("Spy", (type(oracle),), {"tell_plant": lambda self, p: (told.append(p), super(type(self), self)
+                                                                       .tell_plant(p))[1]})
+    scenario = Scenario("drawn", {"wall.x": 0.73, "arm.payload": 0.3})
+    res = evaluate("mpc_oracle", Config(), episodes=2, seed=1000, scenario=scenario, controller=spy())
+    assert [p.wall.x for p in told] == [0.73, 0.73] and [p.arm.payload for p in told] == [0.3, 0.3]
+    assert res.info["count_qp_failures"] == 0 and min(e.contact_ratio for e in res.episodes) > 0.9
+    md = markdown_table({"mpc_oracle": res})
+    assert "| mpc_oracle (bound) |" in md and "not a controller a robot could run" in md
+    mpc = make("mpc").settings  # the MPC's tuning, told the stiffness and planned without C code
+    assert replace(oracle.settings, codegen=mpc.codegen, stiffness_observer=mpc.stiffness_observer) == mpc
+
+
+def test_the_oracle_is_not_tuned_or_swept_on_its_own():
+    from fpctl import sweep
+    from fpctl.controllers import ControllerError
+    from fpctl.tune import tune
+
+    with pytest.raises(ControllerError, match="mpc_oracle declares no settings to search"):
+        tune("mpc_oracle", n_train=1, maxiter=0)
+    with pytest.raises(sweep.SweepError, match="mpc_oracle has no weighted front"):
+        sweep.make_jobs("mpc_oracle", (0.5,), "unused")

@@ -15,7 +15,7 @@ from gymnasium.utils.env_checker import check_env
 from fpctl.cli import main
 from fpctl.compare import compare, evaluate
 from fpctl.config import Config, ConfigError
-from fpctl.controllers import make, names
+from fpctl.controllers import get_spec, make, names
 from fpctl.env import ForcePositionEnv
 from fpctl.model import ArmModel
 from fpctl.rollout import record
@@ -111,7 +111,7 @@ def _config_like(obj, seen=None, path="ctrl"):
     return found
 
 
-@pytest.mark.parametrize("name", names())
+@pytest.mark.parametrize("name", [n for n in names() if not get_spec(n).load().oracle])
 def test_a_plant_only_change_never_reaches_a_controller(name):
     """Each controller is built for the nominal task and evaluated on a plant that differs in every
     section a scenario can touch; nothing the controller holds is the plant's, and its config is the

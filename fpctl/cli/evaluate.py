@@ -34,6 +34,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from fpctl.compare import (
         COMPACT_HEADERS,
         HEADERS,
+        bound_notes,
         compare,
         designed_lines,
         paper_note,
@@ -73,6 +74,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     con.print(table)
     if note := paper_note(results, absent):
         con.print(note)
+    for line in bound_notes(list(results)):
+        con.print(line, markup=False, highlight=False)
     for line in designed_lines(results):
         con.print(line, markup=False, highlight=False)  # a path may hold brackets
     if not args.wide:
@@ -100,6 +103,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     from rich.table import Table
 
     from fpctl import robustness
+    from fpctl.compare import bound_notes, row_name
     from fpctl.scenario import load_scenario, plant_overrides
 
     cfg = config_from(args)
@@ -129,8 +133,11 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
             table.add_column(h, justify="right")
         for r in report["rows"]:
             if r["family"] == robustness.SCENARIO and r["magnitude"] == s["name"]:
-                table.add_row(r["controller"], *(robustness.fmt(r["metrics"][m], m) for m in robustness.METRICS))
+                table.add_row(row_name(r["controller"]),
+                              *(robustness.fmt(r["metrics"][m], m) for m in robustness.METRICS))
         con.print(table)
+    for line in bound_notes(names):
+        con.print(line, markup=False, highlight=False)
     con.print(f"{len(plan.points)} points ({len(plan.rows)} rows); results in {out}/: "
               + ", ".join(p.name for p in paths))
     return 0

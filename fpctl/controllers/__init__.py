@@ -195,7 +195,7 @@ def fingerprint(controller: str, config: Config | None = None, settings: Any = N
     cfg = config if config is not None else Config()
     arm = arm_name(cfg)
     cls = get_spec(controller).load()
-    loaded, provenance = load_settings(cls.Settings, None, cls.name, arm=arm, config=cfg)
+    loaded, provenance = load_settings(cls.Settings, None, cls.settings_name or cls.name, arm=arm, config=cfg)
     settings = loaded if settings is None else settings
     h = hashlib.sha256(json.dumps(asdict(settings), sort_keys=True, default=str).encode())
     if "file" in provenance:  # which shipped file (the arm's own or the paper's), and its bytes
@@ -279,6 +279,8 @@ register("impedance", "fpctl.controllers.impedance:Impedance",
          "Cartesian impedance with model compensation and force tracking")
 register("hybrid", "fpctl.controllers.hybrid:Hybrid", "Raibert-Craig hybrid force/position in operational space")
 register("mpc", "fpctl.controllers.mpc:MPC", "CasADi multiple-shooting NMPC through a smooth contact model")
+register("mpc_oracle", "fpctl.controllers.mpc:MPCOracle",
+         "reference, not a controller: the MPC told each episode's plant (a bound on a plant not the model)")
 register("sac", "fpctl.controllers.sac:SACController", "the paper's SAC agent, an exported policy (rl/policies)")
 register("sac_dr", "fpctl.controllers.sac:SACDRController",
          "the paper's SAC trained on drawn plants (fpctl train --scenario randomized; rl/policies/sac_dr_seed*)")

@@ -67,10 +67,15 @@ class Controller:
     #: The settings :meth:`settings_for_weight` sets: each sweep point records their values (empty: those
     #: that differ from the settings it was given).
     weighted_settings: ClassVar[tuple[str, ...]] = ()
+    #: A reference row told each episode's simulated plant (:meth:`tell_plant`), not a controller a robot
+    #: could run: the tables mark it as a bound.
+    oracle: ClassVar[bool] = False
+    #: Whose shipped settings it loads (``baselines/<name>.toml``); empty: its own name's.
+    settings_name: ClassVar[str] = ""
 
     def __init__(self, config: Config | None = None, settings: Any = None) -> None:
         self.config = config if config is not None else Config()
-        self.settings, self.provenance = load_settings(type(self).Settings, settings, self.name,
+        self.settings, self.provenance = load_settings(type(self).Settings, settings, self.settings_name or self.name,
                                                        arm=arm_name(self.config), config=self.config)
         self.solve_times: list[float] = []
         self._tare = ForceTare()
@@ -103,6 +108,10 @@ class Controller:
 
     def _reset(self) -> None:
         """Clear the subclass's state (nothing by default)."""
+
+    def tell_plant(self, plant: Config) -> None:
+        """Be told the simulated plant of the next episode (its config), before its reset: what a real arm
+        never tells a controller, so only an ``oracle`` is (:func:`fpctl.compare.evaluate`); ignored here."""
 
     def report(self) -> dict[str, Any]:
         """What the controller counted over its episodes, for the comparison's summary.

@@ -67,6 +67,7 @@ into the control loop.
 """
 from fpctl.controllers.mpc.controller import MPC
 from fpctl.controllers.mpc.estimators import DelayDetector, DisturbanceObserver, ForceIntegral, WallObserver
+from fpctl.controllers.mpc.oracle import MPCOracle
 from fpctl.controllers.mpc.problem import (
     GaussNewton,
     Iterate,
@@ -88,6 +89,6 @@ from fpctl.controllers.mpc.settings import (
 )
 
 __all__ = ["CODEGEN_MAX_WORK", "FINEST_SUBSTEPS", "MPC", "REDUNDANT_W_QDOT", "SOLVERS", "STABLE_RADIUS",
-           "DelayDetector", "DisturbanceObserver", "ForceIntegral", "GaussNewton", "Iterate", "MPCSettings",
+           "DelayDetector", "DisturbanceObserver", "ForceIntegral", "GaussNewton", "Iterate", "MPCOracle", "MPCSettings",
            "ParameterLayout", "Transcription", "WallObserver", "prediction_model", "prediction_radius",
            "smooth_wall_force", "stable_substeps", "transcribe"]

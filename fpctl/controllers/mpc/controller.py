@@ -35,6 +35,9 @@ class MPC(Controller):
                      "training starts; horizon, sub-steps, smoothing and solver as set in "
                      "fpctl.controllers.mpc.MPCSettings")
     weighted_settings = ("w_y", "w_F")
+    #: Whether the prediction uses the contact law of the wall it plans against (else the paper's, whatever
+    #: the wall: what the controller is told of is the paper's task).
+    plans_plant_law = False
 
     @classmethod
     def search_space(cls) -> dict[str, tuple[float, float]]:
@@ -57,8 +60,10 @@ class MPC(Controller):
         self.iterations = 0  # Gauss-Newton iterations (QP solves) over all steps
         self.most_step_iterations = 0  # the most iterations one step took
         self.delay = 0  # the delay the plan assumes (control steps); reset per episode
+        #: The task the problem is built for: the nominal one (an oracle's is the plant's wall).
+        self.model_config = getattr(self, "model_config", self.config)
         self._build()
-        g, cfg, n = self.settings, self.config, self.arm.nq
+        g, cfg, n = self.settings, self.model_config, self.arm.nq
         self.wall_observer = WallObserver(cfg.wall, g)
         self.delay_detector = DelayDetector(self.step_fn, n, g)
         self.disturbance = DisturbanceObserver(n, g.disturbance_observer, cfg.task.dt)
@@ -72,11 +77,11 @@ class MPC(Controller):
 
         #: The parameter vector's layout (:class:`~fpctl.controllers.mpc.ParameterLayout`).
         self.parameter_layout = ParameterLayout(self.arm.nq, self.settings.max_delay)
-        self._model = prediction_model(self.arm, self.config, self.settings)
+        self._model = prediction_model(self.arm, self.model_config, self.settings, plant_law=self.plans_plant_law)
         step, out = self._model
         # The prediction model with the nominal wall, for inspection, tests and the delay detector.
         x, u = ca.SX.sym("x", 2 * self.arm.nq), ca.SX.sym("u", self.arm.nq)
-        x_w, k_w = self.config.wall.x, self.config.wall.stiffness
+        x_w, k_w = self.model_config.wall.x, self.model_config.wall.stiffness
         self.step_fn = ca.Function("mpc_step_nominal", [x, u], list(step(x, u, x_w, k_w, ca.DM.zeros(self.arm.nq))))
         self.out_fn = ca.Function("mpc_out_nominal", [x], list(out(x, x_w, k_w)))
         self._problems: dict[int, dict[int, Any]] = {}
@@ -88,7 +93,7 @@ class MPC(Controller):
         Built on first use: one per delay the controller meets, each compiled once and cached.
         """
         if delay not in self._problems:
-            tr = transcribe(self.arm, self.config, self.settings, self.parameter_layout, self._model, delay)
+            tr = transcribe(self.arm, self.model_config, self.settings, self.parameter_layout, self._model, delay)
             #: The problem's decision vector and bounds (:class:`~fpctl.controllers.mpc.Transcription`; every
             #: delay's has the same layout).
             self.transcription = tr
@@ -148,8 +153,8 @@ class MPC(Controller):
         budget = math.inf
         if self.settings.realtime:
             budget = self.settings.cold_time_budget if first else self.settings.time_budget
-        x_wall = self.config.wall.x if x_wall is None else x_wall
-        k_wall = self.config.wall.stiffness if k_wall is None else k_wall
+        x_wall = self.model_config.wall.x if x_wall is None else x_wall
+        k_wall = self.model_config.wall.stiffness if k_wall is None else k_wall
         D = self.settings.max_delay
         p = self.parameter_layout.pack(x0=x0, y_star=y_star, u_prev=self._u_prev, x_wall=x_wall, k_wall=k_wall,
                                        older=np.concatenate([np.zeros(0), *self._commands[1:D + 1]]),

@@ -90,34 +90,51 @@ class ParameterLayout:
         return np.concatenate(chunks)
 
 
+def _softplus(z: Any) -> Any:
+    """``log(1 + e^z)`` without overflow, with finite derivatives everywhere."""
+    import casadi as ca
+
+    return ca.log1p(ca.exp(-ca.fabs(z))) + ca.fmax(z, 0)
+
+
+#: Sharpness of the smooth ``max(1 + 3/2 α v_n, 0)`` of the smooth Hunt–Crossley law (dimensionless).
+HC_FACTOR_SHARPNESS = 50.0
+
+
 def smooth_wall_force(law: Any, beta: float, beta_v: float, x: Any, vx: Any, x_wall: Any = None,
-                      stiffness: Any = None) -> Any:
+                      stiffness: Any = None, plant_law: bool = False) -> Any:
     """The smooth wall law of the MPC's model (CasADi expression of ``x``, ``vx``): ``F_x`` and the gate.
 
     ``x_wall`` and ``stiffness`` (numbers or CasADi symbols) are where the model
-    puts the wall and how stiff it makes it; default the law's own.
+    puts the wall and how stiff it makes it; default the law's own. The law is
+    the paper's spring–damper; with ``plant_law`` and a Hunt–Crossley wall it is
+    Hunt–Crossley's, ``k pen^n max(1 + 3/2 alpha v_n, 0)`` with the same smooth
+    penetration and a smooth max, ``stiffness`` its ``k``.
     """
     import casadi as ca
 
-    def softplus(z: Any) -> Any:  # log(1 + e^z) without overflow, with finite derivatives everywhere
-        return ca.log1p(ca.exp(-ca.fabs(z))) + ca.fmax(z, 0)
-
     w = law.wall
     delta = x - (w.x if x_wall is None else x_wall)
-    pen = softplus(beta * delta) / beta
-    gate = ca.exp(-softplus(-beta * delta))  # the sigmoid, written so that it never forms inf / inf
-    vpos = softplus(beta_v * vx) / beta_v
+    pen = _softplus(beta * delta) / beta
+    gate = ca.exp(-_softplus(-beta * delta))  # the sigmoid, written so that it never forms inf / inf
+    if plant_law and w.model == "hunt_crossley":
+        k = w.hc_stiffness if stiffness is None else stiffness
+        s = HC_FACTOR_SHARPNESS
+        factor = _softplus(s * (1.0 + 1.5 * w.hc_alpha * vx)) / s
+        return -(k * pen ** w.hc_exponent * factor), gate
+    vpos = _softplus(beta_v * vx) / beta_v
     k = w.stiffness if stiffness is None else stiffness
     return -(k * pen + w.damping * gate * vpos), gate
 
 
-def prediction_model(arm: Any, config: Config, settings: Any) -> tuple[Any, Any]:
+def prediction_model(arm: Any, config: Config, settings: Any, plant_law: bool = False) -> tuple[Any, Any]:
     """One control period of the arm against the smooth wall, and the outputs at a state.
 
     Returns ``mpc_step(x, u, x_wall, k_wall, d) -> (x_next, F_x at every sub-step)``
     (semi-implicit Euler, like the plant; ``d`` an estimated joint-torque
     disturbance) and ``mpc_out(x, x_wall, k_wall) -> (p, ṗ, F_x, gate)``, with
     the wall where the controller estimates it and as stiff as it estimates it.
+    ``plant_law``: the smooth law of ``config.wall``'s own law (:func:`smooth_wall_force`).
     """
     import casadi as ca
 
@@ -137,7 +154,7 @@ def prediction_model(arm: Any, config: Config, settings: Any) -> tuple[Any, Any]
     def ee(q: Any, v: Any) -> tuple[Any, Any, Any, Any]:
         p = sym.fk(q)
         pdot = sym.J(q) @ v
-        fx, gate = smooth_wall_force(law, g.beta, g.beta_v, p[0], pdot[0], x_w, k_w)
+        fx, gate = smooth_wall_force(law, g.beta, g.beta_v, p[0], pdot[0], x_w, k_w, plant_law)
         return p, pdot, fx, gate
 
     q, v = x[:n], x[n:]
