@@ -383,6 +383,42 @@ def robustness_results(path: Path, dest: Path) -> str:
     return "".join(parts)
 
 
+def bound_distances(path: Path) -> str:
+    """Each model-based controller's distance to the bound (``mpc_oracle``, told the plant) on every shipped
+    scenario, from ``docs/robustness_oracle/robustness.json``."""
+    import json
+
+    from fpctl.compare import is_bound
+    from fpctl.robustness import SCENARIO, fmt
+
+    if not path.is_file():
+        return "*No bound is shipped yet (docs/robustness_oracle/robustness.json is missing).*\n"
+    report = json.loads(path.read_text())
+    p = report["protocol"]
+    ctrls = report["controllers"]
+    bound = next(c for c in ctrls if is_bound(c))
+    by = {(r["controller"], r["magnitude"]): r["metrics"] for r in report["rows"] if r["family"] == SCENARIO}
+    rows = []
+    for s in report["scenarios"]:
+        floor = by[(bound, s["name"])]["force_error"]["mean"]
+        cells = [f"``{s['name']}``", f"{fmt(by[(bound, s['name'])]['force_error'], 'force_error')}"]
+        for c in ctrls:
+            if c == bound:
+                continue
+            m = by[(c, s["name"])]["force_error"]["mean"]
+            d = None if m is None or floor is None else m - floor
+            cells.append("–" if d is None else f"{d:+.3f}" if abs(d) >= 5e-4 else "0.000")
+        rows.append(cells)
+    head = (f"Force error (N) of the bound, and each controller's above it: ``fpctl robustness --controllers "
+            f"{','.join(ctrls)} --families none --scenarios {','.join(s['name'] for s in report['scenarios'])}`` "
+            f"({p['episodes']} episodes a scenario, seeds {p['first_seed']}–{p['first_seed'] + p['episodes'] - 1}; "
+            "``docs/robustness_oracle/robustness.json``, every metric in ``robustness.md`` beside it). The bound, "
+            f"``{bound}``, is the MPC told each episode's plant (wall, law, stiffness, payload, mass and damping "
+            "scales, delay; not the sensors' noise and bias): a reference, not a controller a robot could run.\n\n")
+    return head + _rst_table(["scenario", f"``{bound}`` (N)", *(f"``{c}`` − bound" for c in ctrls if c != bound)],
+                             rows) + "\n"
+
+
 def arms_picture(dest: Path) -> None:
     """``arms.png``: the three shipped arms at the task's contact pose, side by side, drawn by the
     environment's own renderer (the end effector on the wall, compressed by the 15 N it pushes back with)."""
@@ -566,6 +602,7 @@ def generate(dest: Path) -> None:
         "scenarios.rst": scenario_table(),
         "scenario_results.rst": scenario_results(root / "docs" / "scenario_runs"),
         "robustness_results.rst": robustness_results(root / "docs" / "robustness_run" / "robustness.json", dest),
+        "bound_distances.rst": bound_distances(root / "docs" / "robustness_oracle" / "robustness.json"),
         "policy_cards.rst": policy_cards(root),
     }
     for fig, name in ((root / "rl" / "pareto" / "fig9.png", "fig9.png"),

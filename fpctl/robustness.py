@@ -119,17 +119,21 @@ class Plan:
 
 
 def parse_families(names: str, values: Sequence[str] = ()) -> dict[str, tuple[Any, ...]]:
-    """Families from ``"wall_shift,delay"`` (or ``"all"``), with ``--values FAMILY=a,b,c`` overriding magnitudes.
+    """Families from ``"wall_shift,delay"`` (or ``"all"``; ``"none"``: only the whole scenarios), with
+    ``--values FAMILY=a,b,c`` overriding magnitudes.
 
     Raises
     ------
     ConfigError
         An unknown family (listing the known ones) or bad magnitudes.
     """
-    chosen = list(FAMILIES) if names.strip() in ("all", "") else [n.strip() for n in names.split(",") if n.strip()]
+    if names.strip() == "none":
+        chosen: list[str] = []
+    else:
+        chosen = list(FAMILIES) if names.strip() in ("all", "") else [n.strip() for n in names.split(",") if n.strip()]
     for n in chosen:
         if n not in FAMILIES:
-            raise ConfigError(f"--families: unknown family {n!r}; known: {', '.join(FAMILIES)} (or all)")
+            raise ConfigError(f"--families: unknown family {n!r}; known: {', '.join(FAMILIES)} (or all, or none)")
     out = {n: FAMILIES[n].values for n in chosen}
     for item in values:
         name, sep, text = str(item).partition("=")

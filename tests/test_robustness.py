@@ -217,3 +217,23 @@ def test_the_shipped_sweep_is_the_report_of_every_family_and_controller():
     per = len(report["rows"]) // len(report["controllers"])
     assert per == sum(len(f.values) for f in FAMILIES.values()) + len(report["scenarios"])
     assert (folder / "robustness.md").read_text() == robustness.markdown(report)
+
+
+def test_the_shipped_bound_is_every_shipped_scenario_for_the_model_based_controllers():
+    """``docs/robustness_oracle``: ``--families none``, the eight shipped scenarios, the four model-based
+    controllers and the bound, on the task's defaults, 30 episodes; on the nominal plant the bound is the MPC."""
+    from pathlib import Path
+
+    from fpctl.compare import is_bound
+    from fpctl.scenario import scenario_names
+
+    folder = Path(__file__).resolve().parent.parent / "docs" / "robustness_oracle"
+    report = json.loads((folder / "robustness.json").read_text())
+    assert report["families"] == {} and {s["name"] for s in report["scenarios"]} == set(scenario_names())
+    assert report["controllers"] == ["pid", "impedance", "hybrid", "mpc", "mpc_oracle"]
+    assert [c for c in report["controllers"] if is_bound(c)] == ["mpc_oracle"]
+    assert Config.from_dict(report["config"]).to_dict() == Config().to_dict() and report["protocol"]["episodes"] == 30
+    by = {(r["controller"], r["magnitude"]): r["metrics"] for r in report["rows"]}
+    assert by[("mpc", "nominal")]["force_error"]["mean"] == pytest.approx(
+        by[("mpc_oracle", "nominal")]["force_error"]["mean"], rel=1e-9)
+    assert robustness.parse_families("none") == {}

@@ -281,7 +281,7 @@ def add_parsers(sub: Any) -> None:
                                    "same --out, it reuses the finished points.")
     p.add_argument("--controllers", default=",".join(names()), help=f"comma-separated, from: {known} (default: all)")
     p.add_argument("--families", default="all",
-                   help=f"comma-separated, from: {', '.join(FAMILIES)} (default: all)")
+                   help=f"comma-separated, from: {', '.join(FAMILIES)} (default: all; none: only --scenarios)")
     p.add_argument("--values", action="append", default=[], metavar="FAMILY=a,b,c",
                    help="the magnitudes of one family instead of its defaults, e.g. --values payload=0,0.5,1 "
                         "(repeatable)")
