@@ -167,7 +167,7 @@ def test_compare_reports_its_work_to_whoever_draws_the_progress(tmp_path):
     for workers in (1, 2):
         started, done = [], {}
         compare(["pid", "sac"], Config(), episodes=2, sac_seeds=[42, 43], workers=workers, on_start=started.append,
-                on_done=lambda n, k: done.__setitem__(n, done.get(n, 0) + k))
+                on_done=lambda n, k, done=done: done.__setitem__(n, done.get(n, 0) + k))
         assert started == [{"pid": 2, "sac": 4}] and done == {"pid": 2, "sac": 4}
 
 

@@ -96,10 +96,10 @@ def test_an_installed_entry_point_is_a_controller_name(tmp_path, monkeypatch, ca
 
 # -- a plug-in controller that is tuned and swept like a shipped one ------------------------------------------
 
-from dataclasses import dataclass, replace  # noqa: E402
+from dataclasses import dataclass, replace
 
-from fpctl.config import Settings, param  # noqa: E402
-from fpctl.controllers import Controller  # noqa: E402
+from fpctl.config import Settings, param
+from fpctl.controllers import Controller
 
 
 @dataclass(frozen=True)
