@@ -30,7 +30,7 @@ whole-process comparisons, e.g.::
 
 Usage::
 
-    python benchmarks/sac_train.py [--steps 200] [--repeats 10] [--threads 1] [--seeds 3]
+    python benchmarks/sac_train.py [--steps 200] [--repeats 10] [--threads 1] [--seeds 3] [--formats float32]
     python benchmarks/sac_train.py --process STEPS [--threads 1]
 """
 
@@ -123,12 +123,13 @@ def compile_times(kind: str, fmt: str, args: argparse.Namespace) -> tuple[float,
 
 def bench(args: argparse.Namespace) -> None:
     n = args.seeds
+    formats = args.formats
     rows = {SB3: {"float32": "sb3"},
-            "fpctl PaperSAC, eager step (fast_update=false; compile=auto in short runs)": dict.fromkeys(FORMATS, "eager"),
-            "fpctl PaperSAC, FastUpdate uncompiled (compile=false)": dict.fromkeys(FORMATS, "fast"),
-            "fpctl PaperSAC, FastUpdate compiled (compile=true; auto in long runs)": dict.fromkeys(FORMATS, "compiled"),
-            f"fpctl train --seeds, {n} seeds stacked, uncompiled (steps/s in all)": dict.fromkeys(FORMATS, "stack_eager"),
-            f"fpctl train --seeds, {n} seeds stacked, compiled (steps/s in all)": dict.fromkeys(FORMATS, "stack")}
+            "fpctl PaperSAC, eager step (fast_update=false; compile=auto in short runs)": dict.fromkeys(formats, "eager"),
+            "fpctl PaperSAC, FastUpdate uncompiled (compile=false)": dict.fromkeys(formats, "fast"),
+            "fpctl PaperSAC, FastUpdate compiled (compile=true; auto in long runs)": dict.fromkeys(formats, "compiled"),
+            f"fpctl train --seeds, {n} seeds stacked, uncompiled (steps/s in all)": dict.fromkeys(formats, "stack_eager"),
+            f"fpctl train --seeds, {n} seeds stacked, compiled (steps/s in all)": dict.fromkeys(formats, "stack")}
     kinds = {(name, fmt): kind for name, by_format in rows.items() for fmt, kind in by_format.items()}
     compiled = {key: compile_times(kind, key[1], args) for key, kind in kinds.items() if kind in ("compiled", "stack")}
     with tempfile.TemporaryDirectory() as tmp:
@@ -157,14 +158,14 @@ def bench(args: argparse.Namespace) -> None:
                         f"steps/s (ratio to SB3; SB3's stretches ranged {min(sb3):.0f}-{max(sb3):.0f} steps/s); "
                         "compile s of a fresh process: empty cache / cached")
     table.add_column("agent")
-    for f in FORMATS:
+    for f in formats:
         table.add_column(f"{f} steps/s", justify="right")
-    for f in FORMATS:
+    for f in formats:
         table.add_column(f"compile s, {f}", justify="right")
     for name in rows:
-        cells = [f"{rate[name, f]:.1f} ({rate[name, f] / base:.2f}x)" if (name, f) in rate else "-" for f in FORMATS]
+        cells = [f"{rate[name, f]:.1f} ({rate[name, f] / base:.2f}x)" if (name, f) in rate else "-" for f in formats]
         cells += [f"{compile_s[name, f][0]:.1f} / {compile_s[name, f][1]:.1f}" if (name, f) in compile_s else "-"
-                  for f in FORMATS]
+                  for f in formats]
         table.add_row(name, *cells)
     con.print(table)
 
@@ -188,8 +189,19 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=3, help="seeds of the stacked run (fpctl train --seeds)")
     ap.add_argument("--process", type=int, metavar="STEPS",
                     help="train plain SB3 alone for STEPS steps (a whole-process baseline)")
+    ap.add_argument("--formats", default="",
+                    help="comma-separated, from float32, bfloat16 (default: float32, and bfloat16 where the CPU "
+                         "multiplies it in hardware, AMX: elsewhere its products run tens of times slower)")
     ap.add_argument("--first-update", nargs=2, metavar=("KIND", "FORMAT"), help=argparse.SUPPRESS)
     args = ap.parse_args()
+    from fpctl.cpu import native_bf16
+
+    chosen = [f.strip() for f in args.formats.split(",") if f.strip()] or (
+        list(FORMATS) if native_bf16() else ["float32"])
+    bad = [f for f in chosen if f not in FORMATS]
+    if bad:
+        ap.error(f"--formats: {bad[0]!r} is not one of {', '.join(FORMATS)}")
+    args.formats = tuple(f for f in FORMATS if f in chosen)
     th.set_num_threads(args.threads)
     private_compile_cache()  # before SB3's optimisers import torch._dynamo
     if args.first_update:
