@@ -146,11 +146,12 @@ def test_a_controller_that_cannot_be_built_fails_before_any_episode_or_progress_
     from fpctl.compare import compare
 
     cfg = Config().with_overrides(["arm.urdf=planar_3dof"])
-    calls = []
-    with pytest.raises(Exception, match="is for 9 observations and 2 actions; on this 3-joint arm the task has 11"):
-        compare(["pid", "sac"], cfg, episodes=1, ctrl_set={"sac": {"policy": "rl/policies/sac_seed42"}},
-                on_start=calls.append, on_done=lambda n, k: calls.append((n, k)))
-    assert calls == []
+    for workers in (1, 2):  # in this process, and before a pool of workers is started
+        calls = []
+        with pytest.raises(Exception, match="is for 9 observations and 2 actions; on this 3-joint arm the task"):
+            compare(["pid", "sac"], cfg, episodes=1, ctrl_set={"sac": {"policy": "rl/policies/sac_seed42"}},
+                    workers=workers, on_start=calls.append, on_done=lambda n, k, calls=calls: calls.append((n, k)))
+        assert calls == []
     out = tmp_path / "cmp"
     assert main(["compare", "--controllers", "pid,sac", "--episodes", "1", "--set", "arm.urdf=planar_3dof",
                  "--ctrl-set", "sac.policy=rl/policies/sac_seed42", "--out", str(out)]) == 2
