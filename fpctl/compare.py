@@ -149,7 +149,7 @@ def settings_with(name: str, config: Config, overrides: Mapping[str, Any] | None
         out of range, or a controller without settings.
     """
     cls = get_spec(name).load()
-    base, provenance = load_settings(cls.Settings, source, cls.settings_name or cls.name, arm=arm_name(config),
+    base, provenance = load_settings(cls.Settings, source, cls.settings_key(), arm=arm_name(config),
                                      config=config)
     if not overrides:
         return base, provenance
@@ -340,8 +340,7 @@ def _evaluate_in_chunks(units: list, config: Config, episodes: int, seed: int, s
             jobs.append(_Chunk(name, config, None if train_seed is None else {"seed": train_seed}, seed + start,
                                min(size, episodes - start), scenario, (overrides or {}).get(name)))
             owners.append(unit)
-    # The controllers that optimise are the long poles: start them first.
-    order = sorted(range(len(jobs)), key=lambda i: not get_spec(jobs[i].name).load().optimises)
+    order = optimising_first([job.name for job in jobs])
     parts: dict[int, ControllerResult] = {}
 
     def done(k: int, result: ControllerResult) -> None:
@@ -362,6 +361,12 @@ def _evaluate_in_chunks(units: list, config: Config, episodes: int, seed: int, s
                                         [s for c in chunks for s in c.seeds], info=info,
                                         plants=[p for c in chunks for p in c.plants])
     return merged
+
+
+def optimising_first(names: Sequence[str]) -> list[int]:
+    """The indices of ``names`` (controllers' jobs), the optimising controllers' first: they are the long poles
+    of a pool, so they start first; otherwise in order."""
+    return sorted(range(len(names)), key=lambda i: not get_spec(names[i]).load().optimises)
 
 
 def _over_seeds(name: str, per_seed: dict[int, ControllerResult]) -> ControllerResult:

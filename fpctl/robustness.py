@@ -41,7 +41,15 @@ from typing import Any
 
 from fpctl import executors
 from fpctl._io import finished_result, write_atomic, write_result
-from fpctl.compare import bound_notes, checked_ctrl_set, evaluate, md_table, row_name, settings_fingerprint
+from fpctl.compare import (
+    bound_notes,
+    checked_ctrl_set,
+    evaluate,
+    md_table,
+    optimising_first,
+    row_name,
+    settings_fingerprint,
+)
 from fpctl.config import Config, ConfigError
 from fpctl.controllers import get_spec
 from fpctl.metrics import CATALOGUE, mean_interval
@@ -244,8 +252,7 @@ def run_points(points: list[Point]) -> list[dict[str, Any]]:
 
 def _optimising_first(points: list[Point]) -> list[list[int]]:
     """Each point alone, the optimising controllers' first (the longest jobs start first)."""
-    order = sorted(range(len(points)), key=lambda i: not get_spec(points[i].controller).load().optimises)
-    return [[i] for i in order]
+    return [[i] for i in optimising_first([p.controller for p in points])]
 
 
 def run_plan(plan: Plan, executor: str = "local", *, workers: int | None = None, address: str | None = None,

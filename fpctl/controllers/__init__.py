@@ -195,7 +195,7 @@ def fingerprint(controller: str, config: Config | None = None, settings: Any = N
     cfg = config if config is not None else Config()
     arm = arm_name(cfg)
     cls = get_spec(controller).load()
-    loaded, provenance = load_settings(cls.Settings, None, cls.settings_name or cls.name, arm=arm, config=cfg)
+    loaded, provenance = load_settings(cls.Settings, None, cls.settings_key(), arm=arm, config=cfg)
     settings = loaded if settings is None else settings
     h = hashlib.sha256(json.dumps(asdict(settings), sort_keys=True, default=str).encode())
     if "file" in provenance:  # which shipped file (the arm's own or the paper's), and its bytes

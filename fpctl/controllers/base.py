@@ -70,12 +70,12 @@ class Controller:
     #: A reference row told each episode's simulated plant (:meth:`tell_plant`), not a controller a robot
     #: could run: the tables mark it as a bound.
     oracle: ClassVar[bool] = False
-    #: Whose shipped settings it loads (``baselines/<name>.toml``); empty: its own name's.
+    #: Whose shipped settings it loads (``baselines/<name>.toml``); empty: its own name's (:meth:`settings_key`).
     settings_name: ClassVar[str] = ""
 
     def __init__(self, config: Config | None = None, settings: Any = None) -> None:
         self.config = config if config is not None else Config()
-        self.settings, self.provenance = load_settings(type(self).Settings, settings, self.settings_name or self.name,
+        self.settings, self.provenance = load_settings(type(self).Settings, settings, self.settings_key(),
                                                        arm=arm_name(self.config), config=self.config)
         self.solve_times: list[float] = []
         self._tare = ForceTare()
@@ -122,6 +122,11 @@ class Controller:
         return {}
 
     # -- what the experiments ask of a controller class (fpctl tune, fpctl sweep) --------------------------
+
+    @classmethod
+    def settings_key(cls) -> str:
+        """The name its shipped settings are filed under: :attr:`settings_name`, else :attr:`name`."""
+        return cls.settings_name or cls.name
 
     @classmethod
     def search_space(cls) -> dict[str, tuple[float, float]]:
