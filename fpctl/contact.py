@@ -65,8 +65,9 @@ class _FloatOps:
         return math.copysign(1.0, a) if a != 0.0 else 0.0
 
 
-class _CasadiOps:
-    """The same operations on CasADi expressions (compiled simulator, MPC)."""
+class CasadiOps:
+    """The same operations on CasADi expressions (compiled simulator, MPC), and those the drives need
+    (:func:`fpctl.physics.drive`)."""
 
     def __init__(self) -> None:
         import casadi as ca
@@ -76,6 +77,8 @@ class _CasadiOps:
         self.fmin = ca.fmin
         self.pow = lambda a, n: a**n
         self.sign = ca.sign
+        self.abs = ca.fabs
+        self.logical_and = ca.logic_and
 
 
 @dataclass(frozen=True)
@@ -121,7 +124,7 @@ class ContactLaw:
             # A wall whose numbers are CasADi symbols (the law is fixed).
             wall = SimpleNamespace(model=self.wall.model,
                                    **{name: parameters[i] for i, name in enumerate(WALL_PARAMETERS)})
-        return self._law(x, vx, vy, _CasadiOps(), wall)
+        return self._law(x, vx, vy, CasadiOps(), wall)
 
     def parameters(self) -> list[float]:
         """This wall's numbers in the order of :data:`WALL_PARAMETERS`."""

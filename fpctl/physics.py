@@ -63,7 +63,7 @@ import numpy as np
 import pinocchio as pin
 
 from fpctl._codegen import load_compiled
-from fpctl.contact import WALL_PARAMETERS, ContactLaw
+from fpctl.contact import WALL_PARAMETERS, CasadiOps, ContactLaw
 from fpctl.model import ArmModel, CasadiArm, InertialLayout, inertial_parameters
 
 __all__ = ["BACKENDS", "DRIVE_BAND", "CompiledStepper", "PinocchioStepper", "drive", "make_stepper",
@@ -75,43 +75,14 @@ DRIVE_BAND = 0.1
 
 
 class _ArrayOps:
-    """Element-wise operations on NumPy arrays (the reference stepper)."""
+    """Element-wise operations on NumPy arrays (the reference stepper's drives; the CasADi ones are
+    :class:`fpctl.contact.CasadiOps`)."""
 
     where = staticmethod(np.where)
     abs = staticmethod(np.abs)
+    fmax = staticmethod(np.maximum)
+    fmin = staticmethod(np.minimum)
     logical_and = staticmethod(np.logical_and)
-
-    @staticmethod
-    def clip(x: Any, lo: float, hi: float) -> Any:
-        return np.clip(x, lo, hi)
-
-
-class _SymbolicOps:
-    """The same on CasADi expressions (the compiled stepper)."""
-
-    @staticmethod
-    def where(c: Any, a: Any, b: Any) -> Any:
-        import casadi as ca
-
-        return ca.if_else(c, a, b)
-
-    @staticmethod
-    def abs(x: Any) -> Any:
-        import casadi as ca
-
-        return ca.fabs(x)
-
-    @staticmethod
-    def logical_and(a: Any, b: Any) -> Any:
-        import casadi as ca
-
-        return ca.logic_and(a, b)
-
-    @staticmethod
-    def clip(x: Any, lo: float, hi: float) -> Any:
-        import casadi as ca
-
-        return ca.fmin(ca.fmax(x, lo), hi)
 
 
 def semi_implicit_euler(q: Any, v: Any, a: Any, h: float) -> tuple[Any, Any]:
@@ -128,7 +99,7 @@ def drive(tau: Any, v: Any, limit: Any, tau_max: Any, ops: Any = _ArrayOps, stif
     Returns the torque they let through of ``tau``, evaluated at ``v``, and
     ``stiffness_scale`` times ``K_i`` of the joints on the cap's slope (0
     elsewhere), whose part ``-K_i h a_i`` is integrated implicitly. ``ops`` is
-    ``_ArrayOps`` (NumPy) or ``_SymbolicOps`` (CasADi).
+    ``_ArrayOps`` (NumPy) or :class:`fpctl.contact.CasadiOps`.
 
     A joint whose speed limit is 1 rad/s and effort limit 10 N m, pushed with 8 N m
     along its motion: at rest, at 95 % of the limit (on the slope), at 120 % (braking):
@@ -141,7 +112,7 @@ def drive(tau: Any, v: Any, limit: Any, tau_max: Any, ops: Any = _ArrayOps, stif
     band = DRIVE_BAND * limit
     s = ops.where(v >= 0.0, 1.0, -1.0)
     speed = ops.abs(v)
-    cap = tau_max * ops.clip((limit - speed) / band, -1.0, 1.0)
+    cap = tau_max * ops.fmin(ops.fmax((limit - speed) / band, -1.0), 1.0)
     capped = s * tau > cap
     slope = ops.logical_and(capped, speed < (1.0 + DRIVE_BAND) * limit)
     return ops.where(capped, s * cap, tau), ops.where(slope, stiffness_scale * tau_max / band, 0.0)
@@ -374,7 +345,7 @@ class CompiledStepper(PinocchioStepper):
 
         def drives_at(v: Any) -> tuple[Any, Any]:  # the same kernel as PinocchioStepper._drive
             limit, tau_max = (ca.DM(a) for a in drives)
-            return drive(tau, v, limit, tau_max, _SymbolicOps, stiffness_scale=h)
+            return drive(tau, v, limit, tau_max, CasadiOps(), stiffness_scale=h)
 
         q, v = s[:n], s[n:]
         for _ in range(substeps):
