@@ -52,9 +52,9 @@ from fpctl.resources import source_commit
 from fpctl.rollout import run_episode
 from fpctl.scenario import Scenario, generator
 
-__all__ = ["PAPER", "ControllerResult", "build", "checked_ctrl_set", "compare", "designed_lines", "evaluate", "markdown_table",
-           "md_table", "overridden", "paper_rows_absent", "recorded_absent", "settings_fingerprint", "settings_with",
-           "solve_time_lines"]
+__all__ = ["PAPER", "ControllerResult", "bound_notes", "build", "checked_ctrl_set", "compare", "designed_lines",
+           "evaluate", "is_bound", "markdown_table", "md_table", "optimising_first", "overridden", "paper_rows_absent",
+           "recorded_absent", "row_name", "settings_fingerprint", "settings_with", "solve_time_lines"]
 
 #: The paper's reported greedy results (task §9).
 PAPER = {
