@@ -3,12 +3,12 @@
 All train on ``fpctl/ForcePosition-v0`` (curriculum on) with one gradient step per
 environment step, batch 256 and the same layer sizes (256, 256, 128); plain SB3's
 ``SAC("MlpPolicy")`` has no LayerNorm and one learning rate, PaperSAC has the
-paper's networks and two. PaperSAC runs with its eager gradient step
-(``fast_update = false``, and what ``compile = "auto"`` runs in a short run),
-with :class:`fpctl.learn.fast.FastUpdate`'s step uncompiled and compiled, and as
-``fpctl train --seeds`` (``--seeds`` seeds stacked in one process,
-:class:`fpctl.train.SeedStack`; its rate the environment steps of all seeds),
-each in float32 and with bfloat16 products side by side.
+paper's networks and two. PaperSAC runs with stable-baselines3's own gradient
+step (``fast_update = false``, float32 only) and with
+:class:`fpctl.learn.fast.FastUpdate`'s step uncompiled (what ``compile = "auto"``
+runs in a short run) and compiled, each in float32 and with bfloat16 products side
+by side. ``fpctl train --seeds`` trains each seed in a process of its own, so its
+rate in all is one seed's times the seeds trained at a time.
 
 The CPU comes first (:func:`fpctl.cpu.describe`): these rates hold for it only.
 After ``--warmup`` steps (random actions for the first half, then updates) the
@@ -30,7 +30,7 @@ whole-process comparisons, e.g.::
 
 Usage::
 
-    python benchmarks/sac_train.py [--steps 200] [--repeats 10] [--threads 1] [--seeds 3] [--formats float32]
+    python benchmarks/sac_train.py [--steps 200] [--repeats 10] [--threads 1] [--formats float32]
     python benchmarks/sac_train.py --process STEPS [--threads 1]
 """
 
@@ -43,7 +43,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 import torch as th
 from rich.console import Console
@@ -55,7 +54,6 @@ from fpctl.env import ForcePositionEnv
 from fpctl.learn.fast import private_compile_cache
 from fpctl.learn.sac import PaperSAC
 from fpctl.learn.settings import COMPILE_PAYBACK, SACSettings, load_sac_settings
-from fpctl.train import SeedStack
 
 SB3 = "stable-baselines3 SAC(MlpPolicy)"
 FORMATS = ("float32", "bfloat16")
@@ -68,83 +66,56 @@ def sb3_model(learning_starts: int) -> SAC:
 
 
 class _Learner:
-    """One agent: ``advance(n)`` trains ``n`` more environment steps (per seed); ``seeds`` it trains."""
+    """One agent: ``advance(n)`` trains ``n`` more environment steps."""
 
-    def __init__(self, kind: str, bf16: bool, warmup: int, seeds: int, tmp: Path) -> None:
+    def __init__(self, kind: str, bf16: bool, warmup: int) -> None:
         starts = warmup // 2
-        self.stack, self.seeds = None, seeds
-        fast, compiled = kind in ("fast", "compiled", "stack", "stack_eager"), kind in ("compiled", "stack")
-        s = SACSettings(learning_starts=starts, bf16=bf16, fast_update=fast, compile=compiled,
+        s = SACSettings(learning_starts=starts, bf16=bf16, fast_update=kind != "sb3_step", compile=kind == "compiled",
                         eval_every=10**8, checkpoint_every=10**8)
-        if kind == "sb3":
-            self.model = sb3_model(starts)
-        elif kind.startswith("stack"):  # no evaluations or checkpoints inside the timed steps
-            self.stack = SeedStack(tmp / f"{kind}{int(bf16)}", list(range(seeds)), 10**8, settings=s).__enter__()
-        else:
-            self.model = PaperSAC(ForcePositionEnv(curriculum=True), s, seed=0)
-            if kind == "fast":  # FastUpdate, not compiled (what a short --seeds run takes, for one seed)
-                from fpctl.learn.fast import FastUpdate
-
-                self.model._fast = FastUpdate(self.model, compile=False)
+        self.model = sb3_model(starts) if kind == "sb3" else PaperSAC(ForcePositionEnv(curriculum=True), s, seed=0)
         self.advance(starts)  # random actions, no update
 
     def advance(self, n: int) -> float:
         """Train ``n`` more steps; their seconds."""
         t0 = time.perf_counter()
-        if self.stack is None:
-            self.model.learn(n, reset_num_timesteps=False)
-        else:
-            self.stack.run(self.stack.step + n)
+        self.model.learn(n, reset_num_timesteps=False)
         return time.perf_counter() - t0
-
-    def close(self) -> None:
-        if self.stack is not None:
-            self.stack.__exit__(None, None, None)
 
 
 def first_update(args: argparse.Namespace) -> None:
     """Print the seconds of a fresh agent's first update (``--first-update KIND FORMAT``): its compile."""
     kind, fmt = args.first_update
-    with tempfile.TemporaryDirectory() as tmp:
-        learner = _Learner(kind, fmt == "bfloat16", args.warmup, args.seeds, Path(tmp))
-        print(learner.advance(1))
-        learner.close()
+    print(_Learner(kind, fmt == "bfloat16", args.warmup).advance(1))
 
 
 def compile_times(kind: str, fmt: str, args: argparse.Namespace) -> tuple[float, float]:
     """The first update's seconds in two fresh processes sharing a new compile cache: empty, then filled."""
     with tempfile.TemporaryDirectory(prefix="fpctl-bench-inductor-") as cache:
-        cmd = [sys.executable, __file__, "--first-update", kind, fmt, "--warmup", str(args.warmup), "--seeds",
-               str(args.seeds), "--threads", str(args.threads)]
+        cmd = [sys.executable, __file__, "--first-update", kind, fmt, "--warmup", str(args.warmup), "--threads",
+               str(args.threads)]
         env = os.environ | {"TORCHINDUCTOR_CACHE_DIR": cache}
         runs = [subprocess.run(cmd, env=env, check=True, capture_output=True, text=True) for _ in range(2)]
     return float(runs[0].stdout.split()[-1]), float(runs[1].stdout.split()[-1])
 
 
 def bench(args: argparse.Namespace) -> None:
-    n = args.seeds
     formats = args.formats
     rows = {SB3: {"float32": "sb3"},
-            "fpctl PaperSAC, eager step (fast_update=false; compile=auto in short runs)": dict.fromkeys(formats, "eager"),
-            "fpctl PaperSAC, FastUpdate uncompiled (compile=false)": dict.fromkeys(formats, "fast"),
-            "fpctl PaperSAC, FastUpdate compiled (compile=true; auto in long runs)": dict.fromkeys(formats, "compiled"),
-            f"fpctl train --seeds, {n} seeds stacked, uncompiled (steps/s in all)": dict.fromkeys(formats, "stack_eager"),
-            f"fpctl train --seeds, {n} seeds stacked, compiled (steps/s in all)": dict.fromkeys(formats, "stack")}
+            "fpctl PaperSAC, stable-baselines3's step (fast_update=false)": {"float32": "sb3_step"},
+            "fpctl PaperSAC, FastUpdate uncompiled (compile=false; auto in short runs)": dict.fromkeys(formats, "fast"),
+            "fpctl PaperSAC, FastUpdate compiled (compile=true; auto in long runs)": dict.fromkeys(formats, "compiled")}
     kinds = {(name, fmt): kind for name, by_format in rows.items() for fmt, kind in by_format.items()}
-    compiled = {key: compile_times(kind, key[1], args) for key, kind in kinds.items() if kind in ("compiled", "stack")}
-    with tempfile.TemporaryDirectory() as tmp:
-        learners = {}
-        for key, kind in kinds.items():
-            learners[key] = _Learner(kind, key[1] == "bfloat16", args.warmup, n, Path(tmp))
-            learners[key].advance(args.warmup - args.warmup // 2)
-        rates: dict[tuple[str, str], list[float]] = {key: [] for key in learners}
-        for _ in range(args.repeats):
-            for key, learner in learners.items():
-                rates[key].append(learner.seeds * args.steps / learner.advance(args.steps))
-        for learner in learners.values():
-            learner.close()
+    compiled = {key: compile_times(kind, key[1], args) for key, kind in kinds.items() if kind == "compiled"}
+    learners = {}
+    for key, kind in kinds.items():
+        learners[key] = _Learner(kind, key[1] == "bfloat16", args.warmup)
+        learners[key].advance(args.warmup - args.warmup // 2)
+    rates: dict[tuple[str, str], list[float]] = {key: [] for key in learners}
+    for _ in range(args.repeats):
+        for key, learner in learners.items():
+            rates[key].append(args.steps / learner.advance(args.steps))
     rate = {key: statistics.median(r) for key, r in rates.items()}
-    step_s = {key: learners[key].seeds / rate[key] for key in learners}  # one environment step of each seed
+    step_s = {key: 1.0 / rate[key] for key in learners}  # one environment step
     compile_s = {key: (cold - step_s[key], warm - step_s[key]) for key, (cold, warm) in compiled.items()}
     base = rate[SB3, "float32"]
     default = load_sac_settings()
@@ -186,7 +157,6 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=10, help="timed stretches of each agent, taken in turns")
     ap.add_argument("--warmup", type=int, default=600)
     ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--seeds", type=int, default=3, help="seeds of the stacked run (fpctl train --seeds)")
     ap.add_argument("--process", type=int, metavar="STEPS",
                     help="train plain SB3 alone for STEPS steps (a whole-process baseline)")
     ap.add_argument("--formats", default="",

@@ -52,7 +52,7 @@ from fpctl.metrics import OFFSET_HEIGHT, episode_metrics, height_offsets
 from fpctl.rollout import Recorder, record
 from fpctl.scenario import Scenario
 
-__all__ = ["RUN_FILES", "CheckpointNotFound", "RunExists", "SeedStack", "TrainError", "evaluate_greedy",
+__all__ = ["RUN_FILES", "CheckpointNotFound", "RunExists", "TrainError", "evaluate_greedy",
            "export_checkpoint", "recover_run", "train", "train_seeds"]
 
 EPISODE_FIELDS = ["step", "episode", "return", "pos_error", "force_error", "contact_ratio", "near_wall"]
@@ -194,7 +194,7 @@ class _Run:
         self.eval_rows: list[dict[str, Any]] = []  # the greedy evaluations so far (the run's health)
         self.warned = False
 
-    def checkpoint(self, model: Any, step: int, pending_update: bool, generators: Any = None) -> None:
+    def checkpoint(self, model: Any, step: int, pending_update: bool) -> None:
         """Write the checkpoint folder as a whole (a new one beside, then swapped in: :func:`fpctl._io.swap_in`)."""
         from fpctl.learn import checkpoint
 
@@ -202,7 +202,7 @@ class _Run:
         shutil.rmtree(tmp, ignore_errors=True)
         env_rng = self.env.get_wrapper_attr("before_reset") if self.env is not None else None
         try:
-            checkpoint.save(model, tmp, step, self.seed, env_rng, pending_update, generators)
+            checkpoint.save(model, tmp, step, self.seed, env_rng, pending_update)
         except OSError as exc:  # a full disk: the last checkpoint is kept; the error names where it is
             shutil.rmtree(tmp, ignore_errors=True)
             if isinstance(exc.filename, str) and exc.filename.startswith(str(tmp)):
@@ -540,191 +540,112 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
                        machine)
 
 
-def _seed_generators(seed: int) -> tuple[Any, np.random.Generator]:
-    """A stacked run's own generators for one seed: of the policy's noise (torch) and of its minibatches."""
-    import torch as th
-
-    seq = np.random.SeedSequence([int(seed), 0x5AC])
-    noise = th.Generator().manual_seed(int(seq.generate_state(1, np.uint64)[0] >> np.uint64(1)))
-    return noise, np.random.default_rng(seq)
+def _train_one(job: dict[str, Any]) -> dict[str, Any]:
+    """One seed of :func:`train_seeds`, in a worker: :func:`train`, quiet (the parent draws the bars)."""
+    return train(job["out"], seed=job["seed"], steps=job["steps"], config=job["config"], settings=job["settings"],
+                 resume=job["resume"], progress=False, tensorboard=job["tensorboard"], scenario=job["scenario"],
+                 overwrite=job["overwrite"])
 
 
-class SeedStack:
-    """Several seeds' training runs side by side in one process (what ``fpctl train --seeds`` runs).
+def _check_seed_folder(folder: Path, seed: int, resume: bool, overwrite: bool) -> None:
+    """Refuse, before any seed starts, what :func:`train` would refuse in ``folder``; changes nothing."""
+    from fpctl.learn import checkpoint
 
-    Each seed has its own environment, replay buffer, generators, networks and
-    optimisers, and its own run folder ``out/seed<N>`` with what :func:`train`
-    writes (logs, checkpoints, ``settings.json``, the exported policy); a seed's
-    run is one that :func:`train` could have given, in distribution (not bit for
-    bit: its noise and minibatches come from generators of its own). The gradient
-    steps of all seeds are one stacked computation
-    (:class:`fpctl.learn.fast.FastUpdate`), in which no seed's numbers reach
-    another's: a seed trained beside others ends with the weights it has trained
-    alone. Use it as a context manager (it holds the folders' locks); :meth:`run`
-    trains up to a step, :meth:`finish` writes the final checkpoints and policies.
-    ``folders`` puts the seeds' runs elsewhere than ``out/seed<N>`` (one per seed,
-    in order; ``out`` is then neither used nor locked), as the sweep does.
-    """
+    if resume:
+        try:
+            state = checkpoint.read_state(folder / "checkpoint")
+        except checkpoint.MissingCheckpoint:
+            raise CheckpointNotFound(f"--resume: no checkpoint in {folder / 'checkpoint'}") from None
+        except checkpoint.CheckpointError as exc:
+            raise TrainError(f"--resume: {exc}") from None
+        if state["seed"] != seed:
+            raise TrainError(f"--resume: {folder / 'checkpoint'} is of seed {state['seed']}, not {seed}")
+    elif not overwrite:
+        _Run(folder, Config(), SACSettings(), seed).start(overwrite=False)
 
-    def __init__(self, out: str | Path, seeds: list[int], total: int, config: Config | None = None,
-                 settings: SACSettings | None = None, resume: bool = False,
-                 scenario: Scenario | None = None, folders: list[str | Path] | None = None,
-                 overwrite: bool = False) -> None:
-        import contextlib
 
-        self.config, self.settings = config or Config(), settings or load_sac_settings()
-        self.seeds = [int(x) for x in seeds]
-        if not self.seeds or len(set(self.seeds)) != len(self.seeds):
-            raise TrainError(f"--seeds: give distinct seeds, got {self.seeds}")
-        if not self.settings.fast_update:
-            raise TrainError("--seeds trains the seeds as one stacked step: it needs fast_update = true")
-        self.out, self.total, self.resume, self.overwrite = Path(out), int(total), resume, overwrite
-        if folders is not None and len(folders) != len(self.seeds):
-            raise TrainError(f"SeedStack: {len(folders)} folders for {len(self.seeds)} seeds")
-        self.folders = None if folders is None else [Path(f) for f in folders]
-        self.scenario = scenario
-        self._stack = contextlib.ExitStack()
+def _last_row(path: Path) -> dict[str, str] | None:
+    """The last complete row of a run's CSV log that another process is writing, or None."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            header = fh.readline()
+            last = None
+            for line in fh:
+                if line.endswith("\n"):
+                    last = line
+    except OSError:
+        return None
+    if not header or last is None:
+        return None
+    return next(csv.DictReader(io.StringIO(header + last)), None)
 
-    def __enter__(self) -> SeedStack:
-        import torch as th
 
-        from fpctl.learn.fast import FastUpdate, actor_params
-        from fpctl.learn.sac import PaperSAC
-
-        s, cfg = self.settings, self.config
-        for folder in [self.out] if self.folders is None else self.folders:
-            check_output(folder)
-        if self.folders is None:  # out/seed<N>; a caller that names the folders holds what is above them
-            self._stack.enter_context(folder_lock(self.out))
-        th.set_num_threads(s.threads)
-        self.plain = self.scenario.to_plain() if self.scenario is not None else None
-        self.runs, self.models, self.gens, self.obs = [], [], [], []
-        for k, seed in enumerate(self.seeds):
-            folder = self.out / f"seed{seed}" if self.folders is None else self.folders[k]
-            self._stack.enter_context(folder_lock(folder))
-            env = _training_env(cfg, s, self.scenario)
-            run = _Run(folder, cfg, s, seed, env)
-            run.recover()
-            if not self.resume:
-                run.start(self.overwrite)
-            noise, sampler = _seed_generators(seed)
-            if self.resume:
-                model, state, reset_seed = run.resume()
-                try:
-                    noise.set_state(state["noise_state"])
-                    sampler.bit_generator.state = state["rng"]["sampler"]
-                except (KeyError, TypeError, ValueError, RuntimeError) as exc:
-                    raise TrainError(f"--resume: {run.ckpt} is not a checkpoint of a --seeds run "
-                                     f"(no generator state: {exc})") from None
-            else:
-                model = PaperSAC(env, s, seed=seed)
-                reset_seed = seed
-            run.model, run.greedy = model, _greedy(model, s, cfg)
-            run.trained_greedy = _greedy(model, s, cfg, trained=True) if model.actor_average is not None else None
-            self.machine = _machine(s, s.updates(model.num_timesteps - int(model.pending_update), self.total))
-            run.write_settings(self.total, self.plain, self.machine, stacked_with=self.seeds)
-            run.open_logs(model.num_timesteps if self.resume else None)
-            self.runs.append(run)
-            self.models.append(model)
-            self.gens.append((noise, sampler))
-            self.obs.append(env.reset(seed=reset_seed)[0])
-        done = {m.num_timesteps for m in self.models}
-        if len(done) != 1:
-            raise TrainError(f"--resume: the seeds' checkpoints are at different steps {sorted(done)}")
-        self.step = self.first = done.pop()
-        self.update = FastUpdate(self.models, compile=self.machine["compiled"], generators=self.gens)
-        self._actors = [p for m in self.models for p in actor_params(m.actor)]
-        if any(m.pending_update for m in self.models):
-            self._gradient_steps()
-            for m in self.models:
-                m.pending_update = False
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        for run in getattr(self, "runs", []):
-            run.close_logs()
-        self._stack.close()
-
-    def _gradient_steps(self) -> None:
-        for _ in range(self.settings.gradient_steps):
-            self.update(self.settings.batch_size)
-            for m in self.models:
-                m.average_actor()
-        for m in self.models:
-            m._n_updates += self.settings.gradient_steps
-
-    def _actions(self) -> np.ndarray:
-        """Every seed's stochastic action at its observation, noise from its own generator."""
-        import torch as th
-
-        from fpctl.learn.fast import sample_actions
-
-        with th.no_grad():
-            x = th.as_tensor(np.stack(self.obs), dtype=th.float32).unsqueeze(1)
-            shape = (1, self.models[0].action_space.shape[0])
-            eps = th.stack([th.empty(shape).normal_(generator=g) for g, _ in self.gens])
-            return sample_actions(self._actors, x, eps)[0][:, 0].numpy()
-
-    def run(self, until: int) -> None:
-        """Train every seed up to step ``until`` (logged, evaluated and checkpointed as :func:`train` does)."""
-        s = self.settings
-        for step in range(self.step + 1, until + 1):
-            actions = self._actions() if step > s.learning_starts else None  # SB3: random ones until then
-            for i, (run, model) in enumerate(zip(self.runs, self.models)):
-                a = model.action_space.sample() if actions is None else actions[i]
-                nobs, reward, term, trunc, info = run.env.step(a)
-                end = bool(term or trunc)
-                model.replay_buffer.add(self.obs[i][None], nobs[None], np.asarray(a)[None], np.array([reward]),
-                                        np.array([end]), [info | {"TimeLimit.truncated": bool(trunc and not term)}])
-                model.num_timesteps = step
-                run.record_step(step, float(reward), info, end)
-                if end:
-                    model._episode_num += 1
-                    nobs = run.env.reset()[0]
-                self.obs[i] = nobs
-            if step % s.checkpoint_every == 0:
-                for run, model, g in zip(self.runs, self.models, self.gens):
-                    run.checkpoint(model, step, step > s.learning_starts, g)
-            if step > s.learning_starts:
-                self._gradient_steps()
-            self.step = step
-
-    def finish(self, elapsed: float) -> dict[int, dict[str, Any]]:
-        """The final checkpoints (no update pending) and each seed's exported policy; their metadata."""
-        for run in self.runs:
-            run.close_logs()
-        speed = {"steps_per_second": len(self.models) * (self.step - self.first) / max(elapsed, 1e-9),
-                 "stacked_with": self.seeds}
-        if self.update.failure is not None:
-            self.machine = _fell_back(self.machine, self.update.failure)
-            for run in self.runs:
-                run.write_settings(self.total, self.plain, self.machine, stacked_with=self.seeds)
-        metas = {}
-        for run, model, g in zip(self.runs, self.models, self.gens):
-            run.checkpoint(model, self.step, False, g)
-            metas[run.seed] = _export(model, run.out / "policy", self.config, run.seed, self.step,
-                                      self.settings.eval_episodes, speed, self.plain, self.machine)
-        return metas
+def _watch(folders: dict[int, Path], total: int, bar: Any, tasks: dict[int, Any], stop: Any) -> None:
+    """Until ``stop`` is set: each seed's bar from its run's logs (its last episode and evaluation)."""
+    while True:
+        for seed, folder in folders.items():
+            ep, ev = _last_row(folder / "episodes.csv"), _last_row(folder / "evals.csv")
+            if ep is None:
+                continue
+            info = f"return {float(ep['return']):8.1f}  contact {float(ep['contact_ratio']):.3f}"
+            if ev is not None:
+                info += f"  | eval pos {float(ev['pos_error']):.4f} m contact {float(ev['contact_ratio']):.3f}"
+            bar.update(tasks[seed], completed=min(int(ep["step"]), total), info=info)
+        if stop.wait(1.0):
+            return
 
 
 def train_seeds(out: str | Path, seeds: list[int], steps: int | None = None, config: Config | None = None,
                 settings: SACSettings | None = None, resume: bool = False, progress: bool = True,
-                scenario: Scenario | None = None, overwrite: bool = False) -> dict[int, dict[str, Any]]:
-    """Train several seeds side by side in one process (:class:`SeedStack`); each seed's final metadata.
+                scenario: Scenario | None = None, overwrite: bool = False, workers: int | None = None,
+                tensorboard: bool = False) -> dict[int, dict[str, Any]]:
+    """Train several seeds, each the run :func:`train` gives it, in parallel processes; each seed's metadata.
 
-    ``resume=True`` continues every seed from its checkpoint (they are taken at the same steps);
-    ``overwrite`` starts afresh in seed folders that hold runs (else refused, as :func:`train` does).
+    Seed ``N`` trains in ``out/seed<N>`` exactly as ``train(out / f"seed{N}", N, ...)`` would (the
+    same numbers), one process per seed, ``workers`` at a time (default: one per CPU core, at most
+    one per seed; 1 trains them one after another in this process). Every folder is checked before
+    the first seed starts (:class:`RunExists`, :class:`CheckpointNotFound`, :class:`TrainError`, as
+    :func:`train` raises them). ``resume=True`` continues every seed from its checkpoint;
+    ``overwrite`` starts afresh in seed folders that hold runs. The progress display has a bar per
+    seed, read from the runs' logs.
     """
+    import os
+    import threading
+
+    from fpctl.executors import run
+
     s = settings or load_sac_settings()
+    cfg = config or Config()
+    seeds = [int(x) for x in seeds]
+    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
+        raise TrainError(f"--seeds: give distinct non-negative seeds, got {seeds}")
     total = int(steps if steps is not None else s.steps)
-    with SeedStack(out, seeds, total, config, s, resume, scenario, overwrite=overwrite) as stack:
-        t0 = time.perf_counter()
+    out = check_output(out)
+    folders = {seed: out / f"seed{seed}" for seed in seeds}
+    n = max(1, min(workers or os.cpu_count() or 1, len(seeds)))
+    jobs = [{"out": folders[seed], "seed": seed, "steps": total, "config": cfg, "settings": s, "resume": resume,
+             "tensorboard": tensorboard, "scenario": scenario, "overwrite": overwrite} for seed in seeds]
+    metas: dict[int, dict[str, Any]] = {}
+    with folder_lock(out):
+        for seed, folder in folders.items():
+            _check_seed_folder(check_output(folder), seed, resume, overwrite)
+        stop = threading.Event()
         with _progress(progress) as bar:
-            for run in stack.runs:
-                run.bar, run.task = bar, bar.add_task(f"seed {run.seed}", total=total, completed=stack.step,
-                                                      info="")
-            stack.run(total)
-        return stack.finish(time.perf_counter() - t0)
+            tasks = {seed: bar.add_task(f"seed {seed}", total=total, completed=0, info="") for seed in seeds}
+            watcher = threading.Thread(target=_watch, args=(folders, total, bar, tasks, stop), daemon=True,
+                                       name="fpctl-train-progress")
+            watcher.start()
+
+            def done(i: int, meta: dict[str, Any]) -> None:
+                metas[seeds[i]] = meta
+                bar.update(tasks[seeds[i]], completed=total)
+
+            try:
+                run(_train_one, jobs, done, workers=n)
+            finally:
+                stop.set()
+                watcher.join()
+    return {seed: metas[seed] for seed in seeds}
 
 
 def export_checkpoint(run_dir: str | Path, out: str | Path, eval_episodes: int | None = None) -> dict[str, Any]:

@@ -11,16 +11,13 @@ import os
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 import torch as th
-from stable_baselines3.common.logger import configure
 from torch._dynamo.exc import BackendCompilerFailed
 from torch._inductor.exc import CppCompileError
 
 from fpctl.env import ForcePositionEnv
 from fpctl.learn import fast
-from fpctl.learn.fast import FastUpdate
 from fpctl.learn.sac import PaperSAC
 from fpctl.learn.settings import SACSettings
 
@@ -116,40 +113,12 @@ def test_a_step_that_cannot_compile_trains_on_with_the_eager_step(loss, where, e
     model = _trained(compile=True)
     assert capfd.readouterr().err == LINE.format(REASON)
     assert model._n_updates == eager._n_updates == STEPS
-    assert model._fast is None and model._compile_failure == REASON
+    assert not model._fast.compiled and model._fast.failure == model._compile_failure == REASON
     tried = ["critic_loss"] if where == "compile" else ["critic_loss", "actor_loss"]
     assert built == tried
     _assert_same(model, eager)
     model.learn(3, reset_num_timesteps=False)  # a later learn() long enough to compile does not try again
     assert model._n_updates == STEPS + 3 and capfd.readouterr().err == "" and built == tried
-
-
-def test_stacked_seeds_fall_back_to_the_same_step_eagerly(monkeypatch, capfd):
-    """:class:`FastUpdate` with its own generators (``fpctl train --seeds``): a failed first compiled step
-    leaves models and generators as they were and takes the uncompiled step, the same as one never compiled."""
-
-    def pair():
-        models = []
-        for seed in (1, 2):
-            m = PaperSAC(ForcePositionEnv(curriculum=True), SACSettings(**TINY), seed=seed)
-            m.learn(TINY["learning_starts"])  # random actions into the buffer, no update yet
-            m.set_logger(configure(None, []))
-            models.append(m)
-        return models, [(th.Generator().manual_seed(s), np.random.default_rng(s)) for s in (1, 2)]
-
-    ref_models, ref_gens = pair()
-    ref = FastUpdate(ref_models, compile=False, generators=ref_gens)
-    monkeypatch.setattr(th, "compile", _broken_compile("actor_loss", "forward", []))
-    models, gens = pair()
-    update = FastUpdate(models, compile=True, generators=gens)
-    capfd.readouterr()
-    for _ in range(3):
-        assert th.equal(update(TINY["batch_size"]), ref(TINY["batch_size"]))
-    assert capfd.readouterr().err == LINE.format(REASON) and not update.compiled and update.failure == REASON
-    for a, b in zip(models, ref_models):
-        _assert_same(a, b)
-    for (g, rng), (g_ref, rng_ref) in zip(gens, ref_gens):
-        assert th.equal(g.get_state(), g_ref.get_state()) and rng.bit_generator.state == rng_ref.bit_generator.state
 
 
 def test_a_compiled_step_that_works_is_kept(monkeypatch):
@@ -195,7 +164,7 @@ def test_no_cpp_compiler_in_a_fresh_process(tmp_path):
         "    return m\n"
         "eager, model = run(False), run(True)\n"
         "a, b = eager.policy.state_dict(), model.policy.state_dict()\n"
-        "print(model._n_updates, model._fast is None, all(torch.equal(a[k], b[k]) for k in a))\n"
+        "print(model._n_updates, not model._fast.compiled, all(torch.equal(a[k], b[k]) for k in a))\n"
     )
     done = subprocess.run([sys.executable, "-c", script], env=env, cwd=tmp_path, capture_output=True, text=True,
                           timeout=600, check=False)

@@ -14,7 +14,7 @@ import pytest
 import torch as th
 from torch import nn
 
-from fpctl.config import Config
+from fpctl.config import Config, ConfigError
 from fpctl.env import ForcePositionEnv
 from fpctl.learn.policy import PolicyError, load_policy
 from fpctl.learn.sac import PaperSAC
@@ -379,9 +379,8 @@ def test_training_on_a_scenario_records_it(tmp_path):
     assert exported["training"]["scenario"]["name"] == "randomized"
 
 
-@pytest.mark.parametrize("fast_update, compiled, n_steps", [(True, False, 1), (True, True, 1), (True, False, 3),
-                                                             (False, False, 3)])
-def test_the_fast_step_is_stable_baselines3s_step(fast_update, compiled, n_steps):
+@pytest.mark.parametrize("compiled, n_steps", [(False, 1), (True, 1), (False, 3)])
+def test_the_fast_step_is_stable_baselines3s_step(compiled, n_steps):
     """One gradient step of fpctl.learn.fast equals stable-baselines3's own SAC.train step in float32, from the
     same weights, minibatch and noise: every loss, every gradient, and (eagerly) the weights after Adam; with
     n-step returns too (stable-baselines3's NStepReplayBuffer, each sample's own discount)."""
@@ -391,8 +390,8 @@ def test_the_fast_step_is_stable_baselines3s_step(fast_update, compiled, n_steps
 
     from fpctl.learn.fast import FastUpdate
 
-    s = SACSettings(learning_starts=300, buffer_size=2000, batch_size=256, fast_update=fast_update, bf16=False,
-                    compile=compiled, n_steps=n_steps)
+    s = SACSettings(learning_starts=300, buffer_size=2000, batch_size=256, bf16=False, compile=compiled,
+                    n_steps=n_steps)
     fast = PaperSAC(ForcePositionEnv(curriculum=True), s, seed=0)
     fast.learn(300)  # random actions into the buffer, no update yet
     assert isinstance(fast.replay_buffer, NStepReplayBuffer) == (n_steps > 1)
@@ -404,8 +403,7 @@ def test_the_fast_step_is_stable_baselines3s_step(fast_update, compiled, n_steps
     ref.replay_buffer = fast.replay_buffer
     for m in (fast, ref):
         m.set_logger(configure(None, []))
-    if fast_update:
-        fast._fast = FastUpdate(fast, compile=compiled)
+    fast._fast = FastUpdate(fast, compile=compiled)
     before = {k: v.clone() for k, v in fast.policy.state_dict().items()}
     grads = {}
     for name, m in (("fast", fast), ("ref", ref)):
@@ -447,22 +445,24 @@ def _names(m):
 SHORT = Config().with_overrides(["task.duration=1.0"])  # 100-step episodes: checkpoints at episode ends
 
 
-def test_stacked_seeds_are_each_a_run_of_their_own(tmp_path):
-    """``train_seeds``: a seed trained beside another ends with the weights, bit for bit, that it has trained
-    alone (no seed's batch, noise or gradients reach another), each seed writes a whole run folder, and a
-    stacked run stopped at a checkpoint and resumed ends as one that never stopped."""
+def test_each_seed_of_train_seeds_is_the_run_train_gives_it(tmp_path):
+    """``train_seeds``: seed N, trained in a worker process beside another seed, ends with the weights, logs
+    and policy, bit for bit, that ``train(seed=N)`` gives in this process; each seed writes a whole run
+    folder; seeds stopped at a checkpoint and resumed end as ones that never stopped."""
     from safetensors.numpy import load_file
 
     from fpctl.train import train_seeds
 
     tiny = dict(TINY, learning_starts=100, eval_every=200, checkpoint_every=200)
-    train_seeds(tmp_path / "pair", [1, 2], steps=400, config=SHORT, settings=SACSettings(**tiny), progress=False)
-    train_seeds(tmp_path / "alone", [1], steps=400, config=SHORT, settings=SACSettings(**tiny), progress=False)
+    metas = train_seeds(tmp_path / "pair", [1, 2], steps=400, config=SHORT, settings=SACSettings(**tiny),
+                        progress=False, workers=2)
+    assert sorted(metas) == [1, 2] and all(m["steps"] == 400 for m in metas.values())
+    train(tmp_path / "alone", seed=1, steps=400, config=SHORT, settings=SACSettings(**tiny), progress=False)
     train_seeds(tmp_path / "resumed", [1, 2], steps=200, config=SHORT, settings=SACSettings(**tiny),
-                progress=False)
+                progress=False, workers=2)
     assert json.loads((tmp_path / "resumed/seed2/checkpoint/state.json").read_text())["step"] == 200
     train_seeds(tmp_path / "resumed", [1, 2], steps=400, config=SHORT, settings=SACSettings(**tiny), resume=True,
-                progress=False)
+                progress=False, workers=1)
     for seed in (1, 2):
         run = tmp_path / "pair" / f"seed{seed}"
         for f in ("episodes.csv", "evals.csv", "settings.json", "policy.safetensors", "policy.json",
@@ -471,21 +471,39 @@ def test_stacked_seeds_are_each_a_run_of_their_own(tmp_path):
         steps = [int(r["step"]) for r in csv.DictReader(io.StringIO((run / "episodes.csv").read_text()))]
         assert steps == [100, 200, 300, 400]
         assert load_policy(run / "policy")[1]["seed"] == seed
-    pair, alone = (load_file(tmp_path / p / "seed1/checkpoint/weights.safetensors") for p in ("pair", "alone"))
+    pair, alone = load_file(tmp_path / "pair/seed1/checkpoint/weights.safetensors"), load_file(
+        tmp_path / "alone/checkpoint/weights.safetensors")
     other = load_file(tmp_path / "pair/seed2/checkpoint/weights.safetensors")
     assert not np.array_equal(pair["policy.actor.mu.weight"], other["policy.actor.mu.weight"])
+    assert sorted(pair) == sorted(alone)
     for k in pair:
-        if k != "rng.torch":  # the process's global generator, which the stacked step does not use
-            np.testing.assert_array_equal(pair[k], alone[k], err_msg=k)
+        np.testing.assert_array_equal(pair[k], alone[k], err_msg=k)
+    for log in ("episodes.csv", "evals.csv", "policy.safetensors"):
+        assert (tmp_path / "pair/seed1" / log).read_bytes() == (tmp_path / "alone" / log).read_bytes(), log
     for seed in (1, 2):
         a = load_file(tmp_path / "pair" / f"seed{seed}/checkpoint/weights.safetensors")
         b = load_file(tmp_path / "resumed" / f"seed{seed}/checkpoint/weights.safetensors")
         assert sorted(a) == sorted(b)
-        for k in set(a) - {"rng.torch"}:
+        for k in a:
             np.testing.assert_array_equal(a[k], b[k], err_msg=f"seed {seed} {k}")
         for log in ("episodes.csv", "evals.csv"):
             assert (tmp_path / "pair" / f"seed{seed}" / log).read_text() == \
                 (tmp_path / "resumed" / f"seed{seed}" / log).read_text()
+
+
+def test_train_seeds_checks_every_folder_before_a_seed_starts(tmp_path):
+    """A seed folder that holds a run (or, with resume, has no checkpoint) stops the command before any seed
+    trains: nothing is written into the others."""
+    from fpctl.train import CheckpointNotFound, RunExists, train_seeds
+
+    s = SACSettings(**dict(TINY, learning_starts=50))
+    train(tmp_path / "seed2", seed=2, steps=60, config=SHORT, settings=s, progress=False)
+    with pytest.raises(RunExists, match="seed2"):
+        train_seeds(tmp_path, [1, 2], steps=60, config=SHORT, settings=s, progress=False, workers=2)
+    with pytest.raises(CheckpointNotFound, match="seed1"):
+        train_seeds(tmp_path, [2, 1], steps=80, config=SHORT, settings=s, progress=False, resume=True)
+    assert not (tmp_path / "seed1").exists() or not any((tmp_path / "seed1").iterdir())
+    assert json.loads((tmp_path / "seed2/checkpoint/state.json").read_text())["step"] == 60
 
 
 def test_train_seeds_refuses_bad_input(tmp_path, capsys):
@@ -493,17 +511,18 @@ def test_train_seeds_refuses_bad_input(tmp_path, capsys):
 
     for argv, msg in ((["--seeds", "1,1"], "distinct"), (["--seeds", "1,x"], "--seeds"),
                       (["--seeds", "1,2", "--seed", "3"], "--seed and --seeds"),
-                      (["--seeds", "1,2", "--sac-set", "fast_update=false"], "fast_update")):
+                      (["--seeds", "1,2", "--workers", "0"], "--workers: must be >= 1"),
+                      (["--workers", "2"], "--workers: only with --seeds")):
         assert main(["train", *argv, "--out", str(tmp_path / "x"), "--steps", "10"]) == 2
         err = capsys.readouterr().err
         assert msg in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
 
 
-def test_stacked_seeds_train_the_weight_conditioned_policy_with_relabelling(tmp_path):
+def test_seeds_train_the_weight_conditioned_policy_with_relabelling(tmp_path):
     from fpctl.train import train_seeds
 
     s = SACSettings(**dict(TINY, learning_starts=100), conditioned=True, relabel=1.0)
-    train_seeds(tmp_path, [3, 4], steps=200, config=SHORT, settings=s, progress=False)
+    train_seeds(tmp_path, [3, 4], steps=200, config=SHORT, settings=s, progress=False, workers=2)
     for seed in (3, 4):
         _, desc = load_policy(tmp_path / f"seed{seed}" / "policy")
         assert desc["architecture"]["obs_dim"] == 10 and desc["conditioned"] == {"w_p_range": [0.1, 0.9]}
@@ -535,7 +554,6 @@ def test_number_format_and_compile_take_auto_true_or_false(field, tmp_path, caps
     """``bf16`` and ``compile``: "auto" by default (and in rl/sac.toml), true and false from TOML and from
     ``--sac-set``; anything else is one line naming the field and what it takes."""
     from fpctl.cli import main
-    from fpctl.config import ConfigError
 
     assert getattr(SACSettings(), field) == "auto" and getattr(load_sac_settings(), field) == "auto"
     for text, value in (("true", True), ("false", False), ('"auto"', "auto")):
@@ -558,7 +576,8 @@ def test_number_format_and_compile_take_auto_true_or_false(field, tmp_path, caps
 
 @pytest.mark.parametrize("native", [True, False])
 def test_auto_trains_in_bfloat16_only_where_the_cpu_multiplies_it_natively(native, monkeypatch):
-    """``bf16 = "auto"`` follows fpctl.cpu.native_bf16, and both gradient steps use that one decision."""
+    """``bf16 = "auto"`` follows fpctl.cpu.native_bf16, which the fast step's products follow; stable-baselines3's
+    own step (``fast_update = false``) is float32 and says so."""
     import fpctl.cpu
     from fpctl.learn.fast import FastUpdate
 
@@ -578,9 +597,13 @@ def test_auto_trains_in_bfloat16_only_where_the_cpu_multiplies_it_natively(nativ
         return real(*args, **kwargs)
 
     monkeypatch.setattr(th, "autocast", autocast)
-    eager = PaperSAC(ForcePositionEnv(curriculum=True), SACSettings(**TINY, fast_update=False), seed=0)
+    eager = PaperSAC(ForcePositionEnv(curriculum=True), auto, seed=0)  # a short run: FastUpdate, uncompiled
     eager.learn(TINY["learning_starts"] + 2)
-    assert seen and set(seen) == {native}
+    assert not eager._fast.compiled and seen and set(seen) == {native}
+    sb3 = SACSettings(**TINY, fast_update=False)
+    assert not sb3.uses_bf16() and sb3.number_format() == "float32"
+    with pytest.raises(ConfigError, match="bf16: true needs fast_update = true"):
+        SACSettings(**TINY, fast_update=False, bf16=True)
 
 
 def test_a_run_records_its_number_format_and_cpu(tmp_path):
@@ -607,9 +630,8 @@ def test_a_run_records_its_number_format_and_cpu(tmp_path):
 
 def test_a_short_run_does_not_compile_its_step(tmp_path, monkeypatch):
     """``compile = "auto"`` compiles only past COMPILE_PAYBACK gradient steps (a count, not a time):
-    a short run, alone or stacked, runs the same step eagerly; ``compile = true`` always compiles."""
+    a short run runs the same step eagerly; ``compile = true`` always compiles."""
     from fpctl.learn.settings import COMPILE_PAYBACK
-    from fpctl.train import SeedStack
 
     s = SACSettings(**TINY)
     payback = COMPILE_PAYBACK[s.number_format()]
@@ -620,16 +642,14 @@ def test_a_short_run_does_not_compile_its_step(tmp_path, monkeypatch):
     assert not SACSettings(compile=True, fast_update=False).compiles(10**8)
     model = PaperSAC(ForcePositionEnv(curriculum=True), s, seed=0)
     model.learn(TINY["learning_starts"] + 5)
-    assert model._fast is None  # one seed's uncompiled step is PaperSAC's eager one
-    with SeedStack(tmp_path / "stack", [1, 2], 400, config=SHORT, settings=SACSettings(**TINY)) as stack:
-        assert stack.update.compiled is False and stack.machine["compiled"] is False  # fast's step, eagerly
+    assert model._fast is not None and not model._fast.compiled  # fast's step, eagerly
     # A later learn() long enough to pay the compile back compiles its step (stopped before it does).
     from fpctl.learn import fast
 
     class Built(Exception):
         pass
 
-    def spy(models, compile=True, generators=None):
+    def spy(model, compile=True):
         raise Built(compile)
 
     monkeypatch.setattr(fast, "FastUpdate", spy)
@@ -849,8 +869,8 @@ def test_float32_heads_need_the_fast_step():
 def test_an_averaged_actor_is_evaluated_and_exported_and_leaves_the_training_alone(tmp_path):
     """``actor_average``: a Polyak-averaged copy of the actor, which the greedy evaluations and the exported
     policy use. The training is the same, bit for bit (the copy is never read by it); evals.csv logs the actor
-    as trained beside the copy; a stacked run stopped at a checkpoint and resumed ends with the same copy as
-    one that never stopped; the exported weights are the copy's."""
+    as trained beside the copy; a run stopped at a checkpoint and resumed ends with the same copy as one that
+    never stopped; the exported weights are the copy's."""
     from safetensors.numpy import load_file
 
     from fpctl.train import train_seeds

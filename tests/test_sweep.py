@@ -230,35 +230,21 @@ def test_half_finished_sweep_resumes(tmp_path):
     assert sweep.run_jobs(jobs[1:], workers=1)[0]["seconds"] > 0
 
 
-def test_the_seeds_of_a_weight_train_side_by_side_and_resume_so(tmp_path):
-    from fpctl.train import SeedStack
-
-    settings = asdict(SACSettings(**TINY))
-    jobs = sweep.make_jobs("sac", (0.3, 0.7), tmp_path, seeds=(1, 2), steps=200, settings=settings, episodes=1)
-    jobs += sweep.make_jobs("mpc", (0.3, 0.7), tmp_path, episodes=1)
-    assert sweep.groups(jobs) == [[0, 1], [2, 3], [4], [5]]  # one unit per weight's seeds; the MPC's points alone
-    eager = sweep.make_jobs("sac", (0.3,), tmp_path, seeds=(1, 2), steps=200, episodes=1,
-                            settings=settings | {"fast_update": False})
-    assert sweep.groups(eager) == [[0], [1]]  # the eager step cannot stack
-    # The sweep was killed while the seeds of w_p = 0.3 trained: their checkpoints at step 100.
-    cfg = Config().with_overrides(["reward.w_p=0.3"])
-    with SeedStack(tmp_path, [1, 2], 200, cfg, SACSettings(**TINY), folders=[jobs[0].dir, jobs[1].dir]) as stack:
-        stack.run(150)
-    results = sweep.run_jobs(jobs[:2], workers=1)
-    for seed, r in zip((1, 2), results):
-        assert r["seed"] == seed and r["resumed"] is True and r["train_steps"] == 200
-        assert r["stacked_with"] == [1, 2]
-        assert json.loads((tmp_path / "sac" / f"wp0.300_seed{seed}" / "policy.json").read_text())["seed"] == seed
-    assert results[0]["metrics"] != results[1]["metrics"]
-    # A point trained alone before (no stacked generators in its checkpoint) is resumed alone.
+def test_a_sac_point_cut_short_resumes_from_its_checkpoint(tmp_path):
+    """Each SAC point trains in a worker of its own; one whose training was cut short (a checkpoint at step
+    100 of 200) resumes from it, and the other seed starts afresh."""
     from fpctl.train import train
 
-    alone = sweep.make_jobs("sac", (0.5,), tmp_path, seeds=(1, 2), steps=200, settings=settings, episodes=1)
-    train(alone[0].dir, seed=1, steps=100, config=Config().with_overrides(["reward.w_p=0.5"]),
+    settings = asdict(SACSettings(**TINY))
+    jobs = sweep.make_jobs("sac", (0.5,), tmp_path, seeds=(1, 2), steps=200, settings=settings, episodes=1)
+    train(jobs[0].dir, seed=1, steps=100, config=Config().with_overrides(["reward.w_p=0.5"]),
           settings=SACSettings(**TINY), progress=False)
-    assert sweep.jobs._stackable(alone) is None
-    results = sweep.run_jobs(alone, workers=1)
-    assert results[0]["resumed"] is True and "stacked_with" not in results[0] and results[1]["resumed"] is False
+    results = sweep.run_jobs(jobs, workers=2)
+    assert [r["resumed"] for r in results] == [True, False]
+    for seed, r in zip((1, 2), results):
+        assert r["seed"] == seed and r["train_steps"] == 200
+        assert json.loads((tmp_path / "sac" / f"wp0.500_seed{seed}" / "policy.json").read_text())["seed"] == seed
+    assert results[0]["metrics"] != results[1]["metrics"]
 
 
 def test_interval_and_the_comparison_with_it(tmp_path):

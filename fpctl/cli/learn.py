@@ -36,6 +36,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         raise CLIError("--resume and --overwrite: give one of them (continue the run, or start it again)")
     if args.seeds is not None:
         return _train_seeds(args, cfg, settings)
+    if args.workers is not None:
+        raise CLIError("--workers: only with --seeds (one seed trains in one process)")
     args.seed = 42 if args.seed is None else args.seed
     out = Path(args.out) if args.out else Path("runs") / f"sac_seed{args.seed}"
     meta = train(out, seed=args.seed, steps=args.steps, config=cfg, settings=settings, resume=args.resume,
@@ -52,17 +54,15 @@ def _train_seeds(args: argparse.Namespace, cfg: Any, settings: Any) -> int:
 
     if args.seed is not None:
         raise CLIError("--seed and --seeds: give one of them")
-    if args.tensorboard:
-        raise CLIError("--tensorboard: not available with --seeds (each seed's episodes.csv and evals.csv are)")
     seeds = seeds_from(args.seeds)
     out = Path(args.out) if args.out else Path("runs") / ("sac_seeds" + "_".join(map(str, seeds)))
     metas = train_seeds(out, list(seeds), steps=args.steps, config=cfg, settings=settings, resume=args.resume,
-                        progress=not args.quiet, scenario=scenario_from(args), overwrite=args.overwrite)
+                        progress=not args.quiet, scenario=scenario_from(args), overwrite=args.overwrite,
+                        workers=args.workers, tensorboard=args.tensorboard)
     for seed, meta in metas.items():
-        print(f"seed {seed}: trained {meta['steps']} steps; {meta['metrics_protocol']}: {json.dumps(meta['metrics'])}")
-    first = next(iter(metas.values()))
-    print(f"{len(metas)} seeds side by side, {first['steps_per_second']:.1f} steps/s in all; policies: "
-          f"{out}/seed<N>/policy.safetensors + policy.json; logs: {out}/seed<N>/episodes.csv, evals.csv")
+        print(f"seed {seed}: trained {meta['steps']} steps ({meta['steps_per_second']:.1f} steps/s); "
+              f"{meta['metrics_protocol']}: {json.dumps(meta['metrics'])}")
+    print(f"policies: {out}/seed<N>/policy.safetensors + policy.json; logs: {out}/seed<N>/episodes.csv, evals.csv")
     return 0
 
 
@@ -189,8 +189,10 @@ def add_parsers(sub: Any) -> None:
     p = sub.add_parser("train", help="train the paper's SAC (checkpoints, resume, logs, exported policy)")
     p.add_argument("--seed", type=int, help="training seed (default 42)")
     p.add_argument("--seeds", metavar="S1,S2,...",
-                   help="train these seeds side by side in one process, as stacked networks (each its own "
-                        "run folder OUT/seed<N>; faster in all than one process per seed)")
+                   help="train these seeds in parallel processes, each the run --seed N gives, in its own run "
+                        "folder OUT/seed<N>")
+    p.add_argument("--workers", type=int, help="with --seeds: seeds trained at a time (default: one per CPU core; "
+                                               "1 trains them one after another in this process)")
     p.add_argument("--steps", type=int, help="environment steps (default rl/sac.toml's, the paper's 300000)")
     p.add_argument("--out", help="run folder (default runs/sac_seedS, or runs/sac_seedsS1_S2_... with --seeds)")
     p.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
@@ -212,8 +214,8 @@ def add_parsers(sub: Any) -> None:
 
     p = sub.add_parser("sweep", help="`fpctl sweep pareto`: the position-force front (Fig. 9)",
                        description="Evaluate a family at several position weights w_p (w_F = 1 - w_p): by default "
-                                   "train one SAC per weight and seed (the seeds of a weight side by side in one "
-                                   "process); --conditioned POLICY,... evaluates weight-conditioned policies "
+                                   "train one SAC per weight and seed (each a worker "
+                                   "process of its own); --conditioned POLICY,... evaluates weight-conditioned policies "
                                    "at every weight; --controller mpc rescales the "
                                    "MPC's cost weights (any controller whose class makes its settings for a "
                                    "weight can be named). Finished points are kept and skipped when run again. "

@@ -62,13 +62,12 @@ def _optimisers(model: Any) -> dict[str, Any]:
 
 
 def save(model: Any, folder: Path, step: int, seed: int, env_rng: dict[str, Any] | None = None,
-         pending_update: bool = False, generators: tuple[Any, Any] | None = None) -> None:
+         pending_update: bool = False) -> None:
     """Write ``model``'s full training state into ``folder`` (created; files replaced atomically).
 
     ``env_rng`` is the training environment's generator state to restart from
     (:meth:`fpctl.env.ForcePositionEnv.rng_state`, taken before the current episode's reset);
-    ``pending_update`` says that the step's gradient update has not been made yet;
-    ``generators`` are a stacked run's own (torch noise, numpy minibatch) generators of this seed.
+    ``pending_update`` says that the step's gradient update has not been made yet.
     """
     import torch as th
     from safetensors.torch import save as save_tensors
@@ -86,8 +85,6 @@ def save(model: Any, folder: Path, step: int, seed: int, env_rng: dict[str, Any]
             for key, val in entry.items():
                 tensors[f"optim.{name}.{idx}.{key}"] = th.as_tensor(val).detach()
     tensors["rng.torch"] = th.get_rng_state()
-    if generators is not None:
-        tensors["rng.noise"] = generators[0].get_state()
     write_atomic(folder / WEIGHTS, save_tensors({k: v.contiguous().clone() for k, v in tensors.items()}))
 
     buf = model.replay_buffer
@@ -109,8 +106,7 @@ def save(model: Any, folder: Path, step: int, seed: int, env_rng: dict[str, Any]
         "rng": {"numpy": {"key": mt[1].tolist(), "pos": int(mt[2]), "has_gauss": int(mt[3]),
                           "cached_gaussian": float(mt[4])},
                 "action_space": model.action_space.np_random.bit_generator.state,
-                "env": env_rng}
-        | ({"sampler": generators[1].bit_generator.state} if generators is not None else {}),
+                "env": env_rng},
     }
     write_atomic(folder / STATE, json.dumps(state))
 
@@ -207,8 +203,8 @@ def load(folder: Path, env: Any) -> tuple[Any, dict[str, Any]]:
     model._n_updates = state["n_updates"]
     model._episode_num = state["episode_num"]
     model.pending_update = state.get("pending_update") is True
-    if "rng.noise" in tensors:
-        state["noise_state"] = tensors["rng.noise"]
+    # A checkpoint of an earlier fpctl's stacked --seeds run also holds that seed's own generators ("rng.noise",
+    # rng.sampler), which nothing reads now: it resumes as a single run, drawing from the global ones.
     return model, state
 
 

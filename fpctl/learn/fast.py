@@ -42,7 +42,7 @@ import numpy as np
 import torch as th
 from torch.nn import functional as F
 
-__all__ = ["FastUpdate", "actor_params", "critic_params", "private_compile_cache", "sample_actions"]
+__all__ = ["FastUpdate", "actor_params", "critic_params", "private_compile_cache"]
 
 _LOG_STD = (-20.0, 2.0)  # stable-baselines3's clamp of the actor's log standard deviation
 _EPS = 1e-6  # and its epsilon in the tanh correction
@@ -91,10 +91,11 @@ def _head(x: th.Tensor, w: th.Tensor, b: th.Tensor, float32: bool) -> th.Tensor:
         return _dense(x.float(), w, b)
 
 
-def sample_actions(p: list[th.Tensor], obs: th.Tensor, eps: th.Tensor,
-            heads32: bool = False) -> tuple[th.Tensor, th.Tensor]:
-    """Squashed-Gaussian actions and their log-densities (stable-baselines3's formulas) of every seed's
-    actor: ``obs`` ``[S, B, n_obs]``, ``eps`` ``[S, B, n_act]``; returns ``[S, B, n_act]``, ``[S, B, 1]``.
+def _sample_actions(p: list[th.Tensor], obs: th.Tensor, eps: th.Tensor,
+                    heads32: bool = False) -> tuple[th.Tensor, th.Tensor]:
+    """Squashed-Gaussian actions and their log-densities (stable-baselines3's formulas) of ``S`` actors
+    stacked (one in training): ``obs`` ``[S, B, n_obs]``, ``eps`` ``[S, B, n_act]``; returns ``[S, B, n_act]``,
+    ``[S, B, 1]``.
     ``heads32``: the mean and log-std layers in float32 (:func:`_head`)."""
     w = _layers(p, 14)
     z = _trunk(w, obs)
@@ -108,10 +109,10 @@ def sample_actions(p: list[th.Tensor], obs: th.Tensor, eps: th.Tensor,
 
 
 def _q(p: list[th.Tensor], obs: th.Tensor, act: th.Tensor, heads32: bool = False) -> th.Tensor:
-    """Every seed's critics' ``Q(s, a)``, ``[S, n_critics, B, 1]``; ``heads32``: the last layer in float32
+    """The critics' ``Q(s, a)`` of each of the ``S`` stacks, ``[S, n_critics, B, 1]``; ``heads32``: the last layer in float32
     (:func:`_head`)."""
     w = _layers(p, 12)
-    n = w[0].shape[0] // obs.shape[0]  # critics per seed
+    n = w[0].shape[0] // obs.shape[0]  # critics per stack
     x = th.cat([obs, act.to(obs.dtype)], -1).repeat_interleave(n, 0)
     q = _head(_trunk(w, x), w[10], w[11], heads32)
     return q.reshape(obs.shape[0], n, *q.shape[1:])
@@ -120,32 +121,31 @@ def _q(p: list[th.Tensor], obs: th.Tensor, act: th.Tensor, heads32: bool = False
 def critic_loss(cp: list[th.Tensor], tp: list[th.Tensor], ap: list[th.Tensor], obs: th.Tensor, act: th.Tensor,
                 rew: th.Tensor, nobs: th.Tensor, dones: th.Tensor, eps2: th.Tensor, alpha: th.Tensor,
                 gamma: float | th.Tensor, bf16: bool, heads32: bool = False) -> tuple[th.Tensor, th.Tensor]:
-    """Σ_seeds 0.5 Σ_j mean (Q_j(s, a) - y)², the target ``y`` without gradients (``ap``, ``tp`` detached),
-    and each seed's term (detached).
+    """Σ_stacks 0.5 Σ_j mean (Q_j(s, a) - y)², the target ``y`` without gradients (``ap``, ``tp`` detached),
+    and each stack's term (detached); ``S`` is 1 in training.
 
-    Each seed's term depends on its own weights and minibatch only, so its
-    gradients are those of a run of that seed alone. ``bf16``: the products in bfloat16; ``heads32``: but
-    the networks' last layers in float32 (the settings' ``float32_heads``).
+    ``bf16``: the products in bfloat16; ``heads32``: but the networks' last layers in float32 (the
+    settings' ``float32_heads``).
     """
     with th.autocast("cpu", dtype=th.bfloat16, enabled=bf16):
         with th.no_grad():
-            next_a, next_logp = sample_actions(ap, nobs, eps2, heads32)
+            next_a, next_logp = _sample_actions(ap, nobs, eps2, heads32)
             next_q = _q(tp, nobs, next_a, heads32).min(1).values - alpha * next_logp
             target = rew + (1 - dones) * gamma * next_q
         current = _q(cp, obs, act, heads32)
-    per_seed = 0.5 * ((current - target.unsqueeze(1)) ** 2).mean(dim=(2, 3)).sum(1)
-    return per_seed.sum(), per_seed.detach()
+    per_stack = 0.5 * ((current - target.unsqueeze(1)) ** 2).mean(dim=(2, 3)).sum(1)
+    return per_stack.sum(), per_stack.detach()
 
 
 def actor_loss(ap: list[th.Tensor], cp: list[th.Tensor], obs: th.Tensor, eps1: th.Tensor, alpha: th.Tensor,
                bf16: bool, heads32: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
-    """Σ_seeds mean(α log π - min_j Q_j(s, a_π)) through the critics ``cp`` (detached); also each seed's
+    """Σ_stacks mean(α log π - min_j Q_j(s, a_π)) through the critics ``cp`` (detached); also each stack's
     loss and log π (detached); ``bf16``, ``heads32`` as :func:`critic_loss`'s."""
     with th.autocast("cpu", dtype=th.bfloat16, enabled=bf16):
-        a, logp = sample_actions(ap, obs, eps1, heads32)
+        a, logp = _sample_actions(ap, obs, eps1, heads32)
         min_q = _q(cp, obs, a, heads32).min(1).values
-    per_seed = (alpha * logp - min_q).mean(dim=(1, 2))
-    return per_seed.sum(), per_seed.detach(), logp.detach()
+    per_stack = (alpha * logp - min_q).mean(dim=(1, 2))
+    return per_stack.sum(), per_stack.detach(), logp.detach()
 
 
 def private_compile_cache() -> Path:
@@ -241,27 +241,20 @@ def _headers_into(path: Path) -> None:
 
 
 class FastUpdate:
-    """The gradient step of one or several :class:`~fpctl.learn.sac.PaperSAC` (see the module's text).
-
-    Several models (one per training seed, same settings) are updated as one
-    stacked computation: each seed's weights, minibatch, noise, temperature and
-    optimisers are its own, and no seed's gradients depend on another's.
+    """The gradient step of a :class:`~fpctl.learn.sac.PaperSAC` (see the module's text).
 
     Parameters
     ----------
-    models : PaperSAC or list of PaperSAC
-        Their networks, optimisers, temperatures, replay buffers and settings (the number format,
-        :meth:`~fpctl.learn.settings.SACSettings.uses_bf16`).
+    model : PaperSAC
+        Its networks, optimisers, temperature, replay buffer and settings (the number format,
+        :meth:`~fpctl.learn.settings.SACSettings.uses_bf16`). The noise comes from torch's global
+        generator and the minibatch from the buffer's ``sample``, as in stable-baselines3's ``train``.
     compile : bool
         ``torch.compile`` the two losses (the first steps then take some seconds
         to compile, tens of seconds with an empty cache; the compiled code is
         cached on disk by PyTorch, in :func:`private_compile_cache`). False runs
         the same functions eagerly. Which one a training run takes is
         :meth:`fpctl.learn.settings.SACSettings.compiles`'s decision.
-    generators : list of (torch.Generator, numpy.random.Generator), optional
-        Each seed's generators of the noise and of its minibatch's indices. Without
-        them (one model, as stable-baselines3's ``train``) the noise comes from
-        torch's global generator and the minibatch from the buffer's ``sample``.
 
     Notes
     -----
@@ -277,18 +270,21 @@ class FastUpdate:
     and, where it fails, puts it all back before the eager step runs: no half of
     a step is applied twice and the eager step draws the same minibatch and noise.
     The compile is not tried again.
+
+    The loss functions take the networks' weights stacked on a leading axis (the
+    two critics are one batched product per layer); the model's actor is a stack
+    of one.
     """
 
-    def __init__(self, models: Any, compile: bool = True, generators: list[tuple[Any, Any]] | None = None) -> None:
-        self.models = list(models) if isinstance(models, (list, tuple)) else [models]
-        self.generators = generators
-        self.actor = [p for m in self.models for p in actor_params(m.actor)]
-        self.critic = [p for m in self.models for p in critic_params(m.critic)]
-        self.target = [p for m in self.models for p in critic_params(m.critic_target)]
+    def __init__(self, model: Any, compile: bool = True) -> None:
+        self.model = model
+        self.actor = actor_params(model.actor)
+        self.critic = critic_params(model.critic)
+        self.target = critic_params(model.critic_target)
         #: Whether the products run in bfloat16 (the settings' ``bf16`` as resolved on this CPU).
-        self.bf16 = self.models[0].settings.uses_bf16()
+        self.bf16 = model.settings.uses_bf16()
         #: Whether, in bfloat16, the networks' last layers multiply in float32 (the settings' ``float32_heads``).
-        self.heads32 = self.bf16 and self.models[0].settings.float32_heads
+        self.heads32 = self.bf16 and model.settings.float32_heads
         #: Whether the two losses are compiled (``compile``, and the compiled step could be built).
         self.compiled = bool(compile)
         #: Why the compiled step could not be built (it then runs eagerly); None when it could, or was not asked.
@@ -314,17 +310,17 @@ class FastUpdate:
 
     def _state(self) -> tuple[Any, ...]:
         """A copy of what a step changes: weights, gradients, optimiser states, the generators it draws from."""
-        params = [*self.actor, *self.critic, *self.target, *(m.log_ent_coef for m in self.models)]
-        optimisers = [o for m in self.models for o in (m.actor.optimizer, m.critic.optimizer, m.ent_coef_optimizer)]
+        m = self.model
+        params = [*self.actor, *self.critic, *self.target, m.log_ent_coef]
+        optimisers = [m.actor.optimizer, m.critic.optimizer, m.ent_coef_optimizer]
         states = [{p: {k: v.clone() if isinstance(v, th.Tensor) else copy.deepcopy(v) for k, v in st.items()}
                    for p, st in o.state.items()} for o in optimisers]
-        generators = (th.get_rng_state(), np.random.get_state(),
-                      [(g.get_state(), rng.bit_generator.state) for g, rng in self.generators or ()])
+        generators = (th.get_rng_state(), np.random.get_state())
         return params, [p.detach().clone() for p in params], [p.grad for p in params], optimisers, states, generators
 
     def _restore(self, saved: tuple[Any, ...]) -> None:
         """Everything :meth:`_state` copied, as it was."""
-        params, values, grads, optimisers, states, (torch_rng, numpy_rng, own) = saved
+        params, values, grads, optimisers, states, (torch_rng, numpy_rng) = saved
         with th.no_grad():
             for p, v, g in zip(params, values, grads):
                 p.copy_(v)
@@ -334,61 +330,10 @@ class FastUpdate:
             o.state.update(st)
         th.set_rng_state(torch_rng)
         np.random.set_state(numpy_rng)
-        for (g, rng), (g_state, rng_state) in zip(self.generators or (), own):
-            g.set_state(g_state)
-            rng.bit_generator.state = rng_state
-
-    @staticmethod
-    def _adam(optimisers: list[Any]) -> None:
-        """``step()`` of the seeds' like optimisers (same hyperparameters) as one fused Adam call.
-
-        The same update of the same state tensors (each optimiser's own, as its
-        ``state_dict`` saves them) as each ``step()`` in turn; the first step, which
-        creates the state, is theirs.
-        """
-        from torch.optim.adam import adam
-
-        group = optimisers[0].param_groups[0]
-        if len(optimisers) == 1 or not group.get("fused") or any(
-                len(o.param_groups) != 1 or len(o.state) != len(o.param_groups[0]["params"]) for o in optimisers):
-            for o in optimisers:
-                o.step()
-            return
-        lists: dict[str, list[th.Tensor]] = {"params": [], "grads": [], "exp_avgs": [], "exp_avg_sqs": [],
-                                             "state_steps": []}
-        for o in optimisers:
-            for p in o.param_groups[0]["params"]:
-                if p.grad is None:
-                    continue
-                st = o.state[p]
-                lists["params"].append(p)
-                lists["grads"].append(p.grad)
-                lists["exp_avgs"].append(st["exp_avg"])
-                lists["exp_avg_sqs"].append(st["exp_avg_sq"])
-                lists["state_steps"].append(st["step"])
-        beta1, beta2 = group["betas"]
-        adam(lists["params"], lists["grads"], lists["exp_avgs"], lists["exp_avg_sqs"], [],
-                           lists["state_steps"], fused=True, amsgrad=False, beta1=beta1, beta2=beta2,
-                           lr=group["lr"], weight_decay=group["weight_decay"], eps=group["eps"], maximize=False)
-
-    def _batches(self, batch_size: int) -> list[Any]:
-        if self.generators is None:
-            return [m.replay_buffer.sample(batch_size) for m in self.models]
-        out = []
-        for m, (_, rng) in zip(self.models, self.generators):
-            buf = m.replay_buffer
-            upper = buf.buffer_size if buf.full else buf.pos
-            out.append(buf._get_samples(rng.integers(0, upper, size=batch_size)))
-        return out
-
-    def _noise(self, shape: tuple[int, int]) -> th.Tensor:
-        if self.generators is None:
-            return th.empty((len(self.models), *shape)).normal_()
-        return th.stack([th.empty(shape).normal_(generator=g) for g, _ in self.generators])
 
     def __call__(self, batch_size: int) -> th.Tensor:
-        """One step on a minibatch of ``batch_size`` from each model's buffer; returns each seed's
-        ``[alpha, alpha_loss, critic_loss, actor_loss]``, ``[S, 4]``.
+        """One step on a minibatch of ``batch_size`` from the model's buffer; returns
+        ``[alpha, alpha_loss, critic_loss, actor_loss]``.
 
         Eagerly where the compiled step could not be built (see the class's notes).
         """
@@ -398,10 +343,9 @@ class FastUpdate:
     def attempt(self, batch_size: int) -> th.Tensor | None:
         """One step as :meth:`__call__` takes it, or ``None`` where the compiled step could not be built.
 
-        ``None`` leaves the models, their optimisers and the generators as they
+        ``None`` leaves the model, its optimisers and the generators as they
         were before the call (nothing of the step is applied), and this object
-        eager from then on (:attr:`compiled` false, :attr:`failure` why), so that
-        the caller can take an eager step of its own instead.
+        eager from then on (:attr:`compiled` false, :attr:`failure` why).
         """
         if not self.compiled or self._built:
             return self._step(batch_size)
@@ -416,37 +360,34 @@ class FastUpdate:
         return out
 
     def _step(self, batch_size: int) -> th.Tensor:
-        ms = self.models
-        batches = self._batches(batch_size)
-        obs = th.stack([d.observations for d in batches]).float()  # as SB3's feature extractor
-        nobs = th.stack([d.next_observations for d in batches]).float()
-        act, rew, dones = (th.stack([getattr(d, k) for d in batches]).float() for k in ("actions", "rewards", "dones"))
+        m = self.model
+        d = m.replay_buffer.sample(batch_size)
+        obs = d.observations.float().unsqueeze(0)  # as SB3's feature extractor; a stack of one network
+        nobs = d.next_observations.float().unsqueeze(0)
+        act, rew, dones = (getattr(d, k).float().unsqueeze(0) for k in ("actions", "rewards", "dones"))
         # An n-step buffer gives each sample its own discount (gamma^k, k <= n); a one-step buffer, gamma.
-        gamma = float(ms[0].gamma) if batches[0].discounts is None else th.stack([d.discounts for d in batches]).float()
-        shape = (batch_size, ms[0].action_space.shape[0])
+        gamma = float(m.gamma) if d.discounts is None else d.discounts.float().unsqueeze(0)
+        shape = (1, batch_size, m.action_space.shape[0])
         # The noise of both samples, in stable-baselines3's order and from its generator calls.
-        eps1 = self._noise(shape)
-        eps2 = self._noise(shape)
-        log_alpha = th.stack([m.log_ent_coef.detach() for m in ms]).reshape(-1, 1, 1)
+        eps1 = th.empty(shape).normal_()
+        eps2 = th.empty(shape).normal_()
+        log_alpha = m.log_ent_coef.detach().reshape(1, 1, 1)
         alpha = th.exp(log_alpha)
-        c_loss, c_losses = self.critic_loss(self.critic, [p.detach() for p in self.target], [p.detach() for p in self.actor],
-                                  obs, act, rew, nobs, dones, eps2, alpha, gamma, self.bf16,
-                                  self.heads32)
-        for m in ms:
-            m.critic.optimizer.zero_grad(set_to_none=True)
+        c_loss, c_losses = self.critic_loss(self.critic, [p.detach() for p in self.target],
+                                            [p.detach() for p in self.actor], obs, act, rew, nobs, dones, eps2,
+                                            alpha, gamma, self.bf16, self.heads32)
+        m.critic.optimizer.zero_grad(set_to_none=True)
         c_loss.backward()
-        self._adam([m.critic.optimizer for m in ms])
+        m.critic.optimizer.step()
         a_loss, a_losses, logp = self.actor_loss(self.actor, [p.detach() for p in self.critic], obs, eps1, alpha,
                                                  self.bf16, self.heads32)
-        for m in ms:
-            m.actor.optimizer.zero_grad(set_to_none=True)
+        m.actor.optimizer.zero_grad(set_to_none=True)
         a_loss.backward()
-        self._adam([m.actor.optimizer for m in ms])
+        m.actor.optimizer.step()
         with th.no_grad():
             # The temperature's loss -mean(log_alpha (log_pi + H)) and its gradient, written out.
-            drive = (logp + float(ms[0].target_entropy)).mean(dim=(1, 2))
-            for i, m in enumerate(ms):
-                m.log_ent_coef.grad = -drive[i].reshape(m.log_ent_coef.shape).clone()
-            self._adam([m.ent_coef_optimizer for m in ms])
-            th._foreach_lerp_(self.target, self.critic, float(ms[0].tau))
-            return th.stack([alpha.reshape(-1), -(log_alpha.reshape(-1) * drive), c_losses, a_losses], 1)
+            drive = (logp + float(m.target_entropy)).mean(dim=(1, 2))[0]
+            m.log_ent_coef.grad = -drive.reshape(m.log_ent_coef.shape).clone()
+            m.ent_coef_optimizer.step()
+            th._foreach_lerp_(self.target, self.critic, float(m.tau))
+            return th.stack([alpha.reshape(()), -(log_alpha.reshape(()) * drive), c_losses[0], a_losses[0]])

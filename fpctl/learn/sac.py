@@ -14,15 +14,14 @@ has one), automatic entropy with target ``-2``, buffer 300,000, batch 256,
 (:class:`~fpctl.learn.settings.SACSettings`).
 
 :class:`PaperSAC` is stable-baselines3's ``SAC`` with the same algorithm and a
-faster :meth:`~PaperSAC.train`. By default (``fast_update``), in a run long enough
-to pay for the compile (setting ``compile``), each gradient step is
+faster :meth:`~PaperSAC.train`. By default (``fast_update``) each gradient step is
 :class:`fpctl.learn.fast.FastUpdate`'s: the two losses as functions of the weights,
-compiled with ``torch.compile`` (where it cannot be built, the run goes on with the
-eager step, and says so once). Otherwise it is SB3's step in eager PyTorch
-with fused Adam, one fused Polyak update (``torch._foreach_lerp_``), no gradients
-into the critics' weights from the actor loss (SB3 computes and discards them),
-and one host synchronisation per update for logging. Either way the sequence of
-updates of each gradient step is SB3's own. Checkpoints are
+compiled with ``torch.compile`` in a run long enough to pay for the compile
+(setting ``compile``; where it cannot be built, the run goes on with the same
+functions run eagerly, and says so once), else run eagerly. ``fast_update = false``
+runs stable-baselines3's own step, the reference the fast one is tested against.
+Either way the sequence of updates of each gradient step is SB3's own, and the
+training loop is stable-baselines3's ``learn()``. Checkpoints are
 :mod:`fpctl.learn.checkpoint`'s, never SB3's pickles.
 
 For weight-conditioned training, :class:`~fpctl.learn.buffer.WeightRelabelBuffer`
@@ -41,7 +40,6 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.policies import ContinuousCritic
 from stable_baselines3.sac.policies import Actor, SACPolicy
 from torch import nn
-from torch.nn import functional as F
 
 from fpctl.learn.buffer import WeightRelabelBuffer
 from fpctl.learn.nets import hidden, trunk
@@ -158,8 +156,6 @@ class PaperSAC(SAC):
         self.actor.optimizer = _adam(self.actor.parameters(), s.actor_lr)
         self.critic.optimizer = _adam(self.critic.parameters(), s.critic_lr)
         self.ent_coef_optimizer = _adam([self.log_ent_coef], s.actor_lr)
-        self._critic_params = list(self.critic.parameters())
-        self._target_params = list(self.critic_target.parameters())
         #: The averaged copy of the actor (``settings.actor_average`` > 0), or None: what is evaluated and exported.
         self.actor_average: Any = None
         if s.actor_average > 0.0:
@@ -187,90 +183,43 @@ class PaperSAC(SAC):
         self.logger.record("train/critic_lr", self.settings.critic_lr)
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
-        """SB3's SAC gradient step, with fused optimisers and Polyak update, and lazy logging.
+        """``gradient_steps`` of SAC's gradient step, then the averaged actor's moves (if any).
 
-        With ``fast_update`` (the default) and where :meth:`~fpctl.learn.settings.SACSettings.compiles`
-        says so for the gradient steps left in the current ``learn()``, the step is
-        :class:`fpctl.learn.fast.FastUpdate`'s, compiled; an eager step is compiled once a later, longer
-        ``learn()`` pays for it. Uncompiled, the step is the eager one below, which is faster than
-        ``FastUpdate(compile=False)`` for one seed (docs/decisions.rst, "When the step compiles"). Either
-        step computes in the format of :meth:`~fpctl.learn.settings.SACSettings.uses_bf16`.
-
-        Where the compiled step cannot be built (:meth:`fpctl.learn.fast.FastUpdate.attempt`: nothing of
-        that step applied, one line on stderr), this and every later step of the model is the eager one,
-        the step an uncompiled run takes, from the same minibatch and noise.
+        With ``fast_update`` (the default) the step is :class:`fpctl.learn.fast.FastUpdate`'s:
+        compiled where :meth:`~fpctl.learn.settings.SACSettings.compiles` says so for the
+        gradient steps left in the current ``learn()``, else the same functions run eagerly
+        (an uncompiled step is compiled once a later, longer ``learn()`` pays for it); either
+        way in the format of :meth:`~fpctl.learn.settings.SACSettings.uses_bf16`. Where the
+        compiled step cannot be built (one line on stderr), this and every later step of the
+        model runs eagerly, from the same minibatch and noise. Without ``fast_update`` it is
+        stable-baselines3's own ``SAC.train``, in float32: the reference the fast step is
+        tested against.
         """
+        if self.settings.fast_update:
+            self._fast_steps(gradient_steps, batch_size)
+        else:
+            super().train(gradient_steps, batch_size)
+        for _ in range(gradient_steps):
+            self.average_actor()
+
+    def _fast_steps(self, gradient_steps: int, batch_size: int) -> None:
+        from fpctl.learn.fast import FastUpdate
+
         self.policy.set_training_mode(True)
         self._update_learning_rate(None)
         # Once the step is compiled, or could not be, nothing is left to decide; else: this step's update and
         # those to the end of the learn() (SB3 sets _total_timesteps).
-        undecided = (self._fast is None or not self._fast.compiled) and self._compile_failure is None
-        if undecided and self.settings.compiles(
-                self.settings.updates(self.num_timesteps - 1, int(getattr(self, "_total_timesteps", 0)))):
-            from fpctl.learn.fast import FastUpdate
-
-            self._fast = FastUpdate(self, compile=True)
-            if self._fast.failure is not None:
-                self._compile_failure, self._fast = self._fast.failure, None
+        if self._fast is None or (not self._fast.compiled and self._compile_failure is None):
+            compile = self._compile_failure is None and self.settings.compiles(
+                self.settings.updates(self.num_timesteps - 1, int(getattr(self, "_total_timesteps", 0))))
+            if self._fast is None or compile:
+                self._fast = FastUpdate(self, compile=compile)
         stats = th.zeros(4)
-        done = 0
-        while self._fast is not None and done < gradient_steps:
-            out = self._fast.attempt(batch_size)
-            if out is None:  # not built, nothing applied (FastUpdate said why): the eager step from here on
-                self._compile_failure, self._fast = self._fast.failure, None
-                break
-            stats += out[0]
-            done += 1
-        self._eager_steps(gradient_steps - done, batch_size, stats)
         for _ in range(gradient_steps):
-            self.average_actor()
+            stats += self._fast(batch_size)
+        if self._fast.failure is not None:
+            self._compile_failure = self._fast.failure
         self._log_update(gradient_steps, stats)
-
-    def _eager_steps(self, gradient_steps: int, batch_size: int, stats: th.Tensor) -> None:
-        """``gradient_steps`` of SB3's step in eager PyTorch; their ``[alpha, alpha_loss, critic_loss,
-        actor_loss]`` added to ``stats``."""
-        actor, critic, critic_target = self.actor, self.critic, self.critic_target
-        log_alpha, target_entropy = self.log_ent_coef, float(self.target_entropy)
-        autocast = th.autocast("cpu", dtype=th.bfloat16, enabled=self.settings.uses_bf16())
-        for _ in range(gradient_steps):
-            data = self.replay_buffer.sample(batch_size)  # type: ignore[union-attr]
-            with autocast:
-                actions_pi, log_prob = actor.action_log_prob(data.observations)
-            log_prob = log_prob.float().reshape(-1, 1)
-            alpha = th.exp(log_alpha.detach())
-            alpha_loss = -(log_alpha * (log_prob + target_entropy).detach()).mean()
-            self.ent_coef_optimizer.zero_grad(set_to_none=True)
-            alpha_loss.backward()
-            self.ent_coef_optimizer.step()
-            with th.no_grad(), autocast:
-                next_actions, next_log_prob = actor.action_log_prob(data.next_observations)
-                next_q = th.min(th.cat(critic_target(data.next_observations, next_actions), dim=1), dim=1,
-                                keepdim=True)[0]
-            with th.no_grad():
-                next_q = next_q.float() - alpha * next_log_prob.float().reshape(-1, 1)
-                discount = self.gamma if data.discounts is None else data.discounts  # gamma^k of an n-step return
-                target_q = data.rewards + (1 - data.dones) * discount * next_q
-            with autocast:
-                current_q = critic(data.observations, data.actions)
-            critic_loss = 0.5 * sum(F.mse_loss(q.float(), target_q) for q in current_q)
-            critic.optimizer.zero_grad(set_to_none=True)
-            critic_loss.backward()
-            critic.optimizer.step()
-            # The actor loss needs gradients through the critics to the action, not into the critics'
-            # weights (SB3 computes and then discards those): switching them off saves their matmuls.
-            for p in self._critic_params:
-                p.requires_grad_(False)
-            with autocast:
-                min_q_pi = th.min(th.cat(critic(data.observations, actions_pi), dim=1), dim=1, keepdim=True)[0]
-            actor_loss = (alpha * log_prob - min_q_pi.float()).mean()
-            actor.optimizer.zero_grad(set_to_none=True)
-            actor_loss.backward()
-            actor.optimizer.step()
-            for p in self._critic_params:
-                p.requires_grad_(True)
-            with th.no_grad():
-                th._foreach_lerp_(self._target_params, self._critic_params, self.tau)
-                stats += th.stack([alpha.reshape(()), alpha_loss.detach(), critic_loss.detach(), actor_loss.detach()])
 
     def _log_update(self, gradient_steps: int, stats: th.Tensor) -> None:
         self._n_updates += gradient_steps

@@ -79,9 +79,8 @@ class SACSettings(Settings):
                         lo=0.0, hi=1.0)
     fast_update: bool = param(True, "", "The gradient step of fpctl.learn.fast (the critic and actor losses as "
                               "two functions of the weights, the same step as stable-baselines3's), compiled as "
-                              "compile says; uncompiled, one seed runs the eager step (faster then) and stacked "
-                              "seeds (--seeds, which need it) this one eagerly. false: always the eager step of "
-                              "fpctl.learn.sac.PaperSAC.train.")
+                              "compile says, else run eagerly. false: stable-baselines3's own SAC.train, in "
+                              "float32 (the reference the fast step is tested against; slower).")
     compile: bool | str = param("auto", "", "With fast_update: torch.compile the step (true), never (false), or "
                                 "'auto': compile when the run has more gradient steps left than COMPILE_PAYBACK, "
                                 f"{COMPILE_PAYBACK['bfloat16']:,} in bfloat16 and {COMPILE_PAYBACK['float32']:,} "
@@ -112,14 +111,16 @@ class SACSettings(Settings):
         Returns
         -------
         bool
-            ``bf16`` if it is true or false; for ``"auto"``,
-            :func:`fpctl.cpu.native_bf16` (the CPU has AMX).
+            False without ``fast_update`` (stable-baselines3's step is float32); else ``bf16``
+            if it is true or false, and for ``"auto"`` :func:`fpctl.cpu.native_bf16` (the CPU has AMX).
 
         Examples
         --------
         >>> SACSettings(bf16=False).uses_bf16(), SACSettings(bf16=True).number_format()
         (False, 'bfloat16')
         """
+        if not self.fast_update:
+            return False  # stable-baselines3's step computes in float32
         if self.bf16 == "auto":
             from fpctl.cpu import native_bf16
 
@@ -185,7 +186,10 @@ class SACSettings(Settings):
             self._fail("height_potential", f"needs a discount below 1 (Φ is the discounted value of the height term), "
                                            f"got gamma = {self.gamma:g}")
         if self.float32_heads and not self.fast_update:
-            self._fail("float32_heads", "needs fast_update = true (the eager step computes the heads as autocast does)")
+            self._fail("float32_heads", "needs fast_update = true (stable-baselines3's step computes in float32)")
+        if self.bf16 is True and not self.fast_update:
+            self._fail("bf16", "true needs fast_update = true (stable-baselines3's step computes in float32); "
+                               "give false or 'auto'")
         if self.n_steps > 1 and self.relabel > 0:
             self._fail("n_steps", f"n-step returns cannot be relabelled with new weights: give relabel = 0, or "
                                   f"n_steps = 1 (got {self.n_steps})")

@@ -38,9 +38,7 @@ from fpctl.sweep.jobs import (
     Job,
     SweepError,
     check_config,
-    groups,
     make_jobs,
-    run_group,
     run_job,
     run_jobs,
     weighted,
@@ -57,5 +55,5 @@ from fpctl.sweep.report import (
 )
 
 __all__ = ["FAMILIES", "LABELS", "METRICS", "PAPER_RANGE", "Job", "SweepError", "check_config", "collect",
-           "comparison_rows", "groups", "knee", "label", "make_jobs", "markdown", "run_group", "run_job", "run_jobs",
+           "comparison_rows", "knee", "label", "make_jobs", "markdown", "run_job", "run_jobs",
            "weighted", "write_report"]

@@ -1,15 +1,14 @@
 """A Pareto sweep's jobs: one point each (a family at one weight and training seed), run and cached.
 
 :func:`make_jobs` makes the points of a family over the weights, :func:`run_jobs`
-runs those without a result yet (:func:`fpctl.executors.run_cached`; the seeds of
-one weight of a SAC sweep trained side by side), each writing its
+runs those without a result yet (:func:`fpctl.executors.run_cached`; a SAC point
+trains in a worker process of its own), each writing its
 ``OUT/<family>/wp<w>_seed<s>/result.json``. :mod:`fpctl.sweep.report` reads them.
 """
 
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -28,8 +27,8 @@ from fpctl.errors import FpctlError
 from fpctl.learn.settings import SACSettings
 from fpctl.resources import source_commit
 
-__all__ = ["FAMILIES", "METRICS", "Job", "SweepError", "check_config", "groups", "make_jobs", "run_group", "run_job",
-           "run_jobs", "weighted"]
+__all__ = ["FAMILIES", "METRICS", "Job", "SweepError", "check_config", "make_jobs", "run_job", "run_jobs",
+           "run_jobs_alone", "weighted"]
 
 FAMILIES = ("sac", "conditioned", "mpc")
 METRICS = ("pos_error", "force_error", "contact_ratio", "ret", "safety_steps", "first_contact_time")
@@ -262,82 +261,16 @@ def _evaluate_point(job: Job, cfg: Config, ctrl: Controller, extra: dict[str, An
     return result
 
 
-def _stackable(group: Sequence[Job]) -> bool | None:
-    """Whether the seeds of ``group`` can train as one stack: ``False`` (fresh), ``True`` (resume), ``None`` (no).
-
-    They can when none has a checkpoint yet, or when all have a stacked run's
-    checkpoint (its own generators saved) at the same step; a point trained alone
-    before (or a mix) is resumed alone.
-    """
-    from fpctl.learn import checkpoint
-
-    steps = set()
-    for job in group:
-        try:
-            state = checkpoint.read_state(job.dir / "checkpoint")
-        except checkpoint.MissingCheckpoint:
-            steps.add(None)
-            continue
-        except checkpoint.CheckpointError:
-            return None  # told by the point itself, trained alone
-        if "sampler" not in state["rng"]:
-            return None
-        steps.add(state["step"])
-    if steps == {None}:
-        return False
-    return True if len(steps) == 1 else None
-
-
-def run_group(group: Sequence[Job]) -> list[dict[str, Any]]:
-    """Run the seeds of one weight of a SAC sweep: trained side by side (:class:`fpctl.train.SeedStack`),
-    then each evaluated as :func:`run_job` does. A group of one, or one that cannot be stacked
-    (see ``_stackable``), runs point by point."""
-    from fpctl.train import recover_run
-
-    todo = [j for j in group if _finished(j) is None]
-    for j in todo:
-        if j.family == "sac":
-            recover_run(j.dir)  # a checkpoint cut between its two renames is whole again before it is read
-    stack = _stackable(todo) if len(todo) > 1 and todo[0].family == "sac" else None
-    if stack is None:
-        return [run_job(j) for j in group]
-    from fpctl.train import SeedStack
-
-    first = todo[0]
-    cfg = Config.from_dict(first.config)
-    train_cfg = cfg.with_overrides([f"reward.w_p={first.w_p!r}"])
-    t0 = time.perf_counter()
-    seeds = [j.seed for j in todo]
-    with SeedStack(first.out, seeds, first.steps, train_cfg, SACSettings(**first.settings), resume=stack,
-                   folders=[j.dir for j in todo], overwrite=True) as runs:
-        runs.run(first.steps)
-        metas = runs.finish(time.perf_counter() - t0)
-    for j in todo:
-        ctrl = make("sac", cfg, settings={"policy": str(j.dir / "policy")})
-        _evaluate_point(j, cfg, ctrl, {"train_steps": metas[j.seed]["steps"], "resumed": stack,
-                                       "stacked_with": seeds}, t0)
-    return [run_job(j) for j in group]  # every point now has its result.json
-
-
-def groups(jobs: Sequence[Job]) -> list[list[int]]:
-    """The jobs' indices in the units they run in: the seeds of one weight of a SAC sweep together (when its
-    settings have the stacked step, ``fast_update``), every other job alone."""
-    units: dict[str, list[int]] = {}
-    for i, job in enumerate(jobs):
-        key = job.key()
-        if job.family == "sac" and job.settings.get("fast_update", True):
-            key.pop("seed")
-        else:
-            key["index"] = i
-        units.setdefault(json.dumps(key, sort_keys=True, default=str), []).append(i)
-    return list(units.values())
+def run_jobs_alone(jobs: Sequence[Job]) -> list[dict[str, Any]]:
+    """:func:`run_job` of each (a unit of :func:`fpctl.executors.run_cached`)."""
+    return [run_job(j) for j in jobs]
 
 
 def run_jobs(jobs: Sequence[Job], executor: str = "local", *, workers: int | None = None,
              address: str | None = None, on_done: Callable[[Job, dict[str, Any]], None] | None = None
              ) -> list[dict[str, Any]]:
     """Run the jobs that have no result yet; return every job's result, in order
-    (:func:`fpctl.executors.run_cached`, in the units of :func:`groups`).
+    (:func:`fpctl.executors.run_cached`, each job a unit: a SAC point trains in a process of its own).
 
     Parameters
     ----------
@@ -348,8 +281,8 @@ def run_jobs(jobs: Sequence[Job], executor: str = "local", *, workers: int | Non
     on_done : callable, optional
         Called with each job and its result as it finishes (progress display).
     """
-    return executors.run_cached(jobs, run_group, executor, workers=workers, address=address, on_done=on_done,
-                                units=groups, normalise=_normalised)
+    return executors.run_cached(jobs, run_jobs_alone, executor, workers=workers, address=address,
+                                on_done=on_done, normalise=_normalised)
 
 
 def check_config(config: Config) -> None:
