@@ -118,8 +118,7 @@ def _tune(arms: list, tmp: str, base: Config, args: argparse.Namespace) -> None:
         cfg = arm.config(tmp, base)
         designed = evaluate("impedance", cfg, episodes=args.episodes, seed=1000)
         t0 = time.perf_counter()
-        settings, _ = tune("impedance", cfg, n_train=n_train, maxiter=maxiter, out=f"{tmp}/{arm.name}_impedance.toml",
-                           progress=False)
+        settings, _ = tune("impedance", cfg, n_train=n_train, maxiter=maxiter, out=f"{tmp}/{arm.name}_impedance.toml")
         wall = time.perf_counter() - t0
         tuned = evaluate("impedance", cfg, episodes=args.episodes, seed=1000, settings=settings)
         rows.append([arm.name] + [f"{r.aggregates[m].mean:.3f}" for r in (designed, tuned)

@@ -30,6 +30,7 @@ import json
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -53,7 +54,7 @@ from fpctl.rollout import Recorder, record
 from fpctl.scenario import Scenario
 
 __all__ = ["RUN_FILES", "CheckpointNotFound", "RunExists", "TrainError", "evaluate_greedy",
-           "export_checkpoint", "recover_run", "train", "train_seeds"]
+           "export_checkpoint", "health_warning", "recover_run", "train", "train_seeds"]
 
 EPISODE_FIELDS = ["step", "episode", "return", "pos_error", "force_error", "contact_ratio", "near_wall"]
 EVAL_FIELDS = ["step", "return", "pos_error", "force_error", "contact_ratio", "ss_y_error"]
@@ -176,10 +177,14 @@ def _callback_class() -> type:
 
 
 class _Run:
-    """One training run's folder: its logs, checkpoints and progress display."""
+    """One training run's folder: its logs, checkpoints and what it reports as it goes (``on_step``,
+    ``on_warning``: see :func:`train`)."""
 
-    def __init__(self, out: Path, config: Config, settings: SACSettings, seed: int, env: Any = None) -> None:
+    def __init__(self, out: Path, config: Config, settings: SACSettings, seed: int, env: Any = None,
+                 on_step: Callable[[int, dict[str, float], dict[str, float]], None] | None = None,
+                 on_warning: Callable[[str], None] | None = None) -> None:
         self.out, self.config, self.settings, self.seed, self.env = out, config, settings, seed, env
+        self.on_step, self.on_warning = on_step, on_warning or _to_stderr
         self.ckpt = out / "checkpoint"
         self.last: dict[str, float] = {}
         self.last_eval: dict[str, float] = {}
@@ -189,8 +194,6 @@ class _Run:
         self.episode: Recorder | None = None  # the episode in progress
         self.greedy: Any = None  # the policy being trained, obs -> action (set once the model exists)
         self.trained_greedy: Any = None  # with an averaged actor, the actor as trained, obs -> action
-        self.bar: Any = None
-        self.task: Any = None
         self.eval_rows: list[dict[str, Any]] = []  # the greedy evaluations so far (the run's health)
         self.warned = False
 
@@ -298,7 +301,7 @@ class _Run:
              "machine": machine} | extra | ({"scenario": scenario} if scenario else {}), indent=2))
 
     def record_step(self, step: int, reward: float, info: dict[str, Any], done: bool) -> None:
-        """One environment step: the episode's log at its end, the greedy evaluation, the progress bar."""
+        """One environment step: the episode's log at its end, the greedy evaluation, ``on_step``."""
         if self.episode is None:
             self.episode = Recorder(self.config.task.dt)
         reward = float(info.get("task_reward", reward))  # the task's reward, not the one scaled for learning
@@ -322,35 +325,36 @@ class _Run:
             self.last_eval = ev
             self.eval_rows.append({"step": step} | ev)
             self.check_health()
-        self.tick(step)
+        if self.on_step is not None:
+            self.on_step(step, self.last, self.last_eval)
 
     def check_health(self) -> None:
-        """Warn once, in one line, when the greedy policy holds a height offset (:func:`fpctl.metrics.height_offsets`):
-        pressing the wall at the wrong height for evaluations in a row, which more training rarely mends."""
-        found = height_offsets(self.eval_rows)
-        if self.warned or not found:
-            return
-        self.warned = True
-        first, last = found[0]
-        rows = self.eval_rows[first:last + 1]
-        errs = [float(r["ss_y_error"]) for r in rows]
-        line = (f"fpctl train: warning: seed {self.seed}: the greedy policy has pressed the wall with a steady-state "
-                f"height error of {min(errs):.3f}-{max(errs):.3f} m (above {OFFSET_HEIGHT * 1000:.0f} mm) for "
-                f"{len(rows)} evaluations in a row, steps {rows[0]['step']}-{rows[-1]['step']}: it is likely stuck at a "
-                f"height offset (evals.csv; fpctl plot training marks it)")
-        if self.bar is not None:
-            self.bar.console.print(line, markup=False, highlight=False)
-        else:
-            print(line, file=sys.stderr, flush=True)
+        """Warn once (``on_warning``, one line) when the greedy policy holds a height offset
+        (:func:`health_warning`)."""
+        line = None if self.warned else health_warning(self.seed, self.eval_rows)
+        if line is not None:
+            self.warned = True
+            self.on_warning(line)
 
-    def tick(self, step: int) -> None:
-        if self.bar is not None:
-            desc = ""
-            if self.last:
-                desc = f"return {self.last['return']:8.1f}  contact {self.last['contact']:.3f}"
-            if self.last_eval:
-                desc += f"  | eval pos {self.last_eval['pos_error']:.4f} m contact {self.last_eval['contact_ratio']:.3f}"
-            self.bar.update(self.task, completed=step, info=desc)
+
+def _to_stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def health_warning(seed: int, eval_rows: list[dict[str, Any]]) -> str | None:
+    """The line that says a run's greedy policy holds a height offset (:func:`fpctl.metrics.height_offsets`):
+    pressing the wall at the wrong height for evaluations in a row, which more training rarely mends; None
+    while it does not."""
+    found = height_offsets(eval_rows)
+    if not found:
+        return None
+    first, last = found[0]
+    rows = eval_rows[first:last + 1]
+    errs = [float(r["ss_y_error"]) for r in rows]
+    return (f"fpctl train: warning: seed {seed}: the greedy policy has pressed the wall with a steady-state "
+            f"height error of {min(errs):.3f}-{max(errs):.3f} m (above {OFFSET_HEIGHT * 1000:.0f} mm) for "
+            f"{len(rows)} evaluations in a row, steps {rows[0]['step']}-{rows[-1]['step']}: it is likely stuck at a "
+            f"height offset (evals.csv; fpctl plot training marks it)")
 
 
 def _machine(settings: SACSettings, updates: int) -> dict[str, Any]:
@@ -402,39 +406,11 @@ def _training_env(config: Config, s: SACSettings, scenario: Scenario | None = No
     return Monitor(_ResetSnapshot(env))
 
 
-def _progress(show: bool) -> Any:
-    """The live progress display of training: one bar per seed, with its last episode and evaluation."""
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-    from rich.text import Text
-
-    class TrainingProgress(Progress):
-        """The bars in one table, each seed's last episode and evaluation on a line of its own below them: a
-        terminal of 80 columns shows every bar's count and times whole, and cuts only these lines."""
-
-        def get_renderables(self) -> Any:
-            yield self.make_tasks_table(self.tasks)
-            for task in self.tasks:
-                if task.fields.get("info"):
-                    yield Text(f"  {task.description}: {task.fields['info']}", no_wrap=True, overflow="ellipsis")
-
-    return TrainingProgress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                            TimeElapsedColumn(), TimeRemainingColumn(), disable=not show)
-
-
-def _learn(run: _Run, model: Any, total: int, done_steps: int, resume: bool, progress: bool) -> None:
+def _learn(run: _Run, model: Any, total: int, done_steps: int, resume: bool) -> None:
     """SB3's learning loop from ``done_steps`` to ``total``, logged, evaluated and checkpointed as it goes."""
-    cb = _callback_class()(run)
-    with _progress(progress) as bar:
-        run.bar, run.task = bar, bar.add_task(f"seed {run.seed}", total=total, completed=done_steps, info="")
-        if total > done_steps:
-            model.learn(total - done_steps, callback=cb, reset_num_timesteps=not resume, progress_bar=False)
+    if total > done_steps:
+        model.learn(total - done_steps, callback=_callback_class()(run), reset_num_timesteps=not resume,
+                    progress_bar=False)
 
 
 def _export(model: Any, out: Path, config: Config, seed: int, steps: int, episodes: int,
@@ -462,8 +438,10 @@ def _export(model: Any, out: Path, config: Config, seed: int, steps: int, episod
 
 
 def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Config | None = None,
-          settings: SACSettings | None = None, resume: bool | None = False, progress: bool = True,
-          tensorboard: bool = False, scenario: Scenario | None = None, overwrite: bool = False) -> dict[str, Any]:
+          settings: SACSettings | None = None, resume: bool | None = False, tensorboard: bool = False,
+          scenario: Scenario | None = None, overwrite: bool = False,
+          on_step: Callable[[int, dict[str, float], dict[str, float]], None] | None = None,
+          on_warning: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Train the paper's SAC and export its policy; returns the final greedy metrics.
 
     Parameters
@@ -482,6 +460,14 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
         Train on plants drawn from it at every reset (domain randomisation); the
         task, the reward and the curriculum are ``config``'s, and the greedy
         evaluations run on the nominal plant.
+    on_step : callable, optional
+        Called after every environment step as ``on_step(step, episode, evaluation)``: the last
+        finished training episode's ``{"return", "contact"}`` and the last greedy evaluation's
+        metrics (each ``{}`` until there is one); for a progress display, which this function
+        does not draw.
+    on_warning : callable, optional
+        Called with the one line that says the run is likely stuck at a height offset
+        (:func:`health_warning`), once; default: printed to stderr.
 
     Raises
     ------
@@ -503,7 +489,7 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
     with folder_lock(out):
         th.set_num_threads(s.threads)
         env = _training_env(cfg, s, scenario)
-        run = _Run(out, cfg, s, seed, env)
+        run = _Run(out, cfg, s, seed, env, on_step, on_warning)
         run.recover()
         if resume is None:
             resume, overwrite = (run.ckpt / "state.json").is_file(), True
@@ -526,7 +512,7 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
         run.write_settings(total, plain, machine)
         run.open_logs(done_steps if resume else None)
         t0 = time.perf_counter()
-        _learn(run, model, total, done_steps, resume, progress)
+        _learn(run, model, total, done_steps, resume)
         elapsed = time.perf_counter() - t0
         run.close_logs()
         # The loop's last step has had its update: the final checkpoint has none pending, and it, its
@@ -541,10 +527,15 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
 
 
 def _train_one(job: dict[str, Any]) -> dict[str, Any]:
-    """One seed of :func:`train_seeds`, in a worker: :func:`train`, quiet (the parent draws the bars)."""
+    """One seed of :func:`train_seeds`, in a worker: :func:`train`, its warning left to the parent, which reads
+    it from the run's logs as it reads the progress."""
     return train(job["out"], seed=job["seed"], steps=job["steps"], config=job["config"], settings=job["settings"],
-                 resume=job["resume"], progress=False, tensorboard=job["tensorboard"], scenario=job["scenario"],
-                 overwrite=job["overwrite"])
+                 resume=job["resume"], tensorboard=job["tensorboard"], scenario=job["scenario"],
+                 overwrite=job["overwrite"], on_warning=_ignore)
+
+
+def _ignore(line: str) -> None:
+    pass
 
 
 def _check_seed_folder(folder: Path, seed: int, resume: bool, overwrite: bool) -> None:
@@ -564,41 +555,49 @@ def _check_seed_folder(folder: Path, seed: int, resume: bool, overwrite: bool) -
         _Run(folder, Config(), SACSettings(), seed).start(overwrite=False)
 
 
-def _last_row(path: Path) -> dict[str, str] | None:
-    """The last complete row of a run's CSV log that another process is writing, or None."""
+def _rows(path: Path) -> list[dict[str, str]]:
+    """The complete rows of a run's CSV log that another process may be writing."""
     try:
-        with open(path, encoding="utf-8") as fh:
-            header = fh.readline()
-            last = None
-            for line in fh:
-                if line.endswith("\n"):
-                    last = line
+        text = path.read_text(encoding="utf-8")
     except OSError:
-        return None
-    if not header or last is None:
-        return None
-    return next(csv.DictReader(io.StringIO(header + last)), None)
+        return []
+    if not text.endswith("\n"):
+        text = text[:text.rfind("\n") + 1]
+    return list(csv.DictReader(io.StringIO(text)))
 
 
-def _watch(folders: dict[int, Path], total: int, bar: Any, tasks: dict[int, Any], stop: Any) -> None:
-    """Until ``stop`` is set: each seed's bar from its run's logs (its last episode and evaluation)."""
-    while True:
-        for seed, folder in folders.items():
-            ep, ev = _last_row(folder / "episodes.csv"), _last_row(folder / "evals.csv")
-            if ep is None:
-                continue
-            info = f"return {float(ep['return']):8.1f}  contact {float(ep['contact_ratio']):.3f}"
-            if ev is not None:
-                info += f"  | eval pos {float(ev['pos_error']):.4f} m contact {float(ev['contact_ratio']):.3f}"
-            bar.update(tasks[seed], completed=min(int(ep["step"]), total), info=info)
-        if stop.wait(1.0):
-            return
+class _Watch:
+    """Each seed's progress and health from its run's logs, for :func:`train_seeds`'s ``on_step`` and
+    ``on_warning``, polled once a second by :meth:`loop` until ``stop`` is set."""
+
+    def __init__(self, folders: dict[int, Path], on_step: Any, on_warning: Callable[[str], None],
+                 stop: Any) -> None:
+        self.folders, self.on_step, self.on_warning, self.stop = folders, on_step, on_warning, stop
+        self.warned: set[int] = set()
+
+    def poll(self) -> None:
+        for seed, folder in self.folders.items():
+            episodes, evals = _rows(folder / "episodes.csv"), _rows(folder / "evals.csv")
+            if seed not in self.warned:
+                line = health_warning(seed, evals)
+                if line is not None:
+                    self.warned.add(seed)
+                    self.on_warning(line)
+            if self.on_step is not None and episodes:
+                last = {"return": float(episodes[-1]["return"]), "contact": float(episodes[-1]["contact_ratio"])}
+                ev = {k: float(v) for k, v in evals[-1].items() if k != "step"} if evals else {}
+                self.on_step(seed, int(episodes[-1]["step"]), last, ev)
+
+    def loop(self) -> None:
+        while not self.stop.wait(1.0):
+            self.poll()
 
 
 def train_seeds(out: str | Path, seeds: list[int], steps: int | None = None, config: Config | None = None,
-                settings: SACSettings | None = None, resume: bool = False, progress: bool = True,
-                scenario: Scenario | None = None, overwrite: bool = False, workers: int | None = None,
-                tensorboard: bool = False) -> dict[int, dict[str, Any]]:
+                settings: SACSettings | None = None, resume: bool = False, scenario: Scenario | None = None,
+                overwrite: bool = False, workers: int | None = None, tensorboard: bool = False,
+                on_step: Callable[[int, int, dict[str, float], dict[str, float]], None] | None = None,
+                on_warning: Callable[[str], None] | None = None) -> dict[int, dict[str, Any]]:
     """Train several seeds, each the run :func:`train` gives it, in parallel processes; each seed's metadata.
 
     Seed ``N`` trains in ``out/seed<N>`` exactly as ``train(out / f"seed{N}", N, ...)`` would (the
@@ -606,8 +605,11 @@ def train_seeds(out: str | Path, seeds: list[int], steps: int | None = None, con
     one per seed; 1 trains them one after another in this process). Every folder is checked before
     the first seed starts (:class:`RunExists`, :class:`CheckpointNotFound`, :class:`TrainError`, as
     :func:`train` raises them). ``resume=True`` continues every seed from its checkpoint;
-    ``overwrite`` starts afresh in seed folders that hold runs. The progress display has a bar per
-    seed, read from the runs' logs.
+    ``overwrite`` starts afresh in seed folders that hold runs.
+
+    ``on_step(seed, step, episode, evaluation)`` and ``on_warning(line)`` are :func:`train`'s, with
+    the seed, read from the runs' logs about once a second (``step`` that of the seed's last
+    finished episode); the warning is printed to stderr without ``on_warning``.
     """
     import os
     import threading
@@ -630,21 +632,21 @@ def train_seeds(out: str | Path, seeds: list[int], steps: int | None = None, con
         for seed, folder in folders.items():
             _check_seed_folder(check_output(folder), seed, resume, overwrite)
         stop = threading.Event()
-        with _progress(progress) as bar:
-            tasks = {seed: bar.add_task(f"seed {seed}", total=total, completed=0, info="") for seed in seeds}
-            watcher = threading.Thread(target=_watch, args=(folders, total, bar, tasks, stop), daemon=True,
-                                       name="fpctl-train-progress")
-            watcher.start()
+        watch = _Watch(folders, on_step, on_warning or _to_stderr, stop)
+        if resume:  # a warning given before the checkpoint that a run resumes from is not given again
+            watch.warned = {seed for seed in seeds if health_warning(seed, _rows(folders[seed] / "evals.csv"))}
+        watcher = threading.Thread(target=watch.loop, daemon=True, name="fpctl-train-progress")
+        watcher.start()
 
-            def done(i: int, meta: dict[str, Any]) -> None:
-                metas[seeds[i]] = meta
-                bar.update(tasks[seeds[i]], completed=total)
+        def done(i: int, meta: dict[str, Any]) -> None:
+            metas[seeds[i]] = meta
 
-            try:
-                run(_train_one, jobs, done, workers=n)
-            finally:
-                stop.set()
-                watcher.join()
+        try:
+            run(_train_one, jobs, done, workers=n)
+        finally:
+            stop.set()
+            watcher.join()
+        watch.poll()  # the runs' last rows
     return {seed: metas[seed] for seed in seeds}
 
 

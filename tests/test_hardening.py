@@ -93,8 +93,7 @@ def test_run_folder_state_errors_name_the_file(tmp_path, capsys):
 
     run = tmp_path / "run"
     train(run, seed=1, steps=120, settings=SACSettings(hidden1=16, hidden2=16, hidden3=8, learning_starts=100,
-                                                         buffer_size=500, eval_every=10**6, checkpoint_every=100),
-          progress=False)
+                                                         buffer_size=500, eval_every=10**6, checkpoint_every=100))
     state = run / "checkpoint" / "state.json"
     good = json.loads(state.read_text())
     for change, needle in [({"seed": None}, "'seed' must be a whole number"), ({"step": "abc"}, "'step' must be")]:

@@ -50,7 +50,7 @@ def test_a_tiny_run_logs_the_steady_state_height_error(tmp_path):
 
     tiny = SACSettings(steps=400, hidden1=16, hidden2=16, hidden3=8, learning_starts=100, eval_every=200,
                        eval_episodes=1, checkpoint_every=200, bf16=False, compile=False)
-    train(tmp_path / "run", seed=1, settings=tiny, progress=False)
+    train(tmp_path / "run", seed=1, settings=tiny)
     rows = list(csv.DictReader(io.StringIO((tmp_path / "run" / "evals.csv").read_text())))
     assert [r["step"] for r in rows] == ["200", "400"]
     assert all(0.0 <= float(r["ss_y_error"]) < 5.0 for r in rows)
@@ -86,3 +86,27 @@ def test_fig5_marks_the_runs_that_held_an_offset(tmp_path):
     plt.close(fig)
     paths = training_figures(runs, tmp_path / "figs")
     assert (tmp_path / "figs" / "fig5_greedy_eval.png") in paths
+
+
+def test_train_seeds_reads_each_seeds_progress_and_health_from_its_logs(tmp_path):
+    """``train_seeds``'s parent reads the workers' logs: each seed's last finished episode and evaluation go
+    to ``on_step``, a held offset to ``on_warning`` once, and a row still being written is not read."""
+    import threading
+
+    from fpctl.train import EPISODE_FIELDS, EVAL_FIELDS, _Watch
+
+    folder = tmp_path / "seed43"
+    folder.mkdir()
+    evals = _rows([0.01, *[0.2] * 6])
+    (folder / "evals.csv").write_text(",".join(EVAL_FIELDS) + "\n" + "".join(
+        f"{r['step']},3800,0.2,0.5,{r['contact_ratio']},{r['ss_y_error']}\n" for r in evals))
+    (folder / "episodes.csv").write_text(",".join(EPISODE_FIELDS) + "\n" + "600,1,3790.5,0.19,0.6,0.95,0\n"
+                                         + "1200,2,37")  # the second row is half written
+    steps, lines = [], []
+    watch = _Watch({43: folder}, lambda *a: steps.append(a), lines.append, threading.Event())
+    watch.poll()
+    watch.poll()
+    assert len(lines) == 1 and lines[0].startswith("fpctl train: warning: seed 43:") and "10000-35000" in lines[0]
+    seed, step, episode, evaluation = steps[-1]
+    assert (seed, step, episode) == (43, 600, {"return": 3790.5, "contact": 0.95})
+    assert evaluation["ss_y_error"] == 0.2 and evaluation["contact_ratio"] == 0.96

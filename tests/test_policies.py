@@ -105,7 +105,7 @@ def test_training_records_the_arm_it_trained_on(tmp_path):
     from fpctl.learn.settings import SACSettings
     from fpctl.train import train
 
-    train(tmp_path / "run", seed=1, steps=120, config=THREE, settings=SACSettings(**TINY), progress=False)
+    train(tmp_path / "run", seed=1, steps=120, config=THREE, settings=SACSettings(**TINY))
     _, desc = load_policy(tmp_path / "run" / "policy", arm="planar_3dof")
     assert desc["arm"] == "planar_3dof" and desc["weights_sha256"] == _sha256(tmp_path / "run" / "policy.safetensors")
     with pytest.raises(PolicyError) as exc:

@@ -87,7 +87,7 @@ def test_update_moves_every_network_and_the_targets_slowly():
 def test_smoke_run_logs_checkpoints_resumes_and_exports(tmp_path):
     out = tmp_path / "run"
     s = SACSettings(steps=1000, **TINY)
-    meta = train(out, seed=3, settings=s, progress=False)
+    meta = train(out, seed=3, settings=s)
     assert meta["steps"] == 1000
     for f in ("episodes.csv", "evals.csv", "settings.json", "policy.safetensors", "policy.json",
               "checkpoint/weights.safetensors", "checkpoint/buffer.npz", "checkpoint/state.json"):
@@ -100,14 +100,14 @@ def test_smoke_run_logs_checkpoints_resumes_and_exports(tmp_path):
     assert [int(r["step"]) for r in evals] == [500, 1000]
     assert json.loads((out / "checkpoint/state.json").read_text())["step"] == 1000
     # Resume to 1500: the log continues, nothing before the checkpoint is lost or repeated.
-    meta2 = train(out, seed=3, settings=SACSettings(steps=1500, **TINY), resume=True, progress=False)
+    meta2 = train(out, seed=3, settings=SACSettings(steps=1500, **TINY), resume=True)
     assert meta2["steps"] == 1500
     evals = list(csv.DictReader(io.StringIO((out / "evals.csv").read_text())))
     assert [int(r["step"]) for r in evals] == [500, 1000, 1500]
     with pytest.raises(ValueError, match="seed 3"):
-        train(out, seed=4, settings=SACSettings(steps=2000, **TINY), resume=True, progress=False)
+        train(out, seed=4, settings=SACSettings(steps=2000, **TINY), resume=True)
     with pytest.raises(FileNotFoundError):
-        train(tmp_path / "empty", seed=3, settings=s, resume=True, progress=False)
+        train(tmp_path / "empty", seed=3, settings=s, resume=True)
 
 
 def test_exported_policy_matches_the_sb3_actor(tmp_path):
@@ -154,7 +154,7 @@ def test_loading_refuses_bad_files(tmp_path):
 
 def test_export_of_a_checkpoint(tmp_path):
     out = tmp_path / "run"
-    train(out, seed=2, settings=SACSettings(steps=600, **TINY), progress=False)
+    train(out, seed=2, settings=SACSettings(steps=600, **TINY))
     meta = export_checkpoint(out, tmp_path / "exported", eval_episodes=1)
     assert meta["steps"] == 600 and meta["seed"] == 2
     net, desc = load_policy(tmp_path / "exported")
@@ -165,7 +165,7 @@ def test_export_of_a_checkpoint(tmp_path):
     for k, v in final.state_dict().items():
         assert th.equal(v, net.state_dict()[k]), k
     out2 = tmp_path / "run2"
-    train(out2, seed=2, settings=SACSettings(steps=500, **TINY), progress=False)
+    train(out2, seed=2, settings=SACSettings(steps=500, **TINY))
     export_checkpoint(out2, tmp_path / "exported2", eval_episodes=1)
     a, _ = load_policy(out2 / "policy")
     b, _ = load_policy(tmp_path / "exported2")
@@ -204,21 +204,21 @@ def test_a_crafted_pickle_in_a_run_folder_is_never_unpickled(tmp_path):
 
     run, marker = tmp_path / "run", tmp_path / "unpickled"
     s = SACSettings(steps=300, **TINY)
-    train(run, seed=5, settings=s, progress=False)
+    train(run, seed=5, settings=s)
     assert _Payload(marker).__reduce__()[0] is Path.touch  # the payload is live: pickle.loads would create it
     _plant_pickles(run, marker)
-    train(run, seed=5, settings=SACSettings(steps=400, **TINY), resume=True, progress=False)
+    train(run, seed=5, settings=SACSettings(steps=400, **TINY), resume=True)
     export_checkpoint(run, tmp_path / "exported", eval_episodes=1)
     assert not marker.exists()
     # A buffer whose arrays are pickled objects: numpy is told never to unpickle, the load stops clearly.
     buf = run / "checkpoint" / "buffer.npz"
     np.savez(buf, observations=np.array([_Payload(marker)], dtype=object))
     with pytest.raises(TrainError, match="buffer.npz"):
-        train(run, seed=5, settings=SACSettings(steps=500, **TINY), resume=True, progress=False)
+        train(run, seed=5, settings=SACSettings(steps=500, **TINY), resume=True)
     # A folder written by an older fpctl (only stable-baselines3's pickles): refused, not loaded.
     for name in ("weights.safetensors", "buffer.npz"):
         (run / "checkpoint" / name).unlink()
-    for call in (lambda: train(run, seed=5, settings=s, resume=True, progress=False),
+    for call in (lambda: train(run, seed=5, settings=s, resume=True),
                  lambda: export_checkpoint(run, tmp_path / "exported2")):
         with pytest.raises(TrainError, match="older fpctl.*unpickling"):
             call()
@@ -254,7 +254,7 @@ def test_resume_after_sigkill_continues_as_if_never_stopped(tmp_path):
 
     tiny = dict(TINY, checkpoint_every=500, bf16=False, fast_update=True)  # the CLI reads rl/sac.toml: say all
     straight = tmp_path / "straight"
-    train(straight, seed=3, settings=SACSettings(steps=1000, **tiny), progress=False)
+    train(straight, seed=3, settings=SACSettings(steps=1000, **tiny))
     killed = tmp_path / "killed"
     sets = [a for k, v in tiny.items() for a in ("--sac-set", f"{k}={str(v).lower() if isinstance(v, bool) else v}")]
     cmd = [sys.executable, "-c", "from fpctl.cli import main; raise SystemExit(main())", "train", "--seed", "3",
@@ -268,7 +268,7 @@ def test_resume_after_sigkill_continues_as_if_never_stopped(tmp_path):
             time.sleep(0.02)
         proc.send_signal(signal.SIGKILL)
     assert json.loads(state.read_text())["pending_update"] is True
-    train(killed, seed=3, settings=SACSettings(steps=1000, **tiny), resume=True, progress=False)
+    train(killed, seed=3, settings=SACSettings(steps=1000, **tiny), resume=True)
     a = load_file(straight / "checkpoint" / "weights.safetensors")
     b = load_file(killed / "checkpoint" / "weights.safetensors")
     assert sorted(a) == sorted(b)
@@ -293,10 +293,10 @@ def test_one_writer_per_run_folder(tmp_path):
     run = tmp_path / "run"
     s = SACSettings(steps=200, **TINY)
     with folder_lock(run), pytest.raises(FolderInUse, match=rf"{run} is in use .*pid {os.getpid()}"):
-        train(run, seed=1, settings=s, progress=False)
+        train(run, seed=1, settings=s)
     assert not (run / "episodes.csv").exists()
     (run / ".lock").write_text("999999999\n")  # left by a process that was killed: the lock itself is free
-    train(run, seed=1, settings=s, progress=False)
+    train(run, seed=1, settings=s)
     assert (run / "policy.json").is_file()
 
 
@@ -356,7 +356,7 @@ def test_training_figures(tmp_path):
     from fpctl.cli import main
 
     out = tmp_path / "run"
-    train(out, seed=3, settings=SACSettings(steps=1000, **TINY), progress=False)
+    train(out, seed=3, settings=SACSettings(steps=1000, **TINY))
     assert main(["plot", "training", str(out), str(out), "--out", str(tmp_path / "figs")]) == 0
     for f in ("fig1_return.png", "fig2_pos_error.png", "fig3_force_error.png", "fig4_contact_ratio.png",
               "fig5_greedy_eval.png"):
@@ -369,7 +369,7 @@ def test_training_on_a_scenario_records_it(tmp_path):
     from fpctl.scenario import load_scenario
 
     out = tmp_path / "dr"
-    meta = train(out, seed=6, settings=SACSettings(steps=600, **TINY), progress=False,
+    meta = train(out, seed=6, settings=SACSettings(steps=600, **TINY),
                  scenario=load_scenario("randomized"))
     assert meta["training"]["scenario"]["name"] == "randomized"
     assert json.loads((out / "settings.json").read_text())["scenario"]["fields"]["wall.x"] == {"uniform": [0.70, 0.74]}
@@ -455,14 +455,14 @@ def test_each_seed_of_train_seeds_is_the_run_train_gives_it(tmp_path):
 
     tiny = dict(TINY, learning_starts=100, eval_every=200, checkpoint_every=200)
     metas = train_seeds(tmp_path / "pair", [1, 2], steps=400, config=SHORT, settings=SACSettings(**tiny),
-                        progress=False, workers=2)
+                        workers=2)
     assert sorted(metas) == [1, 2] and all(m["steps"] == 400 for m in metas.values())
-    train(tmp_path / "alone", seed=1, steps=400, config=SHORT, settings=SACSettings(**tiny), progress=False)
+    train(tmp_path / "alone", seed=1, steps=400, config=SHORT, settings=SACSettings(**tiny))
     train_seeds(tmp_path / "resumed", [1, 2], steps=200, config=SHORT, settings=SACSettings(**tiny),
-                progress=False, workers=2)
+                workers=2)
     assert json.loads((tmp_path / "resumed/seed2/checkpoint/state.json").read_text())["step"] == 200
     train_seeds(tmp_path / "resumed", [1, 2], steps=400, config=SHORT, settings=SACSettings(**tiny), resume=True,
-                progress=False, workers=1)
+                workers=1)
     for seed in (1, 2):
         run = tmp_path / "pair" / f"seed{seed}"
         for f in ("episodes.csv", "evals.csv", "settings.json", "policy.safetensors", "policy.json",
@@ -497,11 +497,11 @@ def test_train_seeds_checks_every_folder_before_a_seed_starts(tmp_path):
     from fpctl.train import CheckpointNotFound, RunExists, train_seeds
 
     s = SACSettings(**dict(TINY, learning_starts=50))
-    train(tmp_path / "seed2", seed=2, steps=60, config=SHORT, settings=s, progress=False)
+    train(tmp_path / "seed2", seed=2, steps=60, config=SHORT, settings=s)
     with pytest.raises(RunExists, match="seed2"):
-        train_seeds(tmp_path, [1, 2], steps=60, config=SHORT, settings=s, progress=False, workers=2)
+        train_seeds(tmp_path, [1, 2], steps=60, config=SHORT, settings=s, workers=2)
     with pytest.raises(CheckpointNotFound, match="seed1"):
-        train_seeds(tmp_path, [2, 1], steps=80, config=SHORT, settings=s, progress=False, resume=True)
+        train_seeds(tmp_path, [2, 1], steps=80, config=SHORT, settings=s, resume=True)
     assert not (tmp_path / "seed1").exists() or not any((tmp_path / "seed1").iterdir())
     assert json.loads((tmp_path / "seed2/checkpoint/state.json").read_text())["step"] == 60
 
@@ -522,7 +522,7 @@ def test_seeds_train_the_weight_conditioned_policy_with_relabelling(tmp_path):
     from fpctl.train import train_seeds
 
     s = SACSettings(**dict(TINY, learning_starts=100), conditioned=True, relabel=1.0)
-    train_seeds(tmp_path, [3, 4], steps=200, config=SHORT, settings=s, progress=False, workers=2)
+    train_seeds(tmp_path, [3, 4], steps=200, config=SHORT, settings=s, workers=2)
     for seed in (3, 4):
         _, desc = load_policy(tmp_path / f"seed{seed}" / "policy")
         assert desc["architecture"]["obs_dim"] == 10 and desc["conditioned"] == {"w_p_range": [0.1, 0.9]}
@@ -613,14 +613,14 @@ def test_a_run_records_its_number_format_and_cpu(tmp_path):
 
     out = tmp_path / "run"
     s = SACSettings(steps=300, **TINY)
-    train(out, seed=1, settings=s, progress=False)
+    train(out, seed=1, settings=s)
     want = {"cpu": cpu_model(), "number_format": s.number_format(), "compiled": False}
     assert json.loads((out / "settings.json").read_text())["machine"] == want
     _, desc = load_policy(out / "policy")
     assert desc["training"]["machine"] == want and desc["training"]["settings"]["bf16"] == "auto"
     assert export_checkpoint(out, tmp_path / "exported", eval_episodes=1)["training"]["machine"] == want
     forced = SACSettings(steps=300, **dict(TINY, bf16=False))
-    train(tmp_path / "f32", seed=1, settings=forced, progress=False)
+    train(tmp_path / "f32", seed=1, settings=forced)
     assert load_policy(tmp_path / "f32" / "policy")[1]["training"]["machine"]["number_format"] == "float32"
     from fpctl.controllers.sac import shipped_policy
 
@@ -700,8 +700,8 @@ def test_n_step_returns_train_checkpoint_and_resume(tmp_path, capsys):
 
     s = dict(TINY, learning_starts=100, eval_every=200, checkpoint_every=200, n_steps=3, bf16=False)
     out = tmp_path / "run"
-    train(out, seed=2, steps=200, config=SHORT, settings=SACSettings(**s), progress=False)
-    train(out, seed=2, steps=400, config=SHORT, settings=SACSettings(**s), resume=True, progress=False)
+    train(out, seed=2, steps=200, config=SHORT, settings=SACSettings(**s))
+    train(out, seed=2, steps=400, config=SHORT, settings=SACSettings(**s), resume=True)
     model, state = checkpoint.load(out / "checkpoint", lambda st: ForcePositionEnv(SHORT, curriculum=True))
     assert state["step"] == 400 and isinstance(model.replay_buffer, NStepReplayBuffer)
     assert model.replay_buffer.n_steps == 3 and model.replay_buffer.pos == 400
@@ -721,7 +721,7 @@ def test_reward_scale_scales_what_sac_learns_from_not_the_logs(tmp_path):
     runs = {}
     for scale, shift in ((1.0, 0.0), (10.0, 0.0), (2.0, 8.0)):
         out = tmp_path / f"scale{scale:g}_{shift:g}"
-        train(out, seed=5, steps=300, config=SHORT, progress=False,
+        train(out, seed=5, steps=300, config=SHORT,
               settings=SACSettings(**s, reward_scale=scale, reward_shift=shift))
         model, _ = checkpoint.load(out / "checkpoint", lambda st: ForcePositionEnv(SHORT, curriculum=True))
         runs[scale] = (model.replay_buffer.rewards[:300, 0].copy(), (out / "episodes.csv").read_text())
@@ -770,7 +770,7 @@ def test_height_potential_is_potential_based_and_leaves_the_logs_the_task_s(tmp_
     runs = {}
     for k in (0.0, 1.0):
         out = tmp_path / f"phi{k:g}"
-        train(out, seed=5, steps=300, config=SHORT, settings=SACSettings(**s, height_potential=k), progress=False)
+        train(out, seed=5, steps=300, config=SHORT, settings=SACSettings(**s, height_potential=k))
         model, _ = checkpoint.load(out / "checkpoint", lambda st: ForcePositionEnv(SHORT, curriculum=True))
         runs[k] = (model.replay_buffer.rewards[:300, 0].copy(), (out / "episodes.csv").read_text())
     assert not np.allclose(runs[1.0][0], runs[0.0][0])
@@ -802,7 +802,7 @@ def test_height_penalty_adds_its_term_to_what_sac_learns_from_only(tmp_path):
     logs, buffers = [], []
     for k in (0.0, 5.0):
         out = tmp_path / f"pen{k:g}"
-        train(out, seed=6, steps=300, config=SHORT, settings=SACSettings(**s, height_penalty=k), progress=False)
+        train(out, seed=6, steps=300, config=SHORT, settings=SACSettings(**s, height_penalty=k))
         model, _ = checkpoint.load(out / "checkpoint", lambda st: ForcePositionEnv(SHORT, curriculum=True))
         buffers.append(model.replay_buffer.rewards[:300, 0].copy())
         logs.append((out / "episodes.csv").read_text())
@@ -817,7 +817,7 @@ def test_y_err_gain_scales_what_the_networks_read_and_the_policy_records_it(tmp_
     s = SACSettings(**dict(TINY, learning_starts=100, eval_every=200, checkpoint_every=200, bf16=False),
                     y_err_gain=10.0)
     out = tmp_path / "run"
-    train(out, seed=4, steps=200, config=SHORT, settings=s, progress=False)
+    train(out, seed=4, steps=200, config=SHORT, settings=s)
     net, desc = load_policy(out / "policy")
     assert desc["input_scale"] == [1.0] * 6 + [10.0, 1.0, 1.0] and net.input_scale[6] == 10.0
     from fpctl.learn import checkpoint
@@ -877,11 +877,11 @@ def test_an_averaged_actor_is_evaluated_and_exported_and_leaves_the_training_alo
 
     tiny = dict(TINY, learning_starts=100, eval_every=200, checkpoint_every=200, bf16=False)
     rate = 0.05
-    train_seeds(tmp_path / "plain", [1], steps=400, config=SHORT, settings=SACSettings(**tiny), progress=False)
+    train_seeds(tmp_path / "plain", [1], steps=400, config=SHORT, settings=SACSettings(**tiny))
     avg = SACSettings(**tiny, actor_average=rate)
-    train_seeds(tmp_path / "avg", [1], steps=400, config=SHORT, settings=avg, progress=False)
-    train_seeds(tmp_path / "resumed", [1], steps=200, config=SHORT, settings=avg, progress=False)
-    train_seeds(tmp_path / "resumed", [1], steps=400, config=SHORT, settings=avg, resume=True, progress=False)
+    train_seeds(tmp_path / "avg", [1], steps=400, config=SHORT, settings=avg)
+    train_seeds(tmp_path / "resumed", [1], steps=200, config=SHORT, settings=avg)
+    train_seeds(tmp_path / "resumed", [1], steps=400, config=SHORT, settings=avg, resume=True)
     plain, with_avg, resumed = (load_file(tmp_path / p / "seed1/checkpoint/weights.safetensors")
                                 for p in ("plain", "avg", "resumed"))
     averaged = sorted(k for k in with_avg if k.startswith("actor_average."))

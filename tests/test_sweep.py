@@ -176,8 +176,8 @@ def test_conditioned_training_exports_a_10_input_policy_the_controller_runs(tmp_
     from fpctl.train import train
 
     s = SACSettings(**TINY, conditioned=True, relabel=relabel)
-    train(tmp_path / "run", seed=0, steps=200, settings=s, progress=False)
-    train(tmp_path / "run", seed=0, steps=300, settings=s, progress=False, resume=True)
+    train(tmp_path / "run", seed=0, steps=200, settings=s)
+    train(tmp_path / "run", seed=0, steps=300, settings=s, resume=True)
     with np.load(tmp_path / "run/checkpoint/buffer.npz", allow_pickle=False) as buffer:  # resumed
         assert ("dr_dw" in buffer.files) == (relabel > 0)  # the relabelling buffer's own array
     desc = json.loads((tmp_path / "run" / "policy.json").read_text())
@@ -207,7 +207,7 @@ def test_half_finished_sweep_resumes(tmp_path):
     from fpctl.train import train
 
     train(jobs[1].dir, seed=1, steps=100, config=Config().with_overrides(["reward.w_p=0.7"]),
-          settings=SACSettings(**TINY), progress=False)
+          settings=SACSettings(**TINY))
     seen = []
     results = sweep.run_jobs(jobs, workers=1, on_done=lambda j, r: seen.append(j.w_p))
     assert done_file.read_text() == before  # not retrained
@@ -238,7 +238,7 @@ def test_a_sac_point_cut_short_resumes_from_its_checkpoint(tmp_path):
     settings = asdict(SACSettings(**TINY))
     jobs = sweep.make_jobs("sac", (0.5,), tmp_path, seeds=(1, 2), steps=200, settings=settings, episodes=1)
     train(jobs[0].dir, seed=1, steps=100, config=Config().with_overrides(["reward.w_p=0.5"]),
-          settings=SACSettings(**TINY), progress=False)
+          settings=SACSettings(**TINY))
     results = sweep.run_jobs(jobs, workers=2)
     assert [r["resumed"] for r in results] == [True, False]
     for seed, r in zip((1, 2), results):
@@ -276,7 +276,7 @@ def test_several_conditioned_policies_one_per_seed(tmp_path):
     from fpctl.train import train_seeds
 
     s = SACSettings(**TINY, conditioned=True)
-    train_seeds(tmp_path / "c", [3, 4], steps=150, settings=s, progress=False)
+    train_seeds(tmp_path / "c", [3, 4], steps=150, settings=s)
     policies = [tmp_path / "c" / f"seed{k}" / "policy" for k in (3, 4)]
     jobs = sweep.make_jobs("conditioned", (0.2, 0.8), tmp_path / "sweep", policy=policies, episodes=1)
     assert [(j.w_p, j.seed) for j in jobs] == [(0.2, 3), (0.8, 3), (0.2, 4), (0.8, 4)]
@@ -294,13 +294,13 @@ def test_conditioned_points_are_evaluated_again_when_the_policy_changes(tmp_path
     from fpctl.train import train
 
     s = SACSettings(**TINY, conditioned=True)
-    train(tmp_path / "run", seed=0, steps=150, settings=s, progress=False)
+    train(tmp_path / "run", seed=0, steps=150, settings=s)
     policy = tmp_path / "run" / "policy"
     jobs = sweep.make_jobs("conditioned", (0.4,), tmp_path / "sweep", policy=policy, episodes=1)
     first = sweep.run_jobs(jobs, workers=1)[0]
     again = sweep.make_jobs("conditioned", (0.4,), tmp_path / "sweep", policy=policy, episodes=1)
     assert sweep.run_jobs(again, workers=1)[0]["seconds"] == first["seconds"]  # reused, same file
-    train(tmp_path / "run", seed=0, steps=300, settings=s, progress=False, resume=True)  # same path, new weights
+    train(tmp_path / "run", seed=0, steps=300, settings=s, resume=True)  # same path, new weights
     retrained = sweep.make_jobs("conditioned", (0.4,), tmp_path / "sweep", policy=policy, episodes=1)
     assert retrained[0].policy_sha256 != jobs[0].policy_sha256
     assert sweep.run_jobs(retrained, workers=1)[0]["train_steps"] == 300 and first["train_steps"] == 150

@@ -21,7 +21,7 @@ from fpctl.train import train
 out = Path(tempfile.mkdtemp()) / "run"
 tiny = SACSettings(steps=1500, hidden1=32, hidden2=32, hidden3=16, learning_starts=500, eval_every=500,
                    eval_episodes=1, checkpoint_every=500, buffer_size=10_000)
-meta = train(out, seed=0, settings=tiny, progress=False)
+meta = train(out, seed=0, settings=tiny)
 print(sorted(p.name for p in out.iterdir()))
 print((out / "evals.csv").read_text())
 

@@ -51,12 +51,23 @@ def floats(text: str, n: int, name: str, what: str = "") -> np.ndarray:
     return np.array(vals)
 
 
-def progress_bar(label: str, quiet: bool = False, console: Any = None) -> Any:
+def progress_bar(label: str, quiet: bool = False, console: Any = None, *, remaining: bool = False,
+                 details: bool = False) -> Any:
     """The commands' progress display (a :class:`rich.progress.Progress`, used as a context): the label (a
-    format of the task, e.g. ``"{task.description:>12}"``), a bar, done of total and the time elapsed.
-    ``quiet`` (``--quiet``) shows nothing. It draws nothing until its first task is added, so a command that
-    stops before its work starts prints its one line of error alone."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    format of the task, e.g. ``"{task.description:>12}"``), a bar, done of total and the time elapsed
+    (``remaining``: and the time left). ``quiet`` (``--quiet``) shows nothing. It draws nothing until its
+    first task is added, so a command that stops before its work starts prints its one line of error alone.
+    ``details``: each task's ``info`` field on a line of its own below the bars (a terminal of 80 columns
+    shows every bar's count and times whole, and cuts only these lines)."""
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+    from rich.text import Text
 
     class _Lazy(Progress):
         def __enter__(self) -> Any:
@@ -71,8 +82,15 @@ def progress_bar(label: str, quiet: bool = False, console: Any = None) -> Any:
                 self.start()
             return super().add_task(*args, **kwargs)
 
-    return _Lazy(TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console,
-                 disable=quiet, transient=False)
+        def get_renderables(self) -> Any:
+            yield self.make_tasks_table(self.tasks)
+            for task in self.tasks if details else ():
+                if task.fields.get("info"):
+                    yield Text(f"  {task.description}: {task.fields['info']}", no_wrap=True, overflow="ellipsis")
+
+    columns = [TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn()]
+    return _Lazy(*columns, *([TimeRemainingColumn()] if remaining else []), console=console, disable=quiet,
+                 transient=False)
 
 
 def config_from(args: argparse.Namespace) -> Config:

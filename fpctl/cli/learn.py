@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 from fpctl.cli._common import (
     CLIError,
@@ -40,13 +40,41 @@ def _cmd_train(args: argparse.Namespace) -> int:
         raise CLIError("--workers: only with --seeds (one seed trains in one process)")
     args.seed = 42 if args.seed is None else args.seed
     out = Path(args.out) if args.out else Path("runs") / f"sac_seed{args.seed}"
-    meta = train(out, seed=args.seed, steps=args.steps, config=cfg, settings=settings, resume=args.resume,
-                 progress=not args.quiet, tensorboard=args.tensorboard, scenario=scenario_from(args),
-                 overwrite=args.overwrite)
+    total = args.steps if args.steps is not None else settings.steps
+    with _TrainingBars(args.quiet, total) as bars:
+        meta = train(out, seed=args.seed, steps=args.steps, config=cfg, settings=settings, resume=args.resume,
+                     tensorboard=args.tensorboard, scenario=scenario_from(args), overwrite=args.overwrite,
+                     on_step=lambda step, ep, ev: bars.update(args.seed, step, ep, ev))
     print(f"trained {meta['steps']} steps ({meta['steps_per_second']:.1f} steps/s); "
           f"{meta['metrics_protocol']}: {json.dumps(meta['metrics'])}")
     print(f"policy: {out / 'policy.safetensors'} + policy.json; logs: {out}/episodes.csv, evals.csv")
     return 0
+
+
+class _TrainingBars:
+    """``fpctl train``'s display: a bar per seed, its last episode and greedy evaluation on a line below."""
+
+    def __init__(self, quiet: bool, total: int) -> None:
+        self.bar = progress_bar("{task.description}", quiet, remaining=True, details=True)
+        self.total, self.tasks = total, {}
+
+    def __enter__(self) -> Self:
+        self.bar.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.bar.__exit__(*exc)
+
+    def update(self, seed: int, step: int, episode: dict[str, float], evaluation: dict[str, float]) -> None:
+        if seed not in self.tasks:  # the first step: nothing is drawn before the run has started
+            self.tasks[seed] = self.bar.add_task(f"seed {seed}", total=self.total, info="")
+        if not episode:
+            self.bar.update(self.tasks[seed], completed=step)
+            return
+        info = f"return {episode['return']:8.1f}  contact {episode['contact']:.3f}"
+        if evaluation:
+            info += f"  | eval pos {evaluation['pos_error']:.4f} m contact {evaluation['contact_ratio']:.3f}"
+        self.bar.update(self.tasks[seed], completed=step, info=info)
 
 
 def _train_seeds(args: argparse.Namespace, cfg: Any, settings: Any) -> int:
@@ -56,9 +84,13 @@ def _train_seeds(args: argparse.Namespace, cfg: Any, settings: Any) -> int:
         raise CLIError("--seed and --seeds: give one of them")
     seeds = seeds_from(args.seeds)
     out = Path(args.out) if args.out else Path("runs") / ("sac_seeds" + "_".join(map(str, seeds)))
-    metas = train_seeds(out, list(seeds), steps=args.steps, config=cfg, settings=settings, resume=args.resume,
-                        progress=not args.quiet, scenario=scenario_from(args), overwrite=args.overwrite,
-                        workers=args.workers, tensorboard=args.tensorboard)
+    total = args.steps if args.steps is not None else settings.steps
+    with _TrainingBars(args.quiet, total) as bars:
+        metas = train_seeds(out, list(seeds), steps=args.steps, config=cfg, settings=settings, resume=args.resume,
+                            scenario=scenario_from(args), overwrite=args.overwrite, workers=args.workers,
+                            tensorboard=args.tensorboard, on_step=bars.update)
+        for seed in seeds:  # each bar full: a seed's last episode ends at its last step
+            bars.update(seed, metas[seed]["steps"], {}, {})
     for seed, meta in metas.items():
         print(f"seed {seed}: trained {meta['steps']} steps ({meta['steps_per_second']:.1f} steps/s); "
               f"{meta['metrics_protocol']}: {json.dumps(meta['metrics'])}")

@@ -188,7 +188,7 @@ def _sac_point(job: Job, cfg: Config) -> tuple[Controller, dict[str, Any]]:
     settings = SACSettings(**job.settings)
     resume = (job.dir / "checkpoint" / "state.json").is_file()
     meta = train(job.dir, seed=job.seed, steps=job.steps, config=train_cfg, settings=settings,
-                 resume=None, progress=False)  # None: from its checkpoint if it has one, else afresh
+                 resume=None)  # None: from its checkpoint if it has one, else afresh
     ctrl = make("sac", cfg, settings={"policy": str(job.dir / "policy")})
     return ctrl, {"train_steps": meta["steps"], "resumed": resume}
 
