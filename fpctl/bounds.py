@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -78,6 +79,18 @@ def _start(config: Config, seed: int) -> np.ndarray:
 #: Joint speeds of the bound on an arm with drives, as a fraction of the URDF's velocity limits: where the
 #: drives' brake reaches the effort limit (:data:`fpctl.physics.DRIVE_BAND`).
 DRIVES_SPEED_FRACTION = 1.0 + DRIVE_BAND
+
+
+def _rk4(f: Any, x: Any, u: Any, h: Any, steps: int = 4) -> Any:
+    """The state after ``h`` of ``x' = f(x, u)``, ``u`` held: ``steps`` classical Runge–Kutta steps."""
+    hs = h / steps
+    for _ in range(steps):
+        k1 = f(x, u)
+        k2 = f(x + hs / 2 * k1, u)
+        k3 = f(x + hs / 2 * k2, u)
+        k4 = f(x + hs * k3, u)
+        x = x + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
 
 
 def min_time_to_wall(seed: int | None = None, config: Config | None = None, q0: np.ndarray | None = None,
@@ -143,14 +156,7 @@ def min_time_to_wall(seed: int | None = None, config: Config | None = None, q0: 
         return ca.vertcat(x[n:], tw.fd(x[:n], x[n:], u, ca.DM.zeros(2)))
 
     for k in range(intervals):
-        x, hs = X[:, k], h / 4
-        for _ in range(4):
-            k1 = f(x, U[:, k])
-            k2 = f(x + hs / 2 * k1, U[:, k])
-            k3 = f(x + hs / 2 * k2, U[:, k])
-            k4 = f(x + hs * k3, U[:, k])
-            x = x + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        opti.subject_to(X[:, k + 1] == x)
+        opti.subject_to(X[:, k + 1] == _rk4(f, X[:, k], U[:, k], h))
         opti.subject_to(opti.bounded(-tau_max, U[:, k], tau_max))
     rho = (DRIVES_SPEED_FRACTION if cfg.actuator.speed_limit else 0.0) if joint_speed is None else joint_speed
     if rho > 0.0:

@@ -28,20 +28,7 @@ __all__ = ["add_parsers"]
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from rich.console import Console
-    from rich.table import Table
-
-    from fpctl.compare import (
-        COMPACT_HEADERS,
-        HEADERS,
-        bound_notes,
-        compare,
-        designed_lines,
-        paper_note,
-        paper_rows_absent,
-        solve_time_lines,
-        table_rows,
-    )
+    from fpctl.compare import compare
 
     cfg = config_from(args)
     names = controller_names(args.controllers)
@@ -60,6 +47,27 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                           scenario=scenario, workers=args.workers, executor=args.executor, address=args.address,
                           ctrl_set=ctrl_set_from(args), on_start=start,
                           on_done=lambda n, k: bar.advance(tasks[n], k))
+    _print_comparison(results, args, cfg, scenario, out)
+    return 0
+
+
+def _print_comparison(results: dict[str, Any], args: argparse.Namespace, cfg: Any, scenario: Any,
+                      out: Path) -> None:
+    """``fpctl compare``'s table and the lines below it."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from fpctl.compare import (
+        COMPACT_HEADERS,
+        HEADERS,
+        bound_notes,
+        designed_lines,
+        paper_note,
+        paper_rows_absent,
+        solve_time_lines,
+        table_rows,
+    )
+
     absent = paper_rows_absent(cfg, args.episodes, args.seed, scenario)
     paper = "" if absent else "; the paper's values in their own rows"
     table = Table(title=f"{args.episodes} episodes, seeds {args.seed}..{args.seed + args.episodes - 1} "
@@ -95,7 +103,6 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             if key.startswith(("count_", "most_")):
                 con.print(f"{n}: {key.removeprefix('count_')} = {val}")
     con.print(f"results in {out}/ (episodes.csv, summary.json, table1.md, fig8.png)")
-    return 0
 
 
 def _cmd_robustness(args: argparse.Namespace) -> int:

@@ -106,81 +106,16 @@ class CasadiArm:
         model, n = arm.model, arm.nq
         q, v, a = ca.SX.sym("q", n), ca.SX.sym("v", n), ca.SX.sym("a", n)
         tau, f = ca.SX.sym("tau", n), ca.SX.sym("f", 2)
-        placements = [model.jointPlacements[i] for i in range(1, model.njoints)]
-        g = np.array(model.gravity.linear)
+        chain = _Chain.of(arm)
         frame = model.frames[arm.ee_id]
-        ee_joint = int(frame.parentJoint)
-        ee_offset = np.array(frame.placement.translation)
-        axes = arm._axes
         rows = list(arm.plane)
-
-        def rot(axis: np.ndarray, angle: Any) -> Any:
-            # Rodrigues' formula, symbolic in the angle.
-            k = ca.DM(axis)
-            kx = ca.skew(k)
-            return ca.DM.eye(3) + ca.sin(angle) * kx + (1 - ca.cos(angle)) * (kx @ kx)
-
-        def rnea(qs: Any, vs: Any, as_: Any, with_gravity: bool = True) -> tuple[Any, list]:
-            # Forward pass: body-frame velocity (lin, ang) and acceleration of each link.
-            v_lin, v_ang = ca.DM.zeros(3), ca.DM.zeros(3)
-            a_lin = ca.DM(-g) if with_gravity else ca.DM.zeros(3)
-            a_ang = ca.DM.zeros(3)
-            local, kin, world = [], [], []
-            for i in range(n):
-                Rp = ca.DM(np.array(placements[i].rotation))
-                pp = ca.DM(np.array(placements[i].translation))
-                R = Rp @ rot(axes[i], qs[i])  # parent -> child rotation
-                Rt = R.T
-                # Transform the parent's motion into the child frame.
-                cv_ang = Rt @ v_ang
-                cv_lin = Rt @ (v_lin + ca.cross(v_ang, pp))
-                ca_ang = Rt @ a_ang
-                ca_lin = Rt @ (a_lin + ca.cross(a_ang, pp))
-                s = ca.DM(axes[i])
-                w = cv_ang + s * vs[i]
-                vl = cv_lin
-                # a = X a_parent + S qdd + v x (S qd)
-                acc_ang = ca_ang + s * as_[i] + ca.cross(w, s * vs[i])
-                acc_lin = ca_lin + ca.cross(vl, s * vs[i])
-                v_lin, v_ang, a_lin, a_ang = vl, w, acc_lin, acc_ang
-                local.append((R, pp))
-                kin.append((vl, w, acc_lin, acc_ang))
-            # World placements (for kinematics).
-            Rw, pw = ca.DM.eye(3), ca.DM.zeros(3)
-            for R, pp in local:
-                pw = pw + Rw @ pp
-                Rw = Rw @ R
-                world.append((Rw, pw))
-            # Backward pass: spatial forces.
-            taus = [None] * n
-            f_lin_next, f_ang_next = None, None
-            for i in reversed(range(n)):
-                vl, w, al, aw = kin[i]
-                m, c, Ic = inertias[i]
-                # h = I v : linear m (v - c x w), angular Ic w + c x lin
-                h_lin = m * (vl - ca.cross(c, w))
-                h_ang = Ic @ w + ca.cross(c, h_lin)
-                fa_lin = m * (al - ca.cross(c, aw))
-                fa_ang = Ic @ aw + ca.cross(c, fa_lin)
-                # f = I a + v x* (I v)
-                fl = fa_lin + ca.cross(w, h_lin)
-                fw = fa_ang + ca.cross(w, h_ang) + ca.cross(vl, h_lin)
-                if f_lin_next is not None:
-                    fl = fl + f_lin_next
-                    fw = fw + f_ang_next
-                taus[i] = ca.dot(ca.DM(axes[i]), fw)
-                R, pp = local[i]
-                f_lin_next = R @ fl
-                f_ang_next = R @ fw + ca.cross(pp, R @ fl)
-            return ca.vertcat(*taus), world
-
-        tau_rnea, world = rnea(q, v, a)
-        Rw, pw = world[ee_joint - 1]
-        p_ee = pw + Rw @ ca.DM(ee_offset)
+        tau_rnea, world = _rnea(chain, inertias, q, v, a)
+        Rw, pw = world[int(frame.parentJoint) - 1]
+        p_ee = pw + Rw @ ca.DM(np.array(frame.placement.translation))
         p_plane = ca.vertcat(p_ee[rows[0]], p_ee[rows[1]])
         zero = ca.DM.zeros(n)
-        G_expr, _ = rnea(q, zero, zero)
-        nle_expr, _ = rnea(q, v, zero)
+        G_expr, _ = _rnea(chain, inertias, q, zero, zero)
+        nle_expr, _ = _rnea(chain, inertias, q, v, zero)
         M_expr = ca.jacobian(tau_rnea, a)
         J_expr = ca.jacobian(p_plane, q)
         hd = ca.SX.sym("hd", n)
@@ -205,6 +140,103 @@ class CasadiArm:
             rnea=ca.Function("rnea", [q, v, a], [tau_rnea], ["q", "v", "a"], ["tau"]),
             nq=n,
         )
+
+
+@dataclass(frozen=True)
+class _Chain:
+    """What the recursive Newton–Euler passes read of an arm: each joint's placement in its parent
+    (rotation, translation), its axis, and gravity."""
+
+    rotations: list[np.ndarray]
+    translations: list[np.ndarray]
+    axes: list[np.ndarray]
+    gravity: np.ndarray
+
+    @classmethod
+    def of(cls, arm: Any) -> _Chain:
+        placements = [arm.model.jointPlacements[i] for i in range(1, arm.model.njoints)]
+        return cls([np.array(p.rotation) for p in placements], [np.array(p.translation) for p in placements],
+                   list(arm._axes), np.array(arm.model.gravity.linear))
+
+
+def _rotation(axis: np.ndarray, angle: Any) -> Any:
+    """Rodrigues' formula, symbolic in the angle."""
+    import casadi as ca
+
+    k = ca.DM(axis)
+    kx = ca.skew(k)
+    return ca.DM.eye(3) + ca.sin(angle) * kx + (1 - ca.cos(angle)) * (kx @ kx)
+
+
+def _forward_pass(chain: _Chain, qs: Any, vs: Any, as_: Any, with_gravity: bool) -> tuple[list, list]:
+    """Each link's placement in its parent ``(R, p)`` and its body-frame velocity and acceleration
+    ``(v_lin, v_ang, a_lin, a_ang)``; gravity enters as the base's acceleration."""
+    import casadi as ca
+
+    v_lin, v_ang = ca.DM.zeros(3), ca.DM.zeros(3)
+    a_lin = ca.DM(-chain.gravity) if with_gravity else ca.DM.zeros(3)
+    a_ang = ca.DM.zeros(3)
+    local, kin = [], []
+    for i, axis in enumerate(chain.axes):
+        pp = ca.DM(chain.translations[i])
+        R = ca.DM(chain.rotations[i]) @ _rotation(axis, qs[i])  # parent -> child rotation
+        Rt = R.T
+        # Transform the parent's motion into the child frame.
+        cv_ang = Rt @ v_ang
+        cv_lin = Rt @ (v_lin + ca.cross(v_ang, pp))
+        ca_ang = Rt @ a_ang
+        ca_lin = Rt @ (a_lin + ca.cross(a_ang, pp))
+        s = ca.DM(axis)
+        w = cv_ang + s * vs[i]
+        vl = cv_lin
+        # a = X a_parent + S qdd + v x (S qd)
+        acc_ang = ca_ang + s * as_[i] + ca.cross(w, s * vs[i])
+        acc_lin = ca_lin + ca.cross(vl, s * vs[i])
+        v_lin, v_ang, a_lin, a_ang = vl, w, acc_lin, acc_ang
+        local.append((R, pp))
+        kin.append((vl, w, acc_lin, acc_ang))
+    return local, kin
+
+
+def _backward_pass(chain: _Chain, inertias: list, local: list, kin: list) -> list:
+    """Each joint's torque: the spatial forces summed from the last link back to the first."""
+    import casadi as ca
+
+    taus: list[Any] = [None] * len(kin)
+    f_lin_next, f_ang_next = None, None
+    for i in reversed(range(len(kin))):
+        vl, w, al, aw = kin[i]
+        m, c, Ic = inertias[i]
+        # h = I v : linear m (v - c x w), angular Ic w + c x lin
+        h_lin = m * (vl - ca.cross(c, w))
+        h_ang = Ic @ w + ca.cross(c, h_lin)
+        fa_lin = m * (al - ca.cross(c, aw))
+        fa_ang = Ic @ aw + ca.cross(c, fa_lin)
+        # f = I a + v x* (I v)
+        fl = fa_lin + ca.cross(w, h_lin)
+        fw = fa_ang + ca.cross(w, h_ang) + ca.cross(vl, h_lin)
+        if f_lin_next is not None:
+            fl = fl + f_lin_next
+            fw = fw + f_ang_next
+        taus[i] = ca.dot(ca.DM(chain.axes[i]), fw)
+        R, pp = local[i]
+        f_lin_next = R @ fl
+        f_ang_next = R @ fw + ca.cross(pp, R @ fl)
+    return taus
+
+
+def _rnea(chain: _Chain, inertias: list, qs: Any, vs: Any, as_: Any, with_gravity: bool = True) -> tuple[Any, list]:
+    """Inverse dynamics by the recursive Newton–Euler algorithm, symbolic: the joint torques, and each
+    link's world placement ``(R, p)`` (for the kinematics)."""
+    import casadi as ca
+
+    local, kin = _forward_pass(chain, qs, vs, as_, with_gravity)
+    world, Rw, pw = [], ca.DM.eye(3), ca.DM.zeros(3)
+    for R, pp in local:
+        pw = pw + Rw @ pp
+        Rw = Rw @ R
+        world.append((Rw, pw))
+    return ca.vertcat(*_backward_pass(chain, inertias, local, kin)), world
 
 
 @dataclass(frozen=True)
