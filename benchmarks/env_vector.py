@@ -27,6 +27,7 @@ import time
 
 import gymnasium as gym
 import numpy as np
+from env_step import measure  # this folder's: run as python benchmarks/env_vector.py
 
 import fpctl  # registers fpctl/ForcePosition-v0
 
@@ -34,24 +35,9 @@ MODES = ("sync", "async")
 
 
 def measure_one(steps: int, repeats: int, seed: int, warmup: int = 500) -> list[float]:
-    """Environment steps per second of one ``gymnasium.make(ENV_ID)``, one rate per repeat of ``steps`` steps."""
-    env = gym.make(fpctl.ENV_ID)
-    env.action_space.seed(seed)
-    actions = np.array([env.action_space.sample() for _ in range(steps)])
-    env.reset(seed=seed)
-    rates = []
-    for k in range(repeats + 1):  # the first pass warms up (library loading, caches) and is not counted
-        batch = actions[:warmup] if k == 0 else actions
-        step, reset = env.step, env.reset
-        t0 = time.perf_counter()
-        for a in batch:
-            _, _, term, trunc, _ = step(a)
-            if term or trunc:
-                reset()
-        if k:
-            rates.append(len(batch) / (time.perf_counter() - t0))
-    env.close()
-    return rates
+    """Environment steps per second of one ``gymnasium.make(ENV_ID)``, one rate per repeat of ``steps`` steps
+    (``benchmarks/env_step.py``'s measurement)."""
+    return measure(fpctl.ENV_ID, {}, steps, repeats, seed, warmup)[0]
 
 
 def measure_vector(mode: str, num_envs: int, steps: int, repeats: int, seed: int, warmup: int = 100) -> list[float]:

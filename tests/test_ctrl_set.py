@@ -188,35 +188,8 @@ def test_tune_holds_an_overridden_setting_and_records_it(tmp_path):
 
 # -- controllers from outside fpctl ------------------------------------------------------------------------------
 
-PLUGIN = '''
-from dataclasses import dataclass
-
-from fpctl.config import Settings, param
-from fpctl.controllers import Controller
-
-
-@dataclass(frozen=True)
-class PDSettings(Settings):
-    _name = "joint_pd"
-    gain: float = param(60.0, "N m/rad", "Joint stiffness.", lo=0.0, lo_open=True)
-
-
-class JointPD(Controller):
-    Settings = PDSettings
-
-    def _reset(self):
-        self.q_goal = None
-
-    def _act(self, obs):
-        s = self.state(obs)
-        if self.q_goal is None:
-            self.q_goal = self.arm.ik(self.config.wall.x + 0.01, self.arm.fk(s.q)[1] + s.y_err)
-        return self.arm.G(s.q) + self.settings.gain * (self.q_goal - s.q) - 6.0 * s.v
-
-
-class Bare(JointPD):
-    Settings = Settings
-'''
+#: A controller a user would write, with settings of its own (tests/data/joint_pd_plugin.py).
+PLUGIN = (Path(__file__).parent / "data" / "joint_pd_plugin.py").read_text()
 
 
 def test_a_plugin_controllers_settings_take_overrides(tmp_path, monkeypatch, capsys):

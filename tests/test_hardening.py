@@ -303,18 +303,18 @@ def test_fuzzed_paths_and_counts_exit_0_or_2(config, out, episodes, seed, tmp_pa
     assert "Traceback" not in err
 
 
-def test_tune_search_bounds_are_checked(capsys):
-    one_line_error(capsys, ["tune", "impedance", "--search", "k_z=1:2"], "--search: k_z is not a number")
-    one_line_error(capsys, ["tune", "impedance", "--search", "k_x=1"], "must be FIELD=LOW:HIGH")
-    one_line_error(capsys, ["tune", "impedance", "--search", "k_x=-1:2"], "leaves the allowed range of k_x")
-    one_line_error(capsys, ["tune", "impedance", "--search", "k_x=5:2"], "low < high")
-    one_line_error(capsys, ["tune", "impedance", "--search", "k_x=1:nan"], "low < high")
-    one_line_error(capsys, ["tune", "pid", "--search", "kp_x=1:2"], "fixed grid")
-
-
-def test_tune_requirements_are_checked(capsys):
-    one_line_error(capsys, ["tune", "hybrid", "--require", "contact_ratio=0.9"], "must be METRIC>=VALUE")
-    one_line_error(capsys, ["tune", "hybrid", "--require", "ret>=3000"], "METRIC one of pos_error")
-    one_line_error(capsys, ["tune", "hybrid", "--require", "contact_ratio>=x"], "'x' is not a number")
-    one_line_error(capsys, ["tune", "hybrid", "--require", "force_error<=inf"], "must be finite")
-    one_line_error(capsys, ["tune", "pid", "--require", "contact_ratio>=0.9"], "fixed grid")
+@pytest.mark.parametrize(("name", "option", "value", "message"), [
+    ("impedance", "--search", "k_z=1:2", "--search: k_z is not a number"),
+    ("impedance", "--search", "k_x=1", "must be FIELD=LOW:HIGH"),
+    ("impedance", "--search", "k_x=-1:2", "leaves the allowed range of k_x"),
+    ("impedance", "--search", "k_x=5:2", "low < high"),
+    ("impedance", "--search", "k_x=1:nan", "low < high"),
+    ("pid", "--search", "kp_x=1:2", "fixed grid"),
+    ("hybrid", "--require", "contact_ratio=0.9", "must be METRIC>=VALUE"),
+    ("hybrid", "--require", "ret>=3000", "METRIC one of pos_error"),
+    ("hybrid", "--require", "contact_ratio>=x", "'x' is not a number"),
+    ("hybrid", "--require", "force_error<=inf", "must be finite"),
+    ("pid", "--require", "contact_ratio>=0.9", "fixed grid"),
+])
+def test_tune_search_bounds_and_requirements_are_checked(capsys, name, option, value, message):
+    one_line_error(capsys, ["tune", name, option, value], message)

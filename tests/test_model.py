@@ -283,6 +283,17 @@ def test_a_robots_sub_chain_keeps_its_joints_limits() -> None:
 # -- the CasADi twin against Pinocchio --------------------------------------------------------
 
 
+def _assert_twin_matches(sym, arm: ArmModel, q, v, tau, f) -> None:
+    """The twin's M, C, G, J, fk and fd at one state equal the Pinocchio model's to 1e-9."""
+    np.testing.assert_allclose(np.array(sym.M(q)), arm.M(q), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.array(sym.C(q, v)).ravel(), arm.C(q, v), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.array(sym.G(q)).ravel(), arm.G(q), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.array(sym.J(q)), arm.J(q), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.array(sym.fk(q)).ravel(), arm.fk(q), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.array(sym.fd(q, v, tau, f)).ravel(), arm.forward_dynamics(q, v, tau, f),
+                               rtol=0, atol=1e-9)
+
+
 def test_casadi_twin_matches_pinocchio(arm: ArmModel, states: tuple) -> None:
     """Every function of ``arm.casadi()`` equals the Pinocchio method to 1e-9 at random states."""
     import pinocchio as pin
@@ -291,13 +302,7 @@ def test_casadi_twin_matches_pinocchio(arm: ArmModel, states: tuple) -> None:
     rng = np.random.default_rng(11)
     for q, v in list(zip(*states))[:100]:
         tau, f, a = rng.uniform(-40, 40, 2), rng.uniform(-60, 60, 2), rng.uniform(-50, 50, 2)
-        np.testing.assert_allclose(np.array(sym.M(q)), arm.M(q), rtol=0, atol=1e-9)
-        np.testing.assert_allclose(np.array(sym.C(q, v)).ravel(), arm.C(q, v), rtol=0, atol=1e-9)
-        np.testing.assert_allclose(np.array(sym.G(q)).ravel(), arm.G(q), rtol=0, atol=1e-9)
-        np.testing.assert_allclose(np.array(sym.J(q)), arm.J(q), rtol=0, atol=1e-9)
-        np.testing.assert_allclose(np.array(sym.fk(q)).ravel(), arm.fk(q), rtol=0, atol=1e-9)
-        np.testing.assert_allclose(np.array(sym.fd(q, v, tau, f)).ravel(), arm.forward_dynamics(q, v, tau, f),
-                                   rtol=0, atol=1e-9)
+        _assert_twin_matches(sym, arm, q, v, tau, f)
         ref = pin.rnea(arm.model, arm.data, q, v, a)
         np.testing.assert_allclose(np.array(sym.rnea(q, v, a)).ravel(), ref, rtol=0, atol=1e-9)
 
@@ -309,13 +314,7 @@ def test_casadi_twin_of_double_pendulum_matches_pinocchio() -> None:
     rng = np.random.default_rng(12)
     for _ in range(30):
         q, v, tau, f = rng.uniform(-3, 3, 2), rng.uniform(-5, 5, 2), rng.uniform(-1, 1, 2), rng.uniform(-2, 2, 2)
-        np.testing.assert_allclose(np.array(sym.M(q)), dp.M(q), rtol=0, atol=1e-9)
-        np.testing.assert_allclose(np.array(sym.C(q, v)).ravel(), dp.C(q, v), rtol=0, atol=1e-9)
-        np.testing.assert_allclose(np.array(sym.G(q)).ravel(), dp.G(q), rtol=0, atol=1e-9)
-        np.testing.assert_allclose(np.array(sym.J(q)), dp.J(q), rtol=0, atol=1e-9)
-        np.testing.assert_allclose(np.array(sym.fk(q)).ravel(), dp.fk(q), rtol=0, atol=1e-9)
-        np.testing.assert_allclose(np.array(sym.fd(q, v, tau, f)).ravel(), dp.forward_dynamics(q, v, tau, f),
-                                   rtol=0, atol=1e-9)
+        _assert_twin_matches(sym, dp, q, v, tau, f)
 
 
 # -- example-robot-data's double pendulum -----------------------------------------------------

@@ -7,32 +7,15 @@ import json
 import subprocess
 import sys
 import zipfile
+from pathlib import Path
 
 import pytest
 
 from fpctl.cli import main
 from fpctl.controllers import ControllerError, get_spec, names
 
-CONTROLLER = '''
-from fpctl.controllers import Controller
-
-
-class JointPD(Controller):
-    """Gravity compensation and a joint PD towards a point 1 cm behind the wall, at the target height."""
-
-    def _reset(self):
-        self.q_goal = None
-
-    def _act(self, obs):
-        s = self.state(obs)
-        if self.q_goal is None:
-            self.q_goal = self.arm.ik(self.config.wall.x + 0.01, self.arm.fk(s.q)[1] + s.y_err)
-        return self.arm.G(s.q) + 60.0 * (self.q_goal - s.q) - 6.0 * s.v
-
-
-class NotAController:
-    pass
-'''
+#: A controller a user would write, as source (its gain a setting, 60 N m/rad by default).
+CONTROLLER = (Path(__file__).parent / "data" / "joint_pd_plugin.py").read_text()
 
 
 def _compare(capsys, tmp_path, name: str) -> dict:

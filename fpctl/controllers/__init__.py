@@ -28,9 +28,10 @@ from __future__ import annotations
 import importlib
 import os
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from fpctl.config import Config
 from fpctl.controllers.base import Controller, ControllerError, ForceTare, WallEstimate

@@ -108,6 +108,20 @@ def paper_contact_inertia() -> np.ndarray:
     return _paper_contact_inertia().copy()
 
 
+#: The search bounds of the approach profile both task-space controllers share (``fpctl tune``): the reference's
+#: speed into the wall (m/s) and its braking (m/s²).
+APPROACH_SEARCH: dict[str, tuple[float, float]] = {"v_impact": (0.05, 0.6), "a_brake": (3.0, 15.0)}
+
+
+def inertia_ratios(config: Config) -> tuple[float, float, dict[str, float]]:
+    r""":math:`\Lambda_{xx}` and :math:`\Lambda_{yy}` of this arm at the contact pose over the paper arm's
+    (:func:`contact_inertia`, :func:`paper_contact_inertia`), and the four values as a design records them."""
+    lam, ref = contact_inertia(config), paper_contact_inertia()
+    record = {"Lambda_xx": float(lam[0, 0]), "Lambda_yy": float(lam[1, 1]),
+              "paper_Lambda_xx": float(ref[0, 0]), "paper_Lambda_yy": float(ref[1, 1])}
+    return float(lam[0, 0] / ref[0, 0]), float(lam[1, 1] / ref[1, 1]), record
+
+
 class TaskSpaceController(Controller):
     """Base of the impedance and hybrid controllers (their settings derive from :class:`PostureSettings`)."""
 

@@ -43,6 +43,7 @@ import numpy as np
 
 from fpctl.config import Config, param
 from fpctl.controllers._taskspace import (
+    APPROACH_SEARCH,
     PostureSettings,
     TaskSpaceController,
     contact_inertia,
@@ -191,7 +192,7 @@ class Hybrid(TaskSpaceController):
     @classmethod
     def search_space(cls) -> dict[str, tuple[float, float]]:
         """The approach profile: top and impact speeds, braking, the speed loop's gain."""
-        return {"v_impact": (0.05, 0.6), "a_brake": (3.0, 15.0), "k_v": (10.0, 80.0), "v_max": (1.0, 3.0)}
+        return APPROACH_SEARCH | {"k_v": (10.0, 80.0), "v_max": (1.0, 3.0)}
 
     @classmethod
     def designed(cls, config: Config) -> tuple[dict[str, float], str]:

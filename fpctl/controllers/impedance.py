@@ -30,11 +30,12 @@ import numpy as np
 
 from fpctl.config import Config, param
 from fpctl.controllers._taskspace import (
+    APPROACH_SEARCH,
     PostureSettings,
     TaskSpaceController,
     contact_inertia,
     design_y_loop,
-    paper_contact_inertia,
+    inertia_ratios,
 )
 from fpctl.controllers.base import WallEstimate
 
@@ -88,8 +89,7 @@ class ImpedanceSettings(PostureSettings):
         untuned arm"): raised to keep it, on a light end effector the force
         oscillated at half the control rate.
         """
-        lam, ref = contact_inertia(config), paper_contact_inertia()
-        r_x, r_y = float(lam[0, 0] / ref[0, 0]), float(lam[1, 1] / ref[1, 1])
+        r_x, r_y, record = inertia_ratios(config)
         k_x = paper.k_x * r_x
         depth = (1.0 / k_x + 1.0 / paper.k_wall_nominal) / (1.0 / paper.k_x + 1.0 / paper.k_wall_nominal)
         settings = replace(paper, k_x=k_x, d_x=paper.d_x * r_x, k_y=paper.k_y * r_y, d_y=paper.d_y * r_y,
@@ -98,9 +98,7 @@ class ImpedanceSettings(PostureSettings):
                             "paper_Lambda_yy (the same natural frequency and damping ratio); v_impact times the "
                             "set-point's depth behind the wall (1/k_x + 1/k_wall_nominal) over the paper arm's, at "
                             "most 1.1 m/s (the same time to reach it); the force adaptation k_a, the other "
-                            "reference speeds and the posture task the paper arm's",
-                    "Lambda_xx": float(lam[0, 0]), "Lambda_yy": float(lam[1, 1]),
-                    "paper_Lambda_xx": float(ref[0, 0]), "paper_Lambda_yy": float(ref[1, 1])}
+                            "reference speeds and the posture task the paper arm's"} | record
         return settings, designed
 
 
@@ -114,7 +112,7 @@ class Impedance(TaskSpaceController):
     @classmethod
     def search_space(cls) -> dict[str, tuple[float, float]]:
         """The approach profile, the ``x`` damping and the set-point's adaptation rate."""
-        return {"v_impact": (0.05, 0.6), "a_brake": (3.0, 15.0), "d_x": (40.0, 250.0), "k_a": (0.0, 0.01)}
+        return APPROACH_SEARCH | {"d_x": (40.0, 250.0), "k_a": (0.0, 0.01)}
 
     @classmethod
     def designed(cls, config: Config) -> tuple[dict[str, float], str]:

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from fpctl.config import Config, Settings, param
-from fpctl.controllers._taskspace import contact_inertia, paper_contact_inertia
+from fpctl.controllers._taskspace import inertia_ratios
 from fpctl.controllers.base import Controller
 
 
@@ -49,14 +49,11 @@ class PIDSettings(Settings):
         :math:`\Lambda` does). On the paper's arm and task this gives the paper's
         gains.
         """
-        lam, ref = contact_inertia(config), paper_contact_inertia()
-        r_x, r_y = float(lam[0, 0] / ref[0, 0]), float(lam[1, 1] / ref[1, 1])
+        r_x, r_y, record = inertia_ratios(config)
         settings = replace(paper, kp_x=paper.kp_x * r_x, ki_x=paper.ki_x * r_x, kd_x=paper.kd_x * r_x,
                            kp_y=paper.kp_y * r_y, ki_y=paper.ki_y * r_y, kd_y=paper.kd_y * r_y)
         designed = {"rule": "the gains along x times Lambda_xx / paper_Lambda_xx, along y times Lambda_yy / "
-                            "paper_Lambda_yy (the same closed-loop poles)",
-                    "Lambda_xx": float(lam[0, 0]), "Lambda_yy": float(lam[1, 1]),
-                    "paper_Lambda_xx": float(ref[0, 0]), "paper_Lambda_yy": float(ref[1, 1])}
+                            "paper_Lambda_yy (the same closed-loop poles)"} | record
         return settings, designed
 
 
