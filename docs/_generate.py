@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import textwrap
 from pathlib import Path
+from typing import Any
 
 
 def _esc(text: str) -> str:
@@ -253,15 +254,21 @@ def cli_reference() -> str:
     return "\n".join(out) + "\n"
 
 
+def _shipped(path: Path) -> Any:
+    """The shipped JSON file at ``path``, or None where it is not shipped (the page then says so)."""
+    import json
+
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
 def pareto_tables(pareto: Path) -> str:
     """The shipped sweep (``rl/pareto/pareto.json``) as tables, knee in bold."""
-    import json
 
     from fpctl.sweep import LABELS
 
-    if not pareto.is_file():
+    data = _shipped(pareto)
+    if data is None:
         return "*No sweep results are shipped (rl/pareto/pareto.json is missing).*\n"
-    data = json.loads(pareto.read_text())
     parts = []
     for family, rows in data["fronts"].items():
         k = data["knees"][family]
@@ -287,11 +294,9 @@ def pareto_tables(pareto: Path) -> str:
 
 def ablation_table(summary: Path) -> str:
     """The remedies compared over seeds (``rl/ablation/summary.json``, from ``benchmarks/sac_ablation.py``)."""
-    import json
-
-    if not summary.is_file():
+    data = _shipped(summary)
+    if data is None:
         return "*No comparison is shipped yet (rl/ablation/summary.json is missing).*\n"
-    data = json.loads(summary.read_text())
     body = []
     for name, r in data["variants"].items():
         cells = [f"{r[m]['mean']:.4g} [{r[m]['low']:.4g}, {r[m]['high']:.4g}]"
@@ -350,14 +355,13 @@ def scenario_results(folder: Path) -> str:
 
 def robustness_results(path: Path, dest: Path) -> str:
     """The shipped robustness sweep (docs/robustness_run/robustness.json): its figures and tables."""
-    import json
 
     from fpctl.plots import robustness_figure
     from fpctl.robustness import LABELS, METRICS, SCENARIO, fmt
 
-    if not path.is_file():
+    report = _shipped(path)
+    if report is None:
         return "No shipped robustness sweep.\n"
-    report = json.loads(path.read_text())
     p = report["protocol"]
     ctrls = report["controllers"]
     by = {(r["controller"], r["family"], str(r["magnitude"])): r["metrics"] for r in report["rows"]}
@@ -386,14 +390,13 @@ def robustness_results(path: Path, dest: Path) -> str:
 def bound_distances(path: Path) -> str:
     """Each model-based controller's distance to the bound (``mpc_oracle``, told the plant) on every shipped
     scenario, from ``docs/robustness_oracle/robustness.json``."""
-    import json
 
     from fpctl.compare import is_bound
     from fpctl.robustness import SCENARIO, fmt
 
-    if not path.is_file():
+    report = _shipped(path)
+    if report is None:
         return "*No bound is shipped yet (docs/robustness_oracle/robustness.json is missing).*\n"
-    report = json.loads(path.read_text())
     p = report["protocol"]
     ctrls = report["controllers"]
     bound = next(c for c in ctrls if is_bound(c))
