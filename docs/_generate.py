@@ -583,6 +583,23 @@ def policy_cards(root: Path) -> str:
                        list(rows)) + "\n" + "".join(cards))
 
 
+def learning_curves_figure(root: Path, dest: Path) -> None:
+    """The reproduction page's learning curves over seeds, from the shipped logs: the shipped runs (the paper's
+    settings), the ablation's baseline and its candidate remedy."""
+    from fpctl.compare import PAPER
+    from fpctl.plots import learning_curves
+
+    groups = {
+        "shipped sac, the paper's settings (300k)": sorted((root / "rl" / "logs").glob("seed4[0-9]")),
+        "ablation baseline (100k)": sorted((root / "rl" / "ablation" / "baseline").glob("seed*")),
+        "fp32_height_abs5_avg, averaged actor (100k)": sorted(
+            (root / "rl" / "ablation" / "fp32_height_abs5_avg").glob("seed*")),
+    }
+    groups = {k: [r for r in v if (r / "evals.csv").is_file()] for k, v in groups.items()}
+    learning_curves({k: v for k, v in groups.items() if v}, dest / "learning_curves.png", reference=PAPER["sac"],
+                    reference_label="paper Table 1 (SAC)")
+
+
 def generate(dest: Path) -> None:
     from fpctl.controllers.hybrid import HybridSettings
     from fpctl.controllers.impedance import ImpedanceSettings
@@ -613,6 +630,7 @@ def generate(dest: Path) -> None:
         if fig.is_file():
             (dest / name).write_bytes(fig.read_bytes())
     arms_picture(dest)
+    learning_curves_figure(root, dest)
     for name, text in files.items():
         path = dest / name
         if not path.is_file() or path.read_text() != text:

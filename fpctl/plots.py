@@ -24,8 +24,12 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from matplotlib.axes import Axes
 
-__all__ = ["FIG8_METRICS", "NotAResultsFolder", "fig6", "fig7", "fig8", "fig9", "gif", "read_compare_folder",
-           "read_robustness_folder", "robustness_figure", "robustness_figures", "training_figures"]
+__all__ = ["CURVE_METRICS", "FIG8_METRICS", "NotAResultsFolder", "fig6", "fig7", "fig8", "fig9", "gif",
+           "learning_curves", "read_compare_folder", "read_evals", "read_robustness_folder", "robustness_figure",
+           "robustness_figures", "training_figures"]
+
+#: The panels of :func:`learning_curves`: the metric (a column of ``evals.csv``, as the catalogue names it).
+CURVE_METRICS = ("pos_error", "force_error", "contact_ratio", "ret")
 
 #: Fig. 8's panels: the metric (an :class:`~fpctl.metrics.EpisodeMetrics` field, a column of ``episodes.csv``),
 #: its axis label and its scale (``log``, or ``zoom`` on the controllers that reach the wall).
@@ -311,6 +315,83 @@ def training_figures(runs: list, out) -> list:
         _save(fig, path)
         written.append(path)
     return written
+
+
+def read_evals(run: Path | str) -> dict[int, dict[str, float]]:
+    """A run's greedy evaluations (``evals.csv``) by step: ``{step: {metric: value}}``, the return as ``ret``.
+
+    Raises
+    ------
+    NotAResultsFolder
+        The folder has no ``evals.csv``, or one without a ``step`` column.
+    """
+    import csv
+
+    path = Path(run) / "evals.csv"
+    try:
+        rows = list(csv.DictReader(io.StringIO(path.read_text())))
+    except OSError:
+        raise NotAResultsFolder(f"{run}: no evals.csv (a training run folder of fpctl train --out)") from None
+    if rows and "step" not in rows[0]:
+        raise NotAResultsFolder(f"{path}: no step column (not a training run's evals.csv)")
+    return {int(float(r["step"])): {("ret" if k == "return" else k): float(v) for k, v in r.items()
+                                     if k != "step" and v not in ("", None)} for r in rows}
+
+
+def learning_curves(groups: Mapping[str, Sequence[Path | str]], path, *,
+                    reference: Mapping[str, float] | None = None, reference_label: str = "",
+                    metrics: Sequence[str] = CURVE_METRICS, title: str = "") -> dict[str, dict[str, list]]:
+    """Learning curves over training seeds: each group's greedy evaluations against steps, the mean over its
+    runs and the 95 % bootstrap interval of that mean (:func:`fpctl.metrics.mean_interval`), one panel a metric.
+
+    A group's curve runs over the steps every one of its runs has evaluated. ``reference`` draws a value per
+    metric as a dashed line (e.g. the paper's Table 1, labelled ``reference_label``). Returns what is drawn,
+    ``{group: {"steps": [...], metric: [(mean, low, high), ...]}}``.
+    """
+    from fpctl.metrics import mean_interval
+
+    plt = _plt()
+    drawn: dict[str, dict[str, list]] = {}
+    cols = 2 if len(metrics) > 1 else 1
+    rows = -(-len(metrics) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(6.2 * cols, 3.6 * rows), squeeze=False, layout="constrained")
+    for k, (name, runs) in enumerate(groups.items()):
+        evals = [read_evals(r) for r in runs]
+        steps = sorted(set.intersection(*(set(e) for e in evals))) if evals else []
+        drawn[name] = {"steps": steps}
+        for ax, m in zip(axes.flat, metrics):
+            stats = [mean_interval([e[t].get(m, np.nan) for e in evals]) for t in steps]
+            drawn[name][m] = stats
+            if not steps:
+                continue
+            mean, low, high = (np.array(c) for c in zip(*stats))
+            ax.plot(steps, mean, color=f"C{k}", lw=1.8, label=f"{name} ({len(runs)} seed{'s' * (len(runs) != 1)})")
+            if len(runs) > 1:
+                ax.fill_between(steps, low, high, color=f"C{k}", alpha=0.2)
+    last = max((t for d in drawn.values() for t in d["steps"]), default=0)
+    for ax, m in zip(axes.flat, metrics):
+        if reference and m in reference:
+            ax.axhline(reference[m], color="k", ls="--", lw=1, label=reference_label or None)
+        label = CATALOGUE[m].title
+        if m in ("pos_error", "force_error"):
+            ax.set_yscale("log")
+        else:  # contact and return: zoomed past the first fifth, where every run has left its random start
+            late = [v for d in drawn.values() for t, st in zip(d["steps"], d[m]) if t > 0.2 * last
+                    for v in st[1:] if np.isfinite(v)] + ([reference[m]] if reference and m in reference else [])
+            if late:
+                lo, hi = min(late), max(late)
+                pad = 0.1 * (hi - lo) or 0.01 * abs(hi) or 0.01
+                ax.set_ylim(lo - pad, hi + pad)
+                label += f" (axis fitted past {0.2 * last:,.0f} steps)"
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[len(metrics):]:
+        ax.set_visible(False)
+    axes.flat[0].legend(fontsize=8)
+    fig.suptitle(title or "greedy evaluations during training: mean over seeds, 95 % bootstrap band")
+    _save(fig, path)
+    return drawn
 
 
 def _mark_height_offsets(ax: Axes, runs: list, evals: list[list[dict]], m: int) -> int:

@@ -183,3 +183,45 @@ def test_a_folder_that_is_not_a_robustness_folder_is_one_line(compare_run, robus
         (bad / "robustness.json").write_text(text)
         one_line_error(capsys, ["plot", "robustness", str(bad)], needle)
     assert sorted(p.name for p in bad.iterdir()) == ["robustness.json"]
+
+
+def _evals(folder: Path, rows: list[tuple[int, float, float]]) -> Path:
+    folder.mkdir(parents=True)
+    lines = ["step,return,pos_error,force_error,contact_ratio,ss_y_error"]
+    lines += [f"{s},{3000 + s / 1000},{p},{f},0.95,0.01" for s, p, f in rows]
+    (folder / "evals.csv").write_text("\n".join(lines) + "\n")
+    return folder
+
+
+def test_learning_curves_are_the_mean_over_seeds_and_its_bootstrap_interval(tmp_path):
+    """Each group's curve is the mean of its runs at the steps they all evaluated, inside its 95 % bootstrap
+    interval (scipy's, as fpctl.metrics.mean_interval computes it), a collapsed interval for one run."""
+    from scipy.stats import bootstrap
+
+    from fpctl.plots import learning_curves
+
+    a = _evals(tmp_path / "a", [(5000, 0.2, 1.0), (10000, 0.1, 0.5), (15000, 0.05, 0.4)])
+    b = _evals(tmp_path / "b", [(5000, 0.4, 3.0), (10000, 0.3, 0.7)])
+    c = _evals(tmp_path / "c", [(5000, 0.3, 2.0), (10000, 0.2, 0.9), (15000, 0.04, 0.6)])
+    drawn = learning_curves({"two": [a, b, c], "one": [a]}, tmp_path / "curves.png", reference={"pos_error": 0.05})
+    assert (tmp_path / "curves.png").read_bytes().startswith(PNG)
+    assert drawn["two"]["steps"] == [5000, 10000] and drawn["one"]["steps"] == [5000, 10000, 15000]
+    mean, low, high = drawn["two"]["pos_error"][0]
+    assert mean == pytest.approx(0.3) and low < mean < high
+    ref = bootstrap((np.array([0.2, 0.4, 0.3]),), np.mean, n_resamples=9999, method="percentile",
+                    random_state=np.random.default_rng(0)).confidence_interval
+    assert (low, high) == pytest.approx((ref.low, ref.high))
+    assert drawn["two"]["ret"][1][0] == pytest.approx(3010.0)  # evals.csv's "return"
+    assert drawn["one"]["force_error"][2] == (0.4, 0.4, 0.4)
+
+
+def test_fpctl_plot_curves_draws_the_groups_and_refuses_bad_ones(tmp_path, capsys):
+    a = _evals(tmp_path / "runs" / "a", [(5000, 0.2, 1.0)])
+    b = _evals(tmp_path / "runs" / "b", [(5000, 0.4, 3.0)])
+    out = tmp_path / "fig"
+    assert main(["plot", "curves", f"mine={a},{b}", str(a), "--out", str(out)]) == 0
+    assert capsys.readouterr().out.strip() == str(out / "learning_curves.png")
+    assert (out / "learning_curves.png").read_bytes().startswith(PNG)
+    one_line_error(capsys, ["plot", "curves", f"x={tmp_path / 'nothing'}"], "no evals.csv")
+    one_line_error(capsys, ["plot", "curves", f"x={a}", f"x={b}"], "the label 'x' is given twice")
+    one_line_error(capsys, ["plot", "curves", "x="], "give LABEL=RUN,RUN")

@@ -167,15 +167,46 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
-    """``fpctl plot training RUN...`` (Figs. 1-5), ``compare FOLDER`` (Fig. 8), ``robustness FOLDER``."""
-    folders = [Path(f) for f in args.folders]
-    if args.what == "training":
-        paths = _plot_training(folders, args.out)
+    """``fpctl plot training RUN...`` (Figs. 1-5), ``curves [LABEL=]RUN,RUN... ...``, ``compare FOLDER``
+    (Fig. 8), ``robustness FOLDER``."""
+    if args.what == "curves":
+        paths = [_plot_curves(args.folders, args.out)]
+    elif args.what == "training":
+        paths = _plot_training([Path(f) for f in args.folders], args.out)
     else:
-        paths = _plot_results(args.what, folders, args.out)
+        paths = _plot_results(args.what, [Path(f) for f in args.folders], args.out)
     for p in paths:
         print(p)
     return 0
+
+
+def _plot_curves(specs: list[str], out_arg: str | None) -> Path:
+    """Learning curves over seeds, a group per ``[LABEL=]RUN,RUN...``, into ``--out`` (default results/training),
+    with the paper's Table 1 as the reference line."""
+    from fpctl._io import check_output, output_lock
+    from fpctl.compare import PAPER
+    from fpctl.plots import learning_curves
+
+    groups: dict[str, list[Path]] = {}
+    for spec in specs:
+        label, eq, runs = spec.partition("=")
+        if not eq or "/" in label:  # no label (a path may hold "=")
+            label, runs = "", spec
+        folders = [Path(r) for r in runs.split(",") if r]
+        if not folders:
+            raise CLIError(f"curves: {spec!r}: give LABEL=RUN,RUN... or RUN,RUN... (run folders with evals.csv)")
+        for r in folders:
+            if not (r / "evals.csv").is_file():
+                raise CLIError(f"curves: {r}: no evals.csv (is it a run folder of fpctl train, or rl/logs/seedN?)")
+        label = label or (folders[0].name if len(folders) == 1 else str(folders[0].parent))
+        if label in groups:
+            raise CLIError(f"curves: the label {label!r} is given twice (name the groups LABEL=RUN,...)")
+        groups[label] = folders
+    out = check_output(Path(out_arg) if out_arg else Path("results") / "training")
+    with output_lock(out):
+        path = out / "learning_curves.png"
+        learning_curves(groups, path, reference=PAPER["sac"], reference_label="paper Table 1 (SAC)")
+    return path
 
 
 def _plot_training(runs: list[Path], out_arg: str | None) -> list[Path]:
@@ -280,18 +311,23 @@ def add_parsers(sub: Any) -> None:
     p.set_defaults(func=_cmd_export)
 
     p = sub.add_parser("plot", help="figures from logs and results: `fpctl plot training RUN [RUN ...]` (Figs. "
-                                    "1-5), `fpctl plot compare DIR` (Fig. 8), `fpctl plot robustness DIR`",
+                                    "1-5), `fpctl plot curves LABEL=RUN,RUN ...`, `fpctl plot compare DIR` (Fig. "
+                                    "8), `fpctl plot robustness DIR`",
                        description="Draw figures again from what a command wrote: training, Figs. 1-5 from "
-                                   "training logs (into results/training by default); compare, Fig. 8 from a "
+                                   "training logs (into results/training by default); curves, learning curves "
+                                   "over seeds, a group per LABEL=RUN,RUN,... (the mean of the runs' greedy "
+                                   "evaluations and its 95 % bootstrap band; learning_curves.png, into "
+                                   "results/training by default); compare, Fig. 8 from a "
                                    "results folder of fpctl compare --out (its episodes.csv; fig8.png); "
                                    "robustness, the robustness_<metric>.png figures from a results folder of "
                                    "fpctl robustness --out (its robustness.json). Without --out, compare and "
                                    "robustness redraw into the results folder itself.")
-    p.add_argument("what", choices=("training", "compare", "robustness"),
-                   help="training: Figs. 1-5 from training logs; compare: Fig. 8; robustness: one figure per metric")
+    p.add_argument("what", choices=("training", "curves", "compare", "robustness"),
+                   help="training: Figs. 1-5 from training logs; curves: learning curves over seeds; compare: "
+                        "Fig. 8; robustness: one figure per metric")
     p.add_argument("folders", nargs="+", metavar="FOLDER",
-                   help="training: run folders (episodes.csv and evals.csv); compare, robustness: one results "
-                        "folder")
-    p.add_argument("--out", help="output folder (default: results/training for training, the results folder "
-                                 "itself for compare and robustness)")
+                   help="training: run folders (episodes.csv and evals.csv); curves: groups [LABEL=]RUN,RUN,...; "
+                        "compare, robustness: one results folder")
+    p.add_argument("--out", help="output folder (default: results/training for training and curves, the results "
+                                 "folder itself for compare and robustness)")
     p.set_defaults(func=_cmd_plot)
