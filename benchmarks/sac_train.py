@@ -7,8 +7,9 @@ paper's networks and two. PaperSAC runs with stable-baselines3's own gradient
 step (``fast_update = false``, float32 only) and with
 :class:`fpctl.learn.fast.FastUpdate`'s step uncompiled (what ``compile = "auto"``
 runs in a short run) and compiled, each in float32 and with bfloat16 products side
-by side. ``fpctl train --seeds`` trains each seed in a process of its own, so its
-rate in all is one seed's times the seeds trained at a time.
+by side; and CrossQ (``fpctl train --algo crossq``: ``rl/crossq.toml``'s networks,
+sb3-contrib's step, float32). ``fpctl train --seeds`` trains each seed in a process of
+its own, so its rate in all is one seed's times the seeds trained at a time.
 
 The CPU comes first (:func:`fpctl.cpu.describe`): these rates hold for it only.
 After ``--warmup`` steps (random actions for the first half, then updates) the
@@ -43,6 +44,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 
 import torch as th
 from rich.console import Console
@@ -70,9 +72,17 @@ class _Learner:
 
     def __init__(self, kind: str, bf16: bool, warmup: int) -> None:
         starts = warmup // 2
-        s = SACSettings(learning_starts=starts, bf16=bf16, fast_update=kind != "sb3_step", compile=kind == "compiled",
-                        eval_every=10**8, checkpoint_every=10**8)
-        self.model = sb3_model(starts) if kind == "sb3" else PaperSAC(ForcePositionEnv(curriculum=True), s, seed=0)
+        if kind.startswith("crossq"):  # rl/crossq.toml's networks (or sb3-contrib's wide critics), its step
+            from fpctl.learn.crossq import PaperCrossQ
+            from fpctl.learn.settings import load_agent_settings
+
+            cq = replace(load_agent_settings("crossq"), learning_starts=starts, eval_every=10**8,
+                         checkpoint_every=10**8, critic_width=1024 if kind == "crossq1024" else 0)
+            self.model = PaperCrossQ(ForcePositionEnv(curriculum=True), cq, seed=0)
+        else:
+            s = SACSettings(learning_starts=starts, bf16=bf16, fast_update=kind != "sb3_step",
+                            compile=kind == "compiled", eval_every=10**8, checkpoint_every=10**8)
+            self.model = sb3_model(starts) if kind == "sb3" else PaperSAC(ForcePositionEnv(curriculum=True), s, seed=0)
         self.advance(starts)  # random actions, no update
 
     def advance(self, n: int) -> float:
@@ -103,7 +113,9 @@ def bench(args: argparse.Namespace) -> None:
     rows = {SB3: {"float32": "sb3"},
             "fpctl PaperSAC, stable-baselines3's step (fast_update=false)": {"float32": "sb3_step"},
             "fpctl PaperSAC, FastUpdate uncompiled (compile=false; auto in short runs)": dict.fromkeys(formats, "fast"),
-            "fpctl PaperSAC, FastUpdate compiled (compile=true; auto in long runs)": dict.fromkeys(formats, "compiled")}
+            "fpctl PaperSAC, FastUpdate compiled (compile=true; auto in long runs)": dict.fromkeys(formats, "compiled"),
+            "fpctl PaperCrossQ, sb3-contrib's step (train --algo crossq; the paper's widths)": {"float32": "crossq"},
+            "fpctl PaperCrossQ, critics 2 x 1024 (critic_width=1024, sb3-contrib's default)": {"float32": "crossq1024"}}
     kinds = {(name, fmt): kind for name, by_format in rows.items() for fmt, kind in by_format.items()}
     compiled = {key: compile_times(kind, key[1], args) for key, kind in kinds.items() if kind == "compiled"}
     learners = {}

@@ -226,7 +226,7 @@ def task_card(dest: Path) -> str:
                 "   * -  \n     -  \n", "", 1) + "\n")
 
 
-def settings_table(cls: type, title: str) -> str:
+def settings_table(cls: type, title: str, skip: tuple[str, ...] = ()) -> str:
     from dataclasses import fields
     from typing import get_type_hints
 
@@ -234,7 +234,7 @@ def settings_table(cls: type, title: str) -> str:
 
     hints = get_type_hints(cls)
     rows = [[f"``{f.name}``", f"``{f.default!r}``", _esc(f.metadata["unit"]), range_text(f.metadata, hints[f.name]),
-             _esc(f.metadata["doc"])] for f in fields(cls)]
+             _esc(f.metadata["doc"])] for f in fields(cls) if f.name not in skip]
     return f"{title}\n{'^' * len(title)}\n\n" + _rst_table(["setting", "default", "unit", "allowed", "meaning"],
                                                            rows) + "\n"
 
@@ -605,7 +605,7 @@ def generate(dest: Path) -> None:
     from fpctl.controllers.impedance import ImpedanceSettings
     from fpctl.controllers.mpc import MPCSettings
     from fpctl.controllers.pid import PIDSettings
-    from fpctl.learn.settings import SACSettings
+    from fpctl.learn.settings import NOT_CROSSQ, CrossQSettings, SACSettings
 
     dest.mkdir(parents=True, exist_ok=True)
     root = Path(__file__).resolve().parent.parent
@@ -615,7 +615,8 @@ def generate(dest: Path) -> None:
         "task_card.rst": task_card(dest),
         "controller_settings.rst": "".join(settings_table(c, t) for c, t in (
             (PIDSettings, "pid"), (ImpedanceSettings, "impedance"), (HybridSettings, "hybrid"),
-            (MPCSettings, "mpc"), (SACSettings, "sac (rl/sac.toml)"))),
+            (MPCSettings, "mpc"), (SACSettings, "sac (rl/sac.toml)"))) + settings_table(
+            CrossQSettings, "crossq (rl/crossq.toml: fpctl train --algo crossq)", skip=NOT_CROSSQ),
         "cli.rst": cli_reference(),
         "pareto.rst": pareto_tables(root / "rl" / "pareto" / "pareto.json"),
         "ablation.rst": ablation_table(root / "rl" / "ablation" / "summary.json"),

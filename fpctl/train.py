@@ -293,10 +293,12 @@ class _Run:
         this machine (:func:`_machine`) (and the scenario, if any), fpctl's version and commit
         (:func:`fpctl.resources.source_commit`)."""
         from fpctl import __version__
+        from fpctl.learn.checkpoint import algo_name
         from fpctl.resources import source_commit
 
         write_atomic(self.out / "settings.json", json.dumps(
-            {"fpctl_version": __version__, "fpctl_commit": source_commit(), "sac": self.settings.__dict__,
+            {"fpctl_version": __version__, "fpctl_commit": source_commit(), "algo": algo_name(self.settings),
+             "sac": self.settings.__dict__,
              "config": self.config.to_dict(), "seed": self.seed, "steps": steps,
              "machine": machine} | extra | ({"scenario": scenario} if scenario else {}), indent=2))
 
@@ -422,13 +424,14 @@ def _export(model: Any, out: Path, config: Config, seed: int, steps: int, episod
     ``machine`` (:func:`_machine`, as the run's ``settings.json`` has it) where it is known.
     """
     from fpctl import __version__
+    from fpctl.learn.checkpoint import algo_name
     from fpctl.learn.policy import export_policy
     from fpctl.model import arm_name
     from fpctl.resources import source_commit
 
     s = model.settings
     final = evaluate_greedy(_greedy(model, s, config), config, episodes)
-    training = ({"settings": s.__dict__, "config": config.to_dict()} | ({"machine": machine} if machine else {})
+    training = ({"algo": algo_name(s), "settings": s.__dict__, "config": config.to_dict()} | ({"machine": machine} if machine else {})
                 | ({"scenario": scenario} if scenario else {}))
     meta = {"training": training, "seed": seed, "steps": steps, "fpctl_version": __version__,
             "fpctl_commit": source_commit(),
@@ -480,7 +483,7 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
     """
     import torch as th
 
-    from fpctl.learn.sac import PaperSAC
+    from fpctl.learn.checkpoint import agent_class
 
     cfg = config or Config()
     s = settings or load_sac_settings()
@@ -503,7 +506,7 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
             done_steps = int(model.num_timesteps)
         else:
             done_steps = 0
-            model = PaperSAC(env, s, seed=seed, tensorboard_log=str(out / "tb") if tensorboard else None)
+            model = agent_class(s)(env, s, seed=seed, tensorboard_log=str(out / "tb") if tensorboard else None)
         run.model = model
         model.after_store = run.after_store
         run.greedy = _greedy(model, s, cfg)

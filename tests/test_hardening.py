@@ -318,3 +318,13 @@ def test_fuzzed_paths_and_counts_exit_0_or_2(config, out, episodes, seed, tmp_pa
 ])
 def test_tune_search_bounds_and_requirements_are_checked(capsys, name, option, value, message):
     one_line_error(capsys, ["tune", name, option, value], message)
+
+
+def test_what_argparse_refuses_is_one_line_too(capsys):
+    """A choice, a type or a missing argument argparse itself refuses: exit status 2, one line naming the option
+    (argparse alone would print its usage first)."""
+    one_line_error(capsys, ["compare", "--executor", "foo"], "argument --executor: invalid choice: 'foo'")
+    one_line_error(capsys, ["compare", "--episodes", "x"], "argument --episodes: invalid int value: 'x'")
+    one_line_error(capsys, ["nosuch"], "argument COMMAND: invalid choice")
+    one_line_error(capsys, [], "the following arguments are required: COMMAND")
+    assert main(["--version"]) == 0 and capsys.readouterr().out.startswith("fpctl ")

@@ -28,11 +28,19 @@ __all__ = ["Terminated", "build_parser", "main", "os_error"]
 _GROUPS = (inspect, evaluate, learn)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser, whose errors are one line (argparse's own print its usage first); its subcommands'
+    parsers are of this class too."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} ({self.prog} --help lists the options)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (also used to generate the CLI reference)."""
     from fpctl import __version__
 
-    parser = argparse.ArgumentParser(prog="fpctl", description="Force–position control of a planar arm (the "
+    parser = _Parser(prog="fpctl", description="Force–position control of a planar arm (the "
                                      "paper's two links, or any from URDF): the model, the environment and "
                                      "controllers compared on it.")
     parser.add_argument("--version", action="version", version=f"fpctl {__version__}")
@@ -67,7 +75,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     import threading
 
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version (0), or input argparse refuses (2, in one line)
+        return int(exc.code or 0) if not isinstance(exc.code, str) else 2
     # Every Python process fpctl starts (worker pools, multiprocessing's resource tracker, torch's compiler
     # probes) gets an interpreter that does not put the current folder on sys.path: a folder holding a
     # ctypes.py runs nothing. `module:Class` controllers are still found there (fpctl.controllers.get_spec).

@@ -192,12 +192,14 @@ def controller_names(text: str, option: str = "--controllers") -> list[str]:
 
 
 def sac_settings(args: argparse.Namespace) -> Any:
-    """SAC settings from ``--sac-settings`` and ``--sac-set`` (validated)."""
+    """The learned agent's settings (``--algo``, default SAC) from ``--sac-settings`` and ``--sac-set``
+    (validated; the default file ``rl/<algo>.toml``)."""
     from dataclasses import asdict
 
-    from fpctl.learn.settings import load_sac_settings
+    from fpctl.learn.settings import load_agent_settings
 
-    settings = load_sac_settings(args.sac_settings)
+    algo = getattr(args, "algo", None) or "sac"
+    settings = load_agent_settings(algo, args.sac_settings)
     conditioned = getattr(args, "conditioned", None) is True  # `fpctl train --conditioned`
     if args.sac_set or conditioned:
         data = asdict(settings)
@@ -206,7 +208,7 @@ def sac_settings(args: argparse.Namespace) -> Any:
             data[key] = value
         if conditioned:
             data["conditioned"] = True
-        settings = load_sac_settings(data)
+        settings = load_agent_settings(algo, data)
     return settings
 
 

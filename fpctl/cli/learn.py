@@ -251,6 +251,9 @@ def add_parsers(sub: Any) -> None:
     """``train``, ``sweep``, ``export`` and ``plot``."""
     p = sub.add_parser("train", help="train the paper's SAC (checkpoints, resume, logs, exported policy)")
     p.add_argument("--seed", type=int, help="training seed (default 42)")
+    p.add_argument("--algo", choices=("sac", "crossq"), default="sac",
+                   help="the agent: the paper's SAC (rl/sac.toml), or CrossQ (sb3-contrib's, rl/crossq.toml; the "
+                        "same task, reward, curriculum and logs); --sac-settings and --sac-set give its settings")
     p.add_argument("--seeds", metavar="S1,S2,...",
                    help="train these seeds in parallel processes, each the run --seed N gives, in its own run "
                         "folder OUT/seed<N>")
@@ -262,7 +265,8 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--overwrite", action="store_true",
                    help="start again in a run folder that holds a run, replacing it (without it, or --resume, "
                         "such a folder is refused)")
-    p.add_argument("--sac-settings", metavar="FILE", help="SAC hyperparameters (TOML; default rl/sac.toml)")
+    p.add_argument("--sac-settings", metavar="FILE", help="the agent's hyperparameters (TOML; default rl/sac.toml, "
+                                                          "with --algo crossq rl/crossq.toml)")
     p.add_argument("--sac-set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override one SAC hyperparameter, e.g. --sac-set batch_size=128")
     p.add_argument("--tensorboard", action="store_true", help="also log to TensorBoard (needs tensorboard)")

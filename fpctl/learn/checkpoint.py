@@ -98,7 +98,7 @@ def save(model: Any, folder: Path, step: int, seed: int, env_rng: dict[str, Any]
 
     mt = np.random.get_state()
     state = {
-        "format": FORMAT, "version": VERSION, "step": int(step), "seed": int(seed),
+        "format": FORMAT, "version": VERSION, "algo": algo_name(model.settings), "step": int(step), "seed": int(seed),
         "n_updates": int(model._n_updates), "episode_num": int(model._episode_num),
         "pending_update": bool(pending_update),
         "buffer": {"pos": int(buf.pos), "full": bool(buf.full), "rows": int(n)},
@@ -109,6 +109,25 @@ def save(model: Any, folder: Path, step: int, seed: int, env_rng: dict[str, Any]
                 "env": env_rng},
     }
     write_atomic(folder / STATE, json.dumps(state))
+
+
+def algo_name(settings: Any) -> str:
+    """The name of the agent that trains with ``settings`` (:data:`fpctl.learn.settings.ALGORITHMS`)."""
+    from fpctl.learn.settings import CrossQSettings
+
+    return "crossq" if isinstance(settings, CrossQSettings) else "sac"
+
+
+def agent_class(settings: Any) -> type:
+    """The agent that trains with ``settings``: :class:`~fpctl.learn.crossq.PaperCrossQ` for
+    :class:`~fpctl.learn.settings.CrossQSettings`, else :class:`~fpctl.learn.sac.PaperSAC`."""
+    if algo_name(settings) == "crossq":
+        from fpctl.learn.crossq import PaperCrossQ
+
+        return PaperCrossQ
+    from fpctl.learn.sac import PaperSAC
+
+    return PaperSAC
 
 
 def read_state(folder: Path) -> dict[str, Any]:
@@ -157,19 +176,21 @@ def load(folder: Path, env: Any) -> tuple[Any, dict[str, Any]]:
     from safetensors import SafetensorError
     from safetensors.torch import load_file
 
-    from fpctl.learn.sac import PaperSAC
-    from fpctl.learn.settings import SACSettings
+    from fpctl.learn.settings import ALGORITHMS
 
     state = read_state(folder)
+    algo = state.get("algo", "sac")  # a checkpoint from before CrossQ: SAC's
+    if algo not in ALGORITHMS:
+        raise CheckpointError(f"{folder / STATE}: algo must be one of {', '.join(ALGORITHMS)}, got {str(algo)[:40]!r}")
     try:
-        settings = SACSettings(**state["settings"])
+        settings = ALGORITHMS[algo][0](**state["settings"])
     except (TypeError, ValueError) as exc:
         raise CheckpointError(f"{folder / STATE}: bad settings ({exc})") from None
     try:
         tensors = load_file(str(folder / WEIGHTS))
     except (SafetensorError, OSError, ValueError) as exc:
         raise CheckpointError(f"{folder / WEIGHTS}: corrupt safetensors file ({exc})") from None
-    model = PaperSAC(env(settings) if callable(env) else env, settings, seed=None)
+    model = agent_class(settings)(env(settings) if callable(env) else env, settings, seed=None)
     try:
         policy = {k[len("policy."):]: v for k, v in tensors.items() if k.startswith("policy.")}
         model.policy.load_state_dict(policy, strict=True)

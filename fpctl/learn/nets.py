@@ -33,7 +33,11 @@ import numpy as np
 import torch as th
 from torch import nn
 
-__all__ = ["INFERENCE_THREADS", "LAYER_NORM_EPS", "PolicyNet", "hidden", "torch_threads", "trunk"]
+__all__ = ["INFERENCE_THREADS", "LAYER_NORM_EPS", "NORMS", "PolicyNet", "hidden", "torch_threads", "trunk"]
+
+#: The trunks a policy may have: the paper's (``"layer_norm"``), or a plain one (``"none"``: a CrossQ actor,
+#: its batch renormalisations folded into its linear layers, :func:`fpctl.learn.crossq.folded_actor`).
+NORMS = ("layer_norm", "none")
 
 #: The LayerNorm's epsilon (torch's default), recorded in every exported policy's description.
 LAYER_NORM_EPS = 1e-5
@@ -68,9 +72,15 @@ def torch_threads(n: int | None) -> Iterator[None]:
         th.set_num_threads(before)
 
 
-def trunk(in_dim: int, widths: tuple[int, int, int]) -> nn.Sequential:
-    """The paper's trunk: two LayerNorm-ReLU layers and a ReLU layer, of ``widths``."""
+def trunk(in_dim: int, widths: tuple[int, int, int], norm: str = "layer_norm") -> nn.Sequential:
+    """The paper's trunk: two LayerNorm-ReLU layers and a ReLU layer, of ``widths``; with ``norm = "none"``,
+    three Linear-ReLU layers."""
     h1, h2, h3 = widths
+    if norm == "none":
+        return nn.Sequential(nn.Linear(in_dim, h1), nn.ReLU(), nn.Linear(h1, h2), nn.ReLU(), nn.Linear(h2, h3),
+                             nn.ReLU())
+    if norm != "layer_norm":
+        raise ValueError(f"norm must be one of {', '.join(NORMS)}, got {norm!r}")
     return nn.Sequential(
         nn.Linear(in_dim, h1), nn.LayerNorm(h1, eps=LAYER_NORM_EPS), nn.ReLU(),
         nn.Linear(h1, h2), nn.LayerNorm(h2, eps=LAYER_NORM_EPS), nn.ReLU(),
@@ -79,11 +89,13 @@ def trunk(in_dim: int, widths: tuple[int, int, int]) -> nn.Sequential:
 
 
 class PolicyNet(nn.Module):
-    """The paper's actor without stable-baselines3: trunk, ``μ`` head; the action is ``tanh(μ)``."""
+    """The paper's actor without stable-baselines3: trunk, ``μ`` head; the action is ``tanh(μ)``. ``norm``:
+    the trunk's (:data:`NORMS`)."""
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, int, int]) -> None:
+    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, int, int], norm: str = "layer_norm") -> None:
         super().__init__()
-        self.latent = trunk(obs_dim, hidden)
+        self.latent = trunk(obs_dim, hidden, norm)
+        self.norm = norm
         self.mu = nn.Linear(hidden[2], act_dim)
         self.obs_dim, self.act_dim, self.hidden = obs_dim, act_dim, tuple(hidden)
         #: Factors on the observation before the trunk (the policy description's ``input_scale``; ones).

@@ -116,9 +116,18 @@ def export_policy(model: Any, path: str | Path, meta: dict[str, Any], *, arm: st
     actor = model.deployed_actor if actor is None else actor  # the averaged copy where the settings keep one
     s = model.settings
     widths = hidden(s)
-    net = PolicyNet(int(actor.observation_space.shape[0]), int(actor.action_space.shape[0]), widths)
-    state = {f"latent.{k}": v for k, v in actor.latent_pi.state_dict().items()}
-    state |= {f"mu.{k}": v for k, v in actor.mu.state_dict().items()}
+    folded = hasattr(actor, "set_bn_training_mode")  # a CrossQ actor: batch renormalised
+    net = PolicyNet(int(actor.observation_space.shape[0]), int(actor.action_space.shape[0]), widths,
+                    norm="none" if folded else "layer_norm")
+    if folded:  # its renormalisations, in evaluation mode, folded into the linear layers after them
+        from fpctl.learn.crossq import folded_actor
+
+        linears, head = folded_actor(actor)
+        state = {f"latent.{2 * i}.{k}": v for i, layer in enumerate(linears) for k, v in layer.state_dict().items()}
+        state |= {f"mu.{k}": v for k, v in head.state_dict().items()}
+    else:
+        state = {f"latent.{k}": v for k, v in actor.latent_pi.state_dict().items()}
+        state |= {f"mu.{k}": v for k, v in actor.mu.state_dict().items()}
     net.load_state_dict(state)  # checks that the two architectures agree
     w_path, j_path = policy_paths(path)
     tensors = {k: v.detach().contiguous().float() for k, v in net.state_dict().items()}
@@ -130,7 +139,9 @@ def export_policy(model: Any, path: str | Path, meta: dict[str, Any], *, arm: st
         "version": VERSION,
         "architecture": {"obs_dim": net.obs_dim, "act_dim": net.act_dim, "hidden": list(widths),
                          "layers": "Linear-LayerNorm-ReLU, Linear-LayerNorm-ReLU, Linear-ReLU, Linear (mu)",
-                         "output": "tanh(mu)"},
+                         "output": "tanh(mu)"} | ({"norm": "none", "layers": (
+                             "Linear-ReLU, Linear-ReLU, Linear-ReLU, Linear (mu): a CrossQ actor, each batch "
+                             "renormalisation folded into the linear layer after it")} if folded else {}),
         "observation": f"the environment's {net.obs_dim - int(s.conditioned)} numbers, as is (task §4)",
         "conditioned": None,
         "action": "tanh(mu) in [-1, 1]: joint torque / URDF effort limit",
@@ -279,13 +290,13 @@ def load_policy(path: str | Path, arm: str | None = None) -> tuple[PolicyNet, di
         raise PolicyError(f"{j_path}: not an fpctl policy description (format must be {FORMAT!r})")
     if desc.get("version") != VERSION:
         raise PolicyError(f"{j_path}: version {desc.get('version')!r} is not supported (expected {VERSION})")
-    obs_dim, act_dim, widths = _architecture(desc, j_path)
+    obs_dim, act_dim, widths, norm = _architecture(desc, j_path)
     digest = _recorded_digest(desc, j_path, w_path)
     _recorded_arm(desc, j_path)
     if arm is not None:
         check_arm(desc, arm, j_path)
     with th.device("meta"):  # the declared network's tensors, shapes only: nothing is allocated
-        declared = PolicyNet(obs_dim, act_dim, widths)
+        declared = PolicyNet(obs_dim, act_dim, widths, norm)
         shapes = {k: tuple(v.shape) for k, v in declared.state_dict().items()}
     _check_header(w_path, shapes, j_path.name)
     found = _sha256(w_path)
@@ -293,7 +304,7 @@ def load_policy(path: str | Path, arm: str | None = None) -> tuple[PolicyNet, di
         raise PolicyError(f"{w_path}: not the weights that {j_path} describes (their SHA-256 is {found[:16]}..., "
                           f"its weights_sha256 {digest[:16]}...); keep each policy's two files together")
     with torch_threads(nets.INFERENCE_THREADS):  # small tensors too: on two busy cores 3-5 ms against 8-53 ms
-        net = _read_weights(w_path, PolicyNet(obs_dim, act_dim, widths))
+        net = _read_weights(w_path, PolicyNet(obs_dim, act_dim, widths, norm))
     net.input_scale = _input_scale(desc, obs_dim, j_path)
     _check_network(desc, declared, net.input_scale, j_path)
     net.eval()
@@ -424,9 +435,10 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def _architecture(desc: dict[str, Any], j_path: Path) -> tuple[int, int, tuple[int, int, int]]:
-    """The description's input size, output size and three hidden widths, bounded (:data:`MAX_WIDTH`,
-    :data:`MAX_PARAMETERS`)."""
+def _architecture(desc: dict[str, Any], j_path: Path) -> tuple[int, int, tuple[int, int, int], str]:
+    """The description's input size, output size, three hidden widths, bounded (:data:`MAX_WIDTH`,
+    :data:`MAX_PARAMETERS`), and the trunk's normalisation (:data:`fpctl.learn.nets.NORMS`; absent: the
+    paper's LayerNorm)."""
     arch = desc.get("architecture")
     if not isinstance(arch, dict):
         raise PolicyError(f"{j_path}: architecture must be a table with obs_dim, act_dim and hidden")
@@ -444,7 +456,10 @@ def _architecture(desc: dict[str, Any], j_path: Path) -> tuple[int, int, tuple[i
     params = (obs_dim + 3) * h1 + (h1 + 3) * h2 + (h2 + 1) * h3 + (h3 + 1) * act_dim
     if params > MAX_PARAMETERS:
         raise PolicyError(f"{j_path}: the architecture has {params:,} parameters; at most {MAX_PARAMETERS:,}")
-    return obs_dim, act_dim, (h1, h2, h3)
+    norm = arch.get("norm", "layer_norm")
+    if norm not in nets.NORMS:
+        raise PolicyError(f"{j_path}: architecture.norm must be one of {', '.join(nets.NORMS)}, got {str(norm)[:40]!r}")
+    return obs_dim, act_dim, (h1, h2, h3), norm
 
 
 def _check_header(w_path: Path, shapes: dict[str, tuple[int, ...]], described_in: str) -> None:

@@ -42,6 +42,7 @@ from stable_baselines3.sac.policies import Actor, SACPolicy
 from torch import nn
 
 from fpctl.learn.buffer import WeightRelabelBuffer
+from fpctl.learn.hooks import RunHooks
 from fpctl.learn.nets import hidden, trunk
 from fpctl.learn.settings import SACSettings
 
@@ -93,7 +94,7 @@ class PaperSACPolicy(SACPolicy):
         return data
 
 
-class PaperSAC(SAC):
+class PaperSAC(RunHooks, SAC):
     """SB3 SAC with the paper's two learning rates and a faster gradient step.
 
     Parameters
@@ -129,25 +130,7 @@ class PaperSAC(SAC):
             policy_kwargs={"sac_settings": asdict(settings)}, **kwargs,
         )
 
-    #: Called as ``after_store(step)`` once a step's transition is in the buffer, before that step's
-    #: gradient update: where a training run checkpoints (:mod:`fpctl.learn.checkpoint`).
-    after_store: Any = None
-    _fast: Any = None  # the compiled step (fpctl.learn.fast.FastUpdate), built at the first update that compiles
-    #: Why the compiled step could not be built in this process (FastUpdate.failure); it is then not tried again.
-    _compile_failure: str | None = None
-    #: A checkpoint's step whose gradient update is still to do (set by :func:`fpctl.learn.checkpoint.load`).
-    pending_update: bool = False
-
-    def _on_step(self) -> None:
-        super()._on_step()
-        if self.after_store is not None:
-            self.after_store(self.num_timesteps)
-
-    def make_pending_update(self) -> None:
-        """The gradient update a checkpoint was taken before, if any (call once the logger is set up)."""
-        if self.pending_update:
-            self.pending_update = False
-            self.train(self.gradient_steps, self.batch_size)
+    _fast: Any = None  # the gradient step (fpctl.learn.fast.FastUpdate), built at the first update
 
     def _setup_model(self) -> None:
         super()._setup_model()
@@ -163,12 +146,6 @@ class PaperSAC(SAC):
             self.actor_average = copy.deepcopy(self.actor).requires_grad_(False)
             self.actor.optimizer = optimizer
             self._average_pairs = (list(self.actor_average.parameters()), list(self.actor.parameters()))
-
-    @property
-    def deployed_actor(self) -> Any:
-        """The actor that greedy evaluations run and :func:`~fpctl.learn.policy.export_policy` writes: the
-        averaged copy where ``settings.actor_average`` > 0, else the actor as trained."""
-        return self.actor if self.actor_average is None else self.actor_average
 
     def average_actor(self) -> None:
         """Move the averaged copy of the actor towards the actor, by ``settings.actor_average`` (after a

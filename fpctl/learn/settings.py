@@ -1,4 +1,5 @@
-"""SAC's hyperparameters (``rl/sac.toml``), validated like the task config; no torch needed."""
+"""The learned agents' hyperparameters (``rl/sac.toml``, ``rl/crossq.toml``), validated like the task config;
+no torch needed."""
 
 from __future__ import annotations
 
@@ -11,7 +12,8 @@ import numpy as np
 from fpctl.config import Settings, load_settings, param
 from fpctl.resources import shipped
 
-__all__ = ["COMPILE_PAYBACK", "SACSettings", "load_sac_settings"]
+__all__ = ["ALGORITHMS", "COMPILE_PAYBACK", "NOT_CROSSQ", "CrossQSettings", "SACSettings", "load_agent_settings",
+           "load_sac_settings"]
 
 #: Gradient steps after which compiling the step of fpctl.learn.fast has paid for itself, in each number
 #: format: the compile's time over the time it saves per step, measured (docs/decisions.rst, "When the step
@@ -195,10 +197,84 @@ class SACSettings(Settings):
                                   f"n_steps = 1 (got {self.n_steps})")
 
 
+#: The SAC settings a CrossQ run does not read, at their defaults there: its step is sb3-contrib's (no target
+#: networks, nothing compiled, float32), one-step, without an averaged actor.
+NOT_CROSSQ = ("tau", "fast_update", "compile", "bf16", "float32_heads", "actor_average", "n_steps")
+
+
+@dataclass(frozen=True)
+class CrossQSettings(SACSettings):
+    """CrossQ hyperparameters (``rl/crossq.toml``): Bhatt et al., ICLR 2024, as ``sb3_contrib.CrossQ`` has it.
+
+    The task, the reward, the curriculum, the budget and the logs are SAC's (:class:`SACSettings`, whose
+    fields it keeps but those of :data:`NOT_CROSSQ`, which must stay at their defaults). The critics are
+    batch renormalised, without target networks, and wider; the actor has the paper's three widths, batch
+    renormalised instead of layer-normalised.
+    """
+
+    _name = "crossq"
+    hidden1: int = param(256, "", "Width of the first hidden layer of the actor (and by default of the critics), "
+                         "batch renormalised, ReLU.", lo=1, hi=4096)
+    hidden2: int = param(256, "", "Width of the second hidden layer, likewise.", lo=1, hi=4096)
+    hidden3: int = param(128, "", "Width of the third hidden layer, likewise.", lo=1, hi=4096)
+    actor_lr: float = param(1e-3, "", "Adam learning rate of the actor (and of the entropy coefficient): CrossQ's.",
+                            lo=0.0, lo_open=True, hi=1.0)
+    critic_lr: float = param(1e-3, "", "Adam learning rate of the critics: CrossQ's.", lo=0.0, lo_open=True, hi=1.0)
+    critic_width: int = param(0, "", "0: the critics have the paper's three widths (hidden1-3), batch "
+                              "renormalised; n > 0: two layers of n, as the CrossQ paper's (2048) and sb3-contrib's "
+                              "default (1024), which cost several times SAC's time per update on a CPU.", lo=0,
+                              hi=4096)
+    policy_delay: int = param(3, "updates", "Critic updates per update of the actor and the temperature.", lo=1,
+                              hi=100)
+    bn_momentum: float = param(0.01, "", "Batch renormalisation: the rate of its running statistics.", lo=0.0,
+                               lo_open=True, hi=1.0)
+    bn_warmup: int = param(100_000, "updates", "Batch renormalisation: updates that normalise by the batch's "
+                           "statistics alone before the running ones renormalise them.", lo=0, hi=100_000_000)
+    adam_beta1: float = param(0.5, "", "Adam's first-moment decay of every optimiser: CrossQ's 0.5 (Adam's own "
+                              "default is 0.9).", lo=0.0, hi=1.0, hi_open=True)
+
+    def critic_widths(self) -> list[int]:
+        """The critics' hidden widths (:attr:`critic_width`)."""
+        if self.critic_width:
+            return [self.critic_width, self.critic_width]
+        return [self.hidden1, self.hidden2, self.hidden3]
+
+    def uses_bf16(self) -> bool:
+        """False: sb3-contrib's step computes in float32."""
+        return False
+
+    def compiles(self, gradient_steps: int) -> bool:
+        """False: sb3-contrib's step is not compiled."""
+        return False
+
+    def _check(self) -> None:
+        super()._check()
+        base = SACSettings()
+        for name in NOT_CROSSQ:
+            if getattr(self, name) != getattr(base, name):
+                self._fail(name, f"does not apply to CrossQ (sb3-contrib's step: no target networks, float32, "
+                                 f"uncompiled, one-step, no averaged actor); leave it at {getattr(base, name)!r}")
+
+
+#: The learned agents ``fpctl train --algo`` trains: their settings and where their shipped settings are.
+ALGORITHMS = MappingProxyType({"sac": (SACSettings, "sac.toml"), "crossq": (CrossQSettings, "crossq.toml")})
+
+
+def load_agent_settings(algo: str, source: Any = None) -> SACSettings:
+    """The settings of the learned agent ``algo`` (:data:`ALGORITHMS`) from ``rl/<algo>.toml`` (default), a
+    path or a dict."""
+    if algo not in ALGORITHMS:
+        from fpctl.config import ConfigError
+
+        raise ConfigError(f"--algo: must be one of {', '.join(ALGORITHMS)}, got {algo!r}")
+    cls, file = ALGORITHMS[algo]
+    if source is None:
+        path = shipped("rl", file)
+        source = path if path.is_file() else {}
+    settings, _ = load_settings(cls, source, algo)
+    return settings  # type: ignore[return-value]
+
+
 def load_sac_settings(source: Any = None) -> SACSettings:
     """:class:`SACSettings` from ``rl/sac.toml`` (default), a path or a dict."""
-    if source is None:
-        path = shipped("rl", "sac.toml")
-        source = path if path.is_file() else {}
-    settings, _ = load_settings(SACSettings, source, "sac")
-    return settings  # type: ignore[return-value]
+    return load_agent_settings("sac", source)
