@@ -91,9 +91,11 @@ class _ResetSnapshot(gym.Wrapper):
         return self.env.reset(seed=seed, options=options)
 
 
-def evaluate_greedy(actor_fn: Any, config: Config, episodes: int, seed: int = 1000) -> dict[str, float]:
-    """Mean metrics of the deterministic policy ``actor_fn(obs) -> action`` (task §7 starts)."""
-    env = ForcePositionEnv(config)
+def evaluate_greedy(actor_fn: Any, config: Config, episodes: int, seed: int = 1000,
+                    settings: SACSettings | None = None) -> dict[str, float]:
+    """Mean metrics of the deterministic policy ``actor_fn(obs) -> action`` (task §7 starts); with ``settings`` of
+    a residual agent, on the task with its base controller (:func:`agent_view`)."""
+    env = ForcePositionEnv(config) if settings is None else agent_view(ForcePositionEnv(config), config, settings)
     rows = []
     for i in range(episodes):
         ro = record(env, actor_fn, seed=seed + i)
@@ -318,11 +320,11 @@ class _Run:
             self.last = {"return": m.ret, "contact": m.contact_ratio}
             ep.clear()
         if step % self.settings.eval_every == 0:
-            ev = evaluate_greedy(self.greedy, self.config, self.settings.eval_episodes)
+            ev = evaluate_greedy(self.greedy, self.config, self.settings.eval_episodes, settings=self.settings)
             trained = {}
             if self.trained_greedy is not None:  # an averaged actor is evaluated above: the actor as trained too
                 trained = {f"actor_{k}": v for k, v in evaluate_greedy(
-                    self.trained_greedy, self.config, self.settings.eval_episodes).items()}
+                    self.trained_greedy, self.config, self.settings.eval_episodes, settings=self.settings).items()}
             self.evals.write({"step": step} | ev | trained)
             self.last_eval = ev
             self.eval_rows.append({"step": step} | ev)
@@ -388,12 +390,46 @@ def _fell_back(machine: dict[str, Any], reason: str) -> dict[str, Any]:
     return machine | {"compiled": False, "compile_failed": reason}
 
 
+def agent_view(env: Any, config: Config, s: SACSettings) -> Any:
+    """``env`` as the agent of ``s`` acts on it: for a residual agent (``s.residual``) with its base controller,
+    made for ``config`` (the nominal task, as every controller is), inside :class:`fpctl.env.ResidualAction`;
+    else ``env`` itself."""
+    if not s.residual:
+        return env
+    from fpctl.controllers import ControllerError, get_spec, make
+    from fpctl.env import ResidualAction
+
+    try:
+        cls = get_spec(s.residual).load()
+        if getattr(cls, "oracle", False) or getattr(cls, "trained", False):
+            raise TrainError(f"sac.residual: {s.residual!r} cannot be a base: a residual agent corrects a "
+                             "model-based controller a robot could run (not a learned policy, not a bound)")
+        base = make(s.residual, config)
+    except ControllerError as exc:
+        raise TrainError(f"sac.residual: {exc}") from None
+    return ResidualAction(env, base, s.residual_scale)
+
+
+def residual_record(config: Config, s: SACSettings) -> dict[str, Any] | None:
+    """What a residual agent's policy records of its base (``residual`` in its description): the base's name,
+    its settings and where they came from, and the scale; None for another agent."""
+    if not s.residual:
+        return None
+    from dataclasses import asdict
+
+    from fpctl.controllers import make
+
+    base = make(s.residual, config)
+    return {"base": s.residual, "scale": s.residual_scale, "base_settings": asdict(base.settings),
+            "base_provenance": base.provenance}
+
+
 def _training_env(config: Config, s: SACSettings, scenario: Scenario | None = None) -> Any:
     """The training environment: the task with the curriculum (on ``scenario``'s drawn plants, if one is
     given), weight-conditioned if asked, monitored."""
     from stable_baselines3.common.monitor import Monitor
 
-    env = ForcePositionEnv(config, curriculum=s.curriculum, scenario=scenario)
+    env = agent_view(ForcePositionEnv(config, curriculum=s.curriculum, scenario=scenario), config, s)
     if s.conditioned:
         env = WeightConditioned(env, (s.w_p_low, s.w_p_high))
     # SAC learns from the scaled reward; the logs take info["task_reward"], the task's own in full precision (the
@@ -430,10 +466,12 @@ def _export(model: Any, out: Path, config: Config, seed: int, steps: int, episod
     from fpctl.resources import source_commit
 
     s = model.settings
-    final = evaluate_greedy(_greedy(model, s, config), config, episodes)
+    final = evaluate_greedy(_greedy(model, s, config), config, episodes, settings=s)
     training = ({"algo": algo_name(s), "settings": s.__dict__, "config": config.to_dict()} | ({"machine": machine} if machine else {})
                 | ({"scenario": scenario} if scenario else {}))
-    meta = {"training": training, "seed": seed, "steps": steps, "fpctl_version": __version__,
+    residual = residual_record(config, s)
+    meta = ({"residual": residual} if residual else {}) | {
+            "training": training, "seed": seed, "steps": steps, "fpctl_version": __version__,
             "fpctl_commit": source_commit(),
             "metrics": final, "metrics_protocol": f"greedy, {episodes} episodes, seeds 1000.."} | (extra or {})
     export_policy(model, out, meta, arm=arm_name(config))  # with its weights' digest and the arm it was trained on

@@ -20,8 +20,8 @@ from fpctl.learn.settings import CrossQSettings, load_agent_settings
 from fpctl.train import train
 
 SHORT = Config().with_overrides(["task.duration=1.0"])  # 100-step episodes: checkpoints at episode ends
-TINY = dict(hidden1=16, hidden2=16, hidden3=8, critic_width=32, learning_starts=100, batch_size=32,
-            buffer_size=2000, eval_every=200, eval_episodes=1, checkpoint_every=200, bn_warmup=50)
+TINY = {"hidden1": 16, "hidden2": 16, "hidden3": 8, "critic_width": 32, "learning_starts": 100, "batch_size": 32,
+        "buffer_size": 2000, "eval_every": 200, "eval_episodes": 1, "checkpoint_every": 200, "bn_warmup": 50}
 
 
 def test_the_shipped_settings_are_crossqs_with_the_papers_actor():

@@ -201,13 +201,16 @@ def sac_settings(args: argparse.Namespace) -> Any:
     algo = getattr(args, "algo", None) or "sac"
     settings = load_agent_settings(algo, args.sac_settings)
     conditioned = getattr(args, "conditioned", None) is True  # `fpctl train --conditioned`
-    if args.sac_set or conditioned:
+    residual = getattr(args, "residual", None)  # `fpctl train --residual hybrid`
+    if args.sac_set or conditioned or residual:
         data = asdict(settings)
         for item in args.sac_set:
             key, value = split_override(item)
             data[key] = value
         if conditioned:
             data["conditioned"] = True
+        if residual:
+            data["residual"] = residual
         settings = load_agent_settings(algo, data)
     return settings
 

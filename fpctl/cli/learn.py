@@ -270,6 +270,10 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--sac-set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override one SAC hyperparameter, e.g. --sac-set batch_size=128")
     p.add_argument("--tensorboard", action="store_true", help="also log to TensorBoard (needs tensorboard)")
+    p.add_argument("--residual", metavar="CONTROLLER",
+                   help="train a correction of this controller (e.g. hybrid, its shipped settings for the arm): "
+                        "the action is the base's plus residual_scale (--sac-set residual_scale=0.3) times the "
+                        "agent's, which also reads the base's action (same as --sac-set residual=CONTROLLER)")
     p.add_argument("--conditioned", action="store_true",
                    help="weight-conditioned: w_p appended to the observation, drawn per episode from "
                         "[w_p_low, w_p_high] (same as --sac-set conditioned=true); add --sac-set relabel=1 to "

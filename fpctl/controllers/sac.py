@@ -13,6 +13,7 @@ import numpy as np
 
 from fpctl.config import Settings, param
 from fpctl.controllers.base import Controller, ControllerError
+from fpctl.env import residual_action
 from fpctl.resources import shipped
 
 __all__ = ["SACController", "SACControllerSettings", "SACDRController", "SACDRControllerSettings", "shipped_policy"]
@@ -36,6 +37,8 @@ class SACControllerSettings(Settings):
     seed: int = param(42, "", "Training seed of the shipped policy used when policy is empty.", lo=0)
     w_p: float = param(0.5, "", "Position weight given to a weight-conditioned policy (ignored by the paper's "
                     "9-observation policies).", lo=0.0, hi=1.0)
+    base: str = param("", "", "A residual policy's base controller: empty, the one its description records; "
+                      "another name is refused (a residual policy corrects the base it was trained on).")
 
 
 class SACController(Controller):
@@ -54,6 +57,8 @@ class SACController(Controller):
     trained = True
     #: The shipped policies' family: ``rl/policies/{family}_seed{seed}``.
     family = "sac"
+    #: A residual policy's base controller (its description's ``residual``), else None.
+    base: Controller | None = None
 
     def __init__(self, config=None, settings=None) -> None:  # type: ignore[no-untyped-def]
         super().__init__(config, settings)
@@ -68,9 +73,11 @@ class SACController(Controller):
             raise ControllerError(f"{self.name}: {exc}") from None
         self.conditioned = bool(self.description.get("conditioned"))
         size, n = self.layout.size, self.arm.nq
-        want = size + 1 if self.conditioned else size
+        self.base, self.scale = self._residual_base(path)
+        want = size + (1 if self.conditioned else 0) + (n if self.base is not None else 0)
         if self.net.obs_dim != want or self.net.act_dim != n:
             kind = (f"a weight-conditioned policy has {want} ({size} and w_p)" if self.conditioned
+                    else f"a residual policy has {want} ({size} and the base's {n})" if self.base is not None
                     else f"the task has {size}")
             raise ControllerError(f"{self.name}: policy {path} is for {self.net.obs_dim} observations and "
                                   f"{self.net.act_dim} actions; on this {n}-joint arm {kind} and {n}")
@@ -81,6 +88,30 @@ class SACController(Controller):
         self.policy_path = str(path)
         self._obs = np.zeros(want)
         self._obs[-1] = self.settings.w_p
+
+    def _residual_base(self, path: Path) -> tuple[Controller | None, float]:
+        """A residual policy's base controller, with the settings its description records, and its scale;
+        ``(None, 0)`` for another policy."""
+        rec = self.description.get("residual")
+        if rec is None:
+            if self.settings.base:
+                raise ControllerError(f"{self.name}.base: {path} is not a residual policy; leave base empty")
+            return None, 0.0
+        if (not isinstance(rec, dict) or not isinstance(rec.get("base"), str) or not isinstance(
+                rec.get("base_settings"), dict) or not isinstance(rec.get("scale"), (int, float))
+                or not 0.0 < float(rec["scale"]) <= 2.0):
+            raise ControllerError(f"{self.name}: {path}: residual must record base (a controller's name), "
+                                  f"base_settings (a table) and scale (in (0, 2]), got {str(rec)[:80]}")
+        if self.settings.base and self.settings.base != rec["base"]:
+            raise ControllerError(f"{self.name}.base: {path} corrects {rec['base']!r}, not "
+                                  f"{self.settings.base!r}; a residual policy runs only on the base it was trained on")
+        from fpctl.controllers import make
+
+        return make(rec["base"], self.config, settings=rec["base_settings"]), float(rec["scale"])
+
+    def _reset(self) -> None:
+        if self.base is not None:
+            self.base.reset()
 
     @classmethod
     def policy_of(cls, settings: SACControllerSettings, arm: str = "") -> Path:
@@ -100,6 +131,9 @@ class SACController(Controller):
         return list(policy_paths(cls.policy_of(settings, arm)))
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
+        if self.base is not None:  # the base's action, and this policy's correction of it
+            u = self.base.act(obs)
+            return residual_action(u, self.net.act(np.concatenate([obs, u])), self.scale)
         if self.conditioned:
             self._obs[:-1] = obs
             return self.net.act(self._obs)

@@ -19,8 +19,16 @@ from fpctl.env.force_position import (
     task_arm,
     task_config,
 )
-from fpctl.env.wrappers import HeightPenalty, HeightPotential, InputScale, RewardScale, WeightConditioned
+from fpctl.env.wrappers import (
+    HeightPenalty,
+    HeightPotential,
+    InputScale,
+    ResidualAction,
+    RewardScale,
+    WeightConditioned,
+    residual_action,
+)
 
-__all__ = ["ForcePositionEnv", "HeightPenalty", "HeightPotential", "InputScale", "ResetOptionError", "RewardScale",
-           "RewardTerms", "SimulationDiverged", "WeightConditioned", "plant_scenario", "reward", "task_arm",
-           "task_config"]
+__all__ = ["ForcePositionEnv", "HeightPenalty", "HeightPotential", "InputScale", "ResetOptionError", "ResidualAction",
+           "RewardScale", "RewardTerms", "SimulationDiverged", "WeightConditioned", "plant_scenario",
+           "residual_action", "reward", "task_arm", "task_config"]

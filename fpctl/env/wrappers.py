@@ -10,7 +10,8 @@ from gymnasium import spaces
 
 from fpctl.config import ConfigError
 
-__all__ = ["HeightPenalty", "HeightPotential", "InputScale", "RewardScale", "WeightConditioned"]
+__all__ = ["HeightPenalty", "HeightPotential", "InputScale", "ResidualAction", "RewardScale", "WeightConditioned",
+           "residual_action"]
 
 
 class WeightConditioned(gym.Wrapper):
@@ -210,3 +211,54 @@ class InputScale(gym.ObservationWrapper):
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
         return observation * self.scale
+
+
+def residual_action(base: np.ndarray, correction: Any, scale: float) -> np.ndarray:
+    """The action a residual agent applies: the base controller's action plus ``scale`` times its own correction
+    (in ``[-1, 1]``), clipped to ``[-1, 1]``; in units of each joint's effort limit, as every action is."""
+    return np.clip(np.asarray(base, dtype=np.float64) + scale * np.clip(np.asarray(correction, dtype=np.float64),
+                                                                        -1.0, 1.0), -1.0, 1.0)
+
+
+class ResidualAction(gym.Wrapper):
+    """The task as a residual agent sees it: a base controller acts, and the agent corrects it.
+
+    The applied action is :func:`residual_action` of the base's action and the agent's, and the agent's
+    observation is the task's followed by the base's action for it (``n`` numbers in ``[-1, 1]``). The base
+    is reset at every reset and reads the task's observation only, as a controller on a real arm does.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        The task (possibly inside wrappers that keep its observation).
+    base : fpctl.controllers.Controller
+        The controller corrected (anything with ``reset()`` and ``act(obs) -> action``).
+    scale : float
+        The largest correction, as a fraction of each joint's effort limit.
+    """
+
+    def __init__(self, env: gym.Env, base: Any, scale: float) -> None:
+        super().__init__(env)
+        if not scale > 0.0:
+            raise ConfigError(f"residual_scale: must be > 0, got {scale!r}")
+        self.base, self.scale = base, float(scale)
+        n = int(env.action_space.shape[0])
+        obs = env.observation_space
+        self.observation_space = spaces.Box(np.concatenate([obs.low, -np.ones(n)]),
+                                            np.concatenate([obs.high, np.ones(n)]), dtype=obs.dtype)
+        self._base_action = np.zeros(n)
+
+    def _observe(self, obs: np.ndarray) -> np.ndarray:
+        return np.concatenate([obs, self._base_action]).astype(self.observation_space.dtype)
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self.base.reset()
+        self._base_action = self.base.act(obs)
+        return self._observe(obs), info
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(residual_action(self._base_action, action,
+                                                                                 self.scale))
+        self._base_action = self.base.act(obs)
+        return self._observe(obs), reward, terminated, truncated, info

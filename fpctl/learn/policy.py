@@ -142,7 +142,7 @@ def export_policy(model: Any, path: str | Path, meta: dict[str, Any], *, arm: st
                          "output": "tanh(mu)"} | ({"norm": "none", "layers": (
                              "Linear-ReLU, Linear-ReLU, Linear-ReLU, Linear (mu): a CrossQ actor, each batch "
                              "renormalisation folded into the linear layer after it")} if folded else {}),
-        "observation": f"the environment's {net.obs_dim - int(s.conditioned)} numbers, as is (task §4)",
+        "observation": f"the environment's {s.task_inputs(net.obs_dim)} numbers, as is (task §4)",
         "conditioned": None,
         "action": "tanh(mu) in [-1, 1]: joint torque / URDF effort limit",
     } | own | meta | own  # what the weights are and their arm are this function's, whatever meta says
@@ -150,17 +150,22 @@ def export_policy(model: Any, path: str | Path, meta: dict[str, Any], *, arm: st
         desc["observation"] = (f"the environment's {net.obs_dim - 1} numbers, as is (task §4), then the reward's "
                                "position weight w_p (fpctl.env.WeightConditioned)")
         desc["conditioned"] = {"w_p_range": [s.w_p_low, s.w_p_high]}
+    extra = net.obs_dim - s.task_inputs(net.obs_dim) - int(s.conditioned)  # a residual agent's base action
+    if extra:
+        desc["observation"] += (f", then the base controller's action ({s.residual}: {extra} numbers in [-1, 1], "
+                                "fpctl.env.ResidualAction); the action applied is the base's plus residual.scale "
+                                "times this policy's, clipped to [-1, 1]")
     scale = s.input_scale(net.obs_dim)
     if not np.all(scale == 1.0):  # the networks read the observation times these factors (fpctl.env.InputScale)
         desc["input_scale"] = scale.tolist()
         desc["observation"] += ", each times input_scale"
     net.input_scale = scale
-    desc["network"] = network_description(net, model.env.get_attr("config")[0], s.conditioned)
+    desc["network"] = network_description(net, model.env.get_attr("config")[0], s.conditioned, residual=extra)
     write_atomic(j_path, json.dumps(desc, indent=2, default=str))
     return w_path, j_path
 
 
-def network_description(net: PolicyNet, config: Config, conditioned: bool) -> dict[str, Any]:
+def network_description(net: PolicyNet, config: Config, conditioned: bool, residual: int = 0) -> dict[str, Any]:
     """The ``network`` entry of a policy's description: every constant needed to rebuild ``net`` without fpctl.
 
     Parameters
@@ -171,6 +176,8 @@ def network_description(net: PolicyNet, config: Config, conditioned: bool) -> di
         The task it was trained on: the observation's scales and the arm's effort limits.
     conditioned : bool
         Whether its last input is the reward's position weight ``w_p`` (:class:`fpctl.env.WeightConditioned`).
+    residual : int
+        How many inputs after the task's are a base controller's action (a residual agent's, one per joint).
 
     Returns
     -------
@@ -193,7 +200,7 @@ def network_description(net: PolicyNet, config: Config, conditioned: bool) -> di
 
     return {
         "dtype": "float32",
-        "input": {"size": net.obs_dim, "layout": _layout(net.obs_dim, config, conditioned),
+        "input": {"size": net.obs_dim, "layout": _layout(net.obs_dim, config, conditioned, residual),
                   "scale": [float(x) for x in net.input_scale]},
         "layers": _layers(net),
         "output": {"size": net.act_dim, "range": [-1.0, 1.0],
@@ -219,9 +226,10 @@ def _layers(net: PolicyNet) -> list[dict[str, Any]]:
     return [*out, {"op": "tanh"}]
 
 
-def _layout(size: int, config: Config, conditioned: bool) -> list[str]:
-    """What each of the ``size`` inputs is (task §4; with ``conditioned``, ``w_p`` last)."""
-    lay = Layout.of(size - int(conditioned))
+def _layout(size: int, config: Config, conditioned: bool, residual: int = 0) -> list[str]:
+    """What each of the ``size`` inputs is (task §4; then ``residual`` numbers of a base controller's action;
+    with ``conditioned``, ``w_p`` last)."""
+    lay = Layout.of(size - int(conditioned) - residual)
     vs, f_max, t = config.task.velocity_scale, config.wall.f_max, config.task.contact_threshold
     names = [f"q{i + 1} (rad)" for i in range(lay.n)] + [f"q{i + 1}_dot / {vs:g} (rad/s)" for i in range(lay.n)]
     names += [""] * (lay.size - len(names))
@@ -230,6 +238,7 @@ def _layout(size: int, config: Config, conditioned: bool) -> list[str]:
     names[lay.y_err] = "clip(y* - y_ee, -1, 1) (m: target height minus the end effector's)"
     names[lay.d_wall] = "clip(x_wall - x_ee, 0, 1) (m: the distance to the wall)"
     names[lay.contact] = f"contact: 1 if |F_x| > {t:g} N, else 0"
+    names += [f"the base controller's action on joint {j + 1}, in [-1, 1]" for j in range(residual)]
     return names + (["w_p: the reward's position weight, in [0, 1]"] if conditioned else [])
 
 
@@ -252,7 +261,8 @@ def refresh_description(path: str | Path) -> Path:
     except (KeyError, TypeError, ValueError) as exc:
         raise PolicyError(f"{j_path}: no training config to read the observation's scales and the arm from "
                           f"({exc})") from None
-    desc["network"] = network_description(net, config, bool(desc.get("conditioned")))
+    desc["network"] = network_description(net, config, bool(desc.get("conditioned")),
+                                          residual=net.act_dim if desc.get("residual") else 0)
     write_atomic(j_path, json.dumps(desc, indent=2, default=str))
     load_policy(path)
     return j_path

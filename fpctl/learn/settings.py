@@ -79,6 +79,12 @@ class SACSettings(Settings):
                         "uniformly from [w_p_low, w_p_high], with the reward recomputed for it (exact: the "
                         "reward is affine in w_p). 0 trains on the weights the episodes were played with.",
                         lo=0.0, hi=1.0)
+    residual: str = param("", "", "A base controller the agent corrects (a controller's name, e.g. hybrid, with "
+                          "its shipped settings for the arm): the action applied is the base's plus "
+                          "residual_scale times the agent's (fpctl.env.ResidualAction), and the agent reads the "
+                          "base's action after the task's observation. Empty: no base, the paper's agent.")
+    residual_scale: float = param(0.3, "", "With residual: the largest correction, as a fraction of each joint's "
+                                  "effort limit.", lo=0.0, lo_open=True, hi=2.0)
     fast_update: bool = param(True, "", "The gradient step of fpctl.learn.fast (the critic and actor losses as "
                               "two functions of the weights, the same step as stable-baselines3's), compiled as "
                               "compile says, else run eagerly. false: stable-baselines3's own SAC.train, in "
@@ -139,8 +145,19 @@ class SACSettings(Settings):
         from fpctl.observation import Layout
 
         scale = np.ones(obs_dim)
-        scale[Layout.of(obs_dim - int(self.conditioned)).y_err] = self.y_err_gain
+        scale[Layout.of(self.task_inputs(obs_dim)).y_err] = self.y_err_gain
         return scale
+
+    def task_inputs(self, obs_dim: int) -> int:
+        """How many of the ``obs_dim`` numbers the networks read are the task's observation (``2 n + 5``, first):
+        less a conditioned policy's ``w_p`` (last) and a residual agent's base action (``n`` numbers, after the
+        task's: ``obs_dim = 3 n + 5``).
+
+        >>> SACSettings(residual="hybrid").task_inputs(11), SACSettings(conditioned=True).task_inputs(10)
+        (9, 9)
+        """
+        n = obs_dim - int(self.conditioned)
+        return 2 * (n - 5) // 3 + 5 if self.residual else n
 
     def number_format(self) -> str:
         """The format of the networks' products on this CPU, ``"bfloat16"`` or ``"float32"`` (:meth:`uses_bf16`)."""
@@ -192,6 +209,9 @@ class SACSettings(Settings):
         if self.bf16 is True and not self.fast_update:
             self._fail("bf16", "true needs fast_update = true (stable-baselines3's step computes in float32); "
                                "give false or 'auto'")
+        if self.residual and self.conditioned:
+            self._fail("residual", "a weight-conditioned residual agent is not supported: give one of residual "
+                                   "and conditioned")
         if self.n_steps > 1 and self.relabel > 0:
             self._fail("n_steps", f"n-step returns cannot be relabelled with new weights: give relabel = 0, or "
                                   f"n_steps = 1 (got {self.n_steps})")
