@@ -296,7 +296,9 @@ def ablation_table(summary: Path) -> str:
     """The remedies compared over seeds (``rl/ablation/summary.json``, from ``benchmarks/sac_ablation.py``)."""
     data = _shipped(summary)
     if data is None:
-        return "*No comparison is shipped yet (rl/ablation/summary.json is missing).*\n"
+        root = Path(__file__).resolve().parent.parent
+        where = summary.relative_to(root) if summary.is_relative_to(root) else summary
+        return f"*No comparison is shipped yet ({where} is missing).*\n"
     body = []
     for name, r in data["variants"].items():
         cells = [f"{r[m]['mean']:.4g} [{r[m]['low']:.4g}, {r[m]['high']:.4g}]"
@@ -594,6 +596,8 @@ def learning_curves_figure(root: Path, dest: Path) -> None:
         "ablation baseline (100k)": sorted((root / "rl" / "ablation" / "baseline").glob("seed*")),
         "fp32_height_abs5_avg, averaged actor (100k)": sorted(
             (root / "rl" / "ablation" / "fp32_height_abs5_avg").glob("seed*")),
+        "fp32_height_abs5_avg, averaged actor (300k)": sorted(
+            (root / "rl" / "ablation" / "steps300k" / "fp32_height_abs5_avg").glob("seed*")),
     }
     groups = {k: [r for r in v if (r / "evals.csv").is_file()] for k, v in groups.items()}
     learning_curves({k: v for k, v in groups.items() if v}, dest / "learning_curves.png", reference=PAPER["sac"],
@@ -620,6 +624,7 @@ def generate(dest: Path) -> None:
         "cli.rst": cli_reference(),
         "pareto.rst": pareto_tables(root / "rl" / "pareto" / "pareto.json"),
         "ablation.rst": ablation_table(root / "rl" / "ablation" / "summary.json"),
+        "ablation300.rst": ablation_table(root / "rl" / "ablation" / "steps300k" / "summary.json"),
         "scenarios.rst": scenario_table(),
         "scenario_results.rst": scenario_results(root / "docs" / "scenario_runs"),
         "robustness_results.rst": robustness_results(root / "docs" / "robustness_run" / "robustness.json", dest),
