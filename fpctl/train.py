@@ -521,6 +521,7 @@ def train(out: str | Path, seed: int = 42, steps: int | None = None, config: Con
     """
     import torch as th
 
+    import fpctl.learn.policy  # noqa: F401 - now, so that the export at the end runs the code the run started with
     from fpctl.learn.checkpoint import agent_class
 
     cfg = config or Config()
