@@ -40,6 +40,7 @@ import numpy as np
 from fpctl._io import check_output, folder_lock, recover_folder, swap_in, write_atomic
 from fpctl.config import Config
 from fpctl.env import (
+    ForcePenalty,
     ForcePositionEnv,
     HeightPenalty,
     HeightPotential,
@@ -436,6 +437,8 @@ def _training_env(config: Config, s: SACSettings, scenario: Scenario | None = No
     # reward stable-baselines3 hands its callbacks is float32), so a run's logs are the same with any scale.
     if s.height_penalty > 0:  # a departure from the paper's reward (docs/decisions.rst), in training only
         env = HeightPenalty(env, s.height_penalty)
+    if s.force_penalty > 0:  # likewise
+        env = ForcePenalty(env, s.force_penalty)
     if s.height_potential > 0:  # shaped before scaling, so that the scale applies to the shaped reward
         env = HeightPotential(env, s.height_potential, s.gamma)
     env = RewardScale(env, s.reward_scale, s.reward_shift)

@@ -809,6 +809,40 @@ def test_height_penalty_adds_its_term_to_what_sac_learns_from_only(tmp_path):
     assert np.all(buffers[1] < buffers[0]) and logs[0] == logs[1]
 
 
+def test_force_penalty_adds_its_term_in_contact_to_what_sac_learns_from_only(tmp_path):
+    """force_penalty = 0.5 (a departure from the paper's reward): in contact each learned reward is the task's
+    less 0.5 w_F |F_x - F_x*|, in free space the task's; dR/dw_p gives another weight's exactly; the trainer
+    learns from it and logs the task's."""
+    from fpctl.env import ForcePenalty
+    from fpctl.learn import checkpoint
+
+    target = SHORT.task.target_force
+    rewards, phases = {}, set()
+    for w in (0.5, 0.2):
+        env = ForcePenalty(ForcePositionEnv(SHORT), 0.5)
+        env.reset(seed=12, options={"w_p": w})
+        rewards[w] = []
+        for _ in range(100):
+            _, r, _, _, info = env.step(np.array([0.8, -0.3]))  # into the wall and pressing
+            pen = 0.5 * (1 - w) * abs(info["F_x"] - target) if info["phase"] == "contact" else 0.0
+            assert r == pytest.approx(info["task_reward"] - pen, abs=1e-12)
+            phases.add(info["phase"])
+            rewards[w].append((r, info["dR_dw_p"]))
+    assert phases == {"free", "contact"}
+    got = np.array([r + (0.2 - 0.5) * d for r, d in rewards[0.5]])
+    np.testing.assert_allclose(got, [r for r, _ in rewards[0.2]], rtol=1e-9, atol=1e-9)
+
+    s = dict(TINY, learning_starts=300, eval_every=300, checkpoint_every=300, bf16=False)
+    logs, buffers = [], []
+    for k in (0.0, 0.5):
+        out = tmp_path / f"pen{k:g}"
+        train(out, seed=6, steps=300, config=SHORT, settings=SACSettings(**s, force_penalty=k))
+        model, _ = checkpoint.load(out / "checkpoint", lambda st: ForcePositionEnv(SHORT, curriculum=True))
+        buffers.append(model.replay_buffer.rewards[:300, 0].copy())
+        logs.append((out / "episodes.csv").read_text())
+    assert np.all(buffers[1] <= buffers[0]) and np.any(buffers[1] < buffers[0]) and logs[0] == logs[1]
+
+
 def test_y_err_gain_scales_what_the_networks_read_and_the_policy_records_it(tmp_path):
     """y_err_gain = 10: the networks read the height error ten times larger, in training, in its greedy
     evaluations and in the exported policy (input_scale), while the environment's observation is the task's."""

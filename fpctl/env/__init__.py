@@ -20,6 +20,7 @@ from fpctl.env.force_position import (
     task_config,
 )
 from fpctl.env.wrappers import (
+    ForcePenalty,
     HeightPenalty,
     HeightPotential,
     InputScale,
@@ -29,6 +30,6 @@ from fpctl.env.wrappers import (
     residual_action,
 )
 
-__all__ = ["ForcePositionEnv", "HeightPenalty", "HeightPotential", "InputScale", "ResetOptionError", "ResidualAction",
+__all__ = ["ForcePenalty", "ForcePositionEnv", "HeightPenalty", "HeightPotential", "InputScale", "ResetOptionError", "ResidualAction",
            "RewardScale", "RewardTerms", "SimulationDiverged", "WeightConditioned", "plant_scenario",
            "residual_action", "reward", "task_arm", "task_config"]

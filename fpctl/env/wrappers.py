@@ -10,8 +10,8 @@ from gymnasium import spaces
 
 from fpctl.config import ConfigError
 
-__all__ = ["HeightPenalty", "HeightPotential", "InputScale", "ResidualAction", "RewardScale", "WeightConditioned",
-           "residual_action"]
+__all__ = ["ForcePenalty", "HeightPenalty", "HeightPotential", "InputScale", "ResidualAction", "RewardScale",
+           "WeightConditioned", "residual_action"]
 
 
 class WeightConditioned(gym.Wrapper):
@@ -188,6 +188,40 @@ class HeightPenalty(gym.Wrapper):
         if "dR_dw_p" in info:
             info["dR_dw_p"] = info["dR_dw_p"] + d
         return obs, float(r) + float(info["w_p"]) * d, term, trunc, info
+
+class ForcePenalty(gym.Wrapper):
+    """A departure from the paper's reward, for learning from: ``−gain · w_F · |F_x − F_x*|`` more per step in
+    contact (``w_F = 1 − w_p``), the task's own reward in ``info["task_reward"]``.
+
+    The force's counterpart of :class:`HeightPenalty`: the paper's ``−w_F c (F_x − F_x*)²`` is −0.025 per step
+    at 1 N off (``c = 0.05``, ``w_F = 0.5``), beside a contact bonus of 8, where ``gain = 0.5`` adds −0.25.
+    ``info["dR_dw_p"]`` gets the term's derivative (``+gain |F_x − F_x*|``), so relabelling stays exact.
+
+    >>> from fpctl.env import ForcePositionEnv
+    >>> env = ForcePenalty(ForcePositionEnv(), 0.5)
+    >>> _ = env.reset(seed=0)
+    >>> _, r, _, _, info = env.step([0.0, 0.0])
+    >>> info["phase"], r == info["task_reward"]  # free space: nothing added
+    ('free', True)
+    """
+
+    def __init__(self, env: gym.Env, gain: float) -> None:
+        super().__init__(env)
+        if not (np.isfinite(gain) and gain >= 0):
+            raise ConfigError(f"force_penalty: must be a finite number >= 0, got {gain!r}")
+        self.gain = float(gain)
+        self.target = float(env.unwrapped.config.task.target_force)
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        obs, r, term, trunc, info = self.env.step(action)
+        info = {"task_reward": float(r)} | info
+        if info["phase"] != "contact":
+            return obs, float(r), term, trunc, info
+        e = self.gain * abs(float(info["F_x"]) - self.target)
+        if "dR_dw_p" in info:
+            info["dR_dw_p"] = info["dR_dw_p"] + e
+        return obs, float(r) - (1.0 - float(info["w_p"])) * e, term, trunc, info
+
 
 class InputScale(gym.ObservationWrapper):
     """The observation times fixed factors, as an agent's networks read it (an input normalisation of the

@@ -60,6 +60,10 @@ class SACSettings(Settings):
                                   "(fpctl.env.HeightPenalty; the logs and evaluations keep the task's): "
                                   "-height_penalty · w_p · |y_err| more per step, which moves the optimum towards "
                                   "the target height. 0 is the paper's reward.", lo=0.0, hi=1000.0)
+    force_penalty: float = param(0.0, "", "A departure from the paper's reward, in what SAC learns from only "
+                                 "(fpctl.env.ForcePenalty; the logs and evaluations keep the task's): "
+                                 "-force_penalty · w_F · |F_x - F_x*| more per step in contact, which moves the "
+                                 "optimum towards the target force. 0 is the paper's reward.", lo=0.0, hi=1000.0)
     n_steps: int = param(1, "steps", "Steps of reward in the critics' target: 1 is the paper's one-step target; "
                          "n > 1 the n-step return (stable-baselines3's NStepReplayBuffer), which carries the "
                          "height term n times faster along the wall.", lo=1, hi=100)
