@@ -8,7 +8,16 @@ import numpy as np
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
-__all__ = ["WeightRelabelBuffer"]
+__all__ = ["WeightRelabelBuffer", "replay_buffer_kwargs"]
+
+
+def replay_buffer_kwargs(settings: Any) -> dict[str, Any]:
+    """The keyword arguments that give a stable-baselines3 agent the replay buffer of ``settings``:
+    :class:`WeightRelabelBuffer` where they relabel (``relabel`` > 0), else none (the agent's own)."""
+    if settings.relabel <= 0:
+        return {}
+    return {"replay_buffer_class": WeightRelabelBuffer,
+            "replay_buffer_kwargs": {"w_range": (settings.w_p_low, settings.w_p_high), "fraction": settings.relabel}}
 
 
 class WeightRelabelBuffer(ReplayBuffer):

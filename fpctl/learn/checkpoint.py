@@ -112,10 +112,9 @@ def save(model: Any, folder: Path, step: int, seed: int, env_rng: dict[str, Any]
 
 
 def algo_name(settings: Any) -> str:
-    """The name of the agent that trains with ``settings`` (:data:`fpctl.learn.settings.ALGORITHMS`)."""
-    from fpctl.learn.settings import CrossQSettings
-
-    return "crossq" if isinstance(settings, CrossQSettings) else "sac"
+    """The name of the agent that trains with ``settings`` (:data:`fpctl.learn.settings.ALGORITHMS`): their
+    settings' own name."""
+    return settings._name
 
 
 def agent_class(settings: Any) -> type:

@@ -29,7 +29,7 @@ from sb3_contrib import CrossQ
 from sb3_contrib.common.torch_layers import BatchRenorm
 from torch import nn
 
-from fpctl.learn.buffer import WeightRelabelBuffer
+from fpctl.learn.buffer import replay_buffer_kwargs
 from fpctl.learn.hooks import RunHooks
 from fpctl.learn.settings import CrossQSettings
 
@@ -55,10 +55,7 @@ class PaperCrossQ(RunHooks, CrossQ):
             raise TypeError("PaperCrossQ needs CrossQSettings")
         self.settings = settings
         kwargs.setdefault("verbose", 0)
-        if settings.relabel > 0:
-            kwargs["replay_buffer_class"] = WeightRelabelBuffer
-            kwargs["replay_buffer_kwargs"] = {"w_range": (settings.w_p_low, settings.w_p_high),
-                                              "fraction": settings.relabel}
+        kwargs |= replay_buffer_kwargs(settings)
         policy_kwargs = {
             "net_arch": {"pi": [settings.hidden1, settings.hidden2, settings.hidden3],
                          "qf": settings.critic_widths()},
@@ -81,14 +78,6 @@ class PaperCrossQ(RunHooks, CrossQ):
         self.actor.optimizer = th.optim.Adam(self.actor.parameters(), lr=s.actor_lr, betas=betas)
         self.critic.optimizer = th.optim.Adam(self.critic.parameters(), lr=s.critic_lr, betas=betas)
         self.ent_coef_optimizer = th.optim.Adam([self.log_ent_coef], lr=s.actor_lr)
-
-    def _update_learning_rate(self, optimizers: Any) -> None:
-        """Constant learning rates, each optimiser its own (sb3-contrib would set all to one schedule)."""
-        self.logger.record("train/actor_lr", self.settings.actor_lr)
-        self.logger.record("train/critic_lr", self.settings.critic_lr)
-
-    def average_actor(self) -> None:
-        """Nothing: CrossQ keeps no averaged actor (``actor_average`` does not apply)."""
 
 
 def folded_actor(actor: Any) -> tuple[list[nn.Linear], nn.Linear]:

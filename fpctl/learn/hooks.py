@@ -2,8 +2,8 @@
 
 :class:`RunHooks` is mixed into :class:`~fpctl.learn.sac.PaperSAC` and
 :class:`~fpctl.learn.crossq.PaperCrossQ`: the hook a run checkpoints from, the
-gradient update a checkpoint was taken before, and the actor that greedy
-evaluations run and an export writes.
+gradient update a checkpoint was taken before, the settings' two constant
+learning rates, and the actor that greedy evaluations run and an export writes.
 """
 
 from __future__ import annotations
@@ -36,6 +36,12 @@ class RunHooks:
         if self.pending_update:
             self.pending_update = False
             self.train(self.gradient_steps, self.batch_size)  # type: ignore[attr-defined]
+
+    def _update_learning_rate(self, optimizers: Any) -> None:
+        """Constant learning rates, each optimiser its own (stable-baselines3 would set all to one schedule):
+        they were set when the optimisers were made, from the settings' ``actor_lr`` and ``critic_lr``."""
+        self.logger.record("train/actor_lr", self.settings.actor_lr)  # type: ignore[attr-defined]
+        self.logger.record("train/critic_lr", self.settings.critic_lr)  # type: ignore[attr-defined]
 
     @property
     def deployed_actor(self) -> Any:

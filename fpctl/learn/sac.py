@@ -41,7 +41,7 @@ from stable_baselines3.common.policies import ContinuousCritic
 from stable_baselines3.sac.policies import Actor, SACPolicy
 from torch import nn
 
-from fpctl.learn.buffer import WeightRelabelBuffer
+from fpctl.learn.buffer import replay_buffer_kwargs
 from fpctl.learn.hooks import RunHooks
 from fpctl.learn.nets import hidden, trunk
 from fpctl.learn.settings import SACSettings
@@ -118,10 +118,7 @@ class PaperSAC(RunHooks, SAC):
         kwargs.setdefault("verbose", 0)
         if settings.n_steps > 1:
             kwargs["n_steps"] = settings.n_steps  # stable-baselines3's NStepReplayBuffer and its per-sample discounts
-        if settings.relabel > 0:
-            kwargs["replay_buffer_class"] = WeightRelabelBuffer
-            kwargs["replay_buffer_kwargs"] = {"w_range": (settings.w_p_low, settings.w_p_high),
-                                              "fraction": settings.relabel}
+        kwargs |= replay_buffer_kwargs(settings)
         super().__init__(
             PaperSACPolicy, env, learning_rate=settings.actor_lr, buffer_size=settings.buffer_size,
             learning_starts=settings.learning_starts, batch_size=settings.batch_size, tau=settings.tau,
@@ -153,11 +150,6 @@ class PaperSAC(RunHooks, SAC):
         if self.actor_average is not None:
             with th.no_grad():
                 th._foreach_lerp_(*self._average_pairs, self.settings.actor_average)
-
-    def _update_learning_rate(self, optimizers: Any) -> None:
-        """Constant learning rates, each optimiser its own (SB3 would set all to one schedule)."""
-        self.logger.record("train/actor_lr", self.settings.actor_lr)
-        self.logger.record("train/critic_lr", self.settings.critic_lr)
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         """``gradient_steps`` of SAC's gradient step, then the averaged actor's moves (if any).
