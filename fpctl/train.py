@@ -93,10 +93,10 @@ class _ResetSnapshot(gym.Wrapper):
 
 
 def evaluate_greedy(actor_fn: Any, config: Config, episodes: int, seed: int = 1000,
-                    settings: SACSettings | None = None) -> dict[str, float]:
-    """Mean metrics of the deterministic policy ``actor_fn(obs) -> action`` (task §7 starts); with ``settings`` of
-    a residual agent, on the task with its base controller (:func:`agent_view`)."""
-    env = ForcePositionEnv(config) if settings is None else agent_view(ForcePositionEnv(config), config, settings)
+                    view: AgentView | None = None) -> dict[str, float]:
+    """Mean metrics of the deterministic policy ``actor_fn(obs) -> action`` (task §7 starts); with ``view``, on
+    the task as that agent sees it (a residual agent's: with its base controller, :class:`AgentView`)."""
+    env = ForcePositionEnv(config) if view is None else view(ForcePositionEnv(config))
     rows = []
     for i in range(episodes):
         ro = record(env, actor_fn, seed=seed + i)
@@ -188,6 +188,9 @@ class _Run:
                  on_warning: Callable[[str], None] | None = None) -> None:
         self.out, self.config, self.settings, self.seed, self.env = out, config, settings, seed, env
         self.on_step, self.on_warning = on_step, on_warning or _to_stderr
+        #: How the greedy evaluations show the task to the agent: a base controller of their own, not the training
+        #: episode's, which an evaluation between two of its steps must not reset.
+        self.view = AgentView(config, settings)
         self.ckpt = out / "checkpoint"
         self.last: dict[str, float] = {}
         self.last_eval: dict[str, float] = {}
@@ -256,14 +259,11 @@ class _Run:
         the next reset (that of the episode the checkpoint was taken in, if it was the first)."""
         from fpctl.learn import checkpoint
 
+        self.resumable_state()
         try:
             model, state = checkpoint.load(self.ckpt, self.env)
-        except checkpoint.MissingCheckpoint:
-            raise CheckpointNotFound(f"--resume: no checkpoint in {self.ckpt}") from None
         except checkpoint.CheckpointError as exc:
             raise TrainError(f"--resume: {exc}") from None
-        if state["seed"] != self.seed:
-            raise TrainError(f"--resume: the checkpoint is of seed {state['seed']}, not {self.seed}")
         env_rng = state["rng"].get("env")
         if env_rng is not None:
             try:
@@ -273,6 +273,21 @@ class _Run:
                                  f"({exc})") from None
         seed = env_rng.get("seed") if env_rng is not None else None
         return model, state, None if seed is None else int(seed)
+
+    def resumable_state(self) -> dict[str, Any]:
+        """The folder's checkpoint's ``state.json``, refused as ``--resume`` refuses it: none
+        (:class:`CheckpointNotFound`), unreadable, or of another seed (:class:`TrainError`)."""
+        from fpctl.learn import checkpoint
+
+        try:
+            state = checkpoint.read_state(self.ckpt)
+        except checkpoint.MissingCheckpoint:
+            raise CheckpointNotFound(f"--resume: no checkpoint in {self.ckpt}") from None
+        except checkpoint.CheckpointError as exc:
+            raise TrainError(f"--resume: {exc}") from None
+        if state["seed"] != self.seed:
+            raise TrainError(f"--resume: {self.ckpt} is of seed {state['seed']}, not {self.seed}")
+        return state
 
     def open_logs(self, resumed_at: int | None) -> None:
         """The CSV logs; on resume, their rows up to the checkpoint are kept."""
@@ -321,11 +336,11 @@ class _Run:
             self.last = {"return": m.ret, "contact": m.contact_ratio}
             ep.clear()
         if step % self.settings.eval_every == 0:
-            ev = evaluate_greedy(self.greedy, self.config, self.settings.eval_episodes, settings=self.settings)
+            ev = evaluate_greedy(self.greedy, self.config, self.settings.eval_episodes, view=self.view)
             trained = {}
             if self.trained_greedy is not None:  # an averaged actor is evaluated above: the actor as trained too
                 trained = {f"actor_{k}": v for k, v in evaluate_greedy(
-                    self.trained_greedy, self.config, self.settings.eval_episodes, settings=self.settings).items()}
+                    self.trained_greedy, self.config, self.settings.eval_episodes, view=self.view).items()}
             self.evals.write({"step": step} | ev | trained)
             self.last_eval = ev
             self.eval_rows.append({"step": step} | ev)
@@ -391,38 +406,42 @@ def _fell_back(machine: dict[str, Any], reason: str) -> dict[str, Any]:
     return machine | {"compiled": False, "compile_failed": reason}
 
 
-def agent_view(env: Any, config: Config, s: SACSettings) -> Any:
-    """``env`` as the agent of ``s`` acts on it: for a residual agent (``s.residual``) with its base controller,
-    made for ``config`` (the nominal task, as every controller is), inside :class:`fpctl.env.ResidualAction`;
-    else ``env`` itself."""
-    if not s.residual:
-        return env
-    from fpctl.controllers import ControllerError, get_spec, make
-    from fpctl.env import ResidualAction
+class AgentView:
+    """How the agent of settings ``s`` sees the task: a residual agent's (``s.residual``) inside
+    :class:`fpctl.env.ResidualAction` with its base controller, made once for ``config`` (the nominal task,
+    as every controller is); any other agent's as it is. ``view(env)`` wraps an environment in it."""
 
-    try:
-        cls = get_spec(s.residual).load()
-        if getattr(cls, "oracle", False) or getattr(cls, "trained", False):
-            raise TrainError(f"sac.residual: {s.residual!r} cannot be a base: a residual agent corrects a "
-                             "model-based controller a robot could run (not a learned policy, not a bound)")
-        base = make(s.residual, config)
-    except ControllerError as exc:
-        raise TrainError(f"sac.residual: {exc}") from None
-    return ResidualAction(env, base, s.residual_scale)
+    def __init__(self, config: Config, s: SACSettings) -> None:
+        self.name, self.scale = s.residual, s.residual_scale
+        #: The residual agent's base controller (None for another agent).
+        self.base: Any = None
+        if not s.residual:
+            return
+        from fpctl.controllers import ControllerError, get_spec, make
 
+        try:
+            cls = get_spec(s.residual).load()
+            if getattr(cls, "oracle", False) or getattr(cls, "trained", False):
+                raise TrainError(f"sac.residual: {s.residual!r} cannot be a base: a residual agent corrects a "
+                                 "model-based controller a robot could run (not a learned policy, not a bound)")
+            self.base = make(s.residual, config)
+        except ControllerError as exc:
+            raise TrainError(f"sac.residual: {exc}") from None
 
-def residual_record(config: Config, s: SACSettings) -> dict[str, Any] | None:
-    """What a residual agent's policy records of its base (``residual`` in its description): the base's name,
-    its settings and where they came from, and the scale; None for another agent."""
-    if not s.residual:
-        return None
-    from dataclasses import asdict
+    def __call__(self, env: Any) -> Any:
+        from fpctl.env import ResidualAction
 
-    from fpctl.controllers import make
+        return env if self.base is None else ResidualAction(env, self.base, self.scale)
 
-    base = make(s.residual, config)
-    return {"base": s.residual, "scale": s.residual_scale, "base_settings": asdict(base.settings),
-            "base_provenance": base.provenance}
+    def record(self) -> dict[str, Any] | None:
+        """What a residual agent's policy records of its base (``residual`` in its description): the base's
+        name, its settings and where they came from, and the scale; None for another agent."""
+        if self.base is None:
+            return None
+        from dataclasses import asdict
+
+        return {"base": self.name, "scale": self.scale, "base_settings": asdict(self.base.settings),
+                "base_provenance": self.base.provenance}
 
 
 def _training_env(config: Config, s: SACSettings, scenario: Scenario | None = None) -> Any:
@@ -430,7 +449,7 @@ def _training_env(config: Config, s: SACSettings, scenario: Scenario | None = No
     given), weight-conditioned if asked, monitored."""
     from stable_baselines3.common.monitor import Monitor
 
-    env = agent_view(ForcePositionEnv(config, curriculum=s.curriculum, scenario=scenario), config, s)
+    env = AgentView(config, s)(ForcePositionEnv(config, curriculum=s.curriculum, scenario=scenario))
     if s.conditioned:
         env = WeightConditioned(env, (s.w_p_low, s.w_p_high))
     # SAC learns from the scaled reward; the logs take info["task_reward"], the task's own in full precision (the
@@ -469,10 +488,11 @@ def _export(model: Any, out: Path, config: Config, seed: int, steps: int, episod
     from fpctl.resources import source_commit
 
     s = model.settings
-    final = evaluate_greedy(_greedy(model, s, config), config, episodes, settings=s)
+    view = AgentView(config, s)
+    final = evaluate_greedy(_greedy(model, s, config), config, episodes, view=view)
     training = ({"algo": algo_name(s), "settings": s.__dict__, "config": config.to_dict()} | ({"machine": machine} if machine else {})
                 | ({"scenario": scenario} if scenario else {}))
-    residual = residual_record(config, s)
+    residual = view.record()
     meta = ({"residual": residual} if residual else {}) | {
             "training": training, "seed": seed, "steps": steps, "fpctl_version": __version__,
             "fpctl_commit": source_commit(),
@@ -585,19 +605,11 @@ def _ignore(line: str) -> None:
 
 def _check_seed_folder(folder: Path, seed: int, resume: bool, overwrite: bool) -> None:
     """Refuse, before any seed starts, what :func:`train` would refuse in ``folder``; changes nothing."""
-    from fpctl.learn import checkpoint
-
+    run = _Run(folder, Config(), SACSettings(), seed)
     if resume:
-        try:
-            state = checkpoint.read_state(folder / "checkpoint")
-        except checkpoint.MissingCheckpoint:
-            raise CheckpointNotFound(f"--resume: no checkpoint in {folder / 'checkpoint'}") from None
-        except checkpoint.CheckpointError as exc:
-            raise TrainError(f"--resume: {exc}") from None
-        if state["seed"] != seed:
-            raise TrainError(f"--resume: {folder / 'checkpoint'} is of seed {state['seed']}, not {seed}")
+        run.resumable_state()
     elif not overwrite:
-        _Run(folder, Config(), SACSettings(), seed).start(overwrite=False)
+        run.start(overwrite=False)
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
