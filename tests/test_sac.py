@@ -779,11 +779,26 @@ def test_height_potential_is_potential_based_and_leaves_the_logs_the_task_s(tmp_
         SACSettings(height_potential=1.0, gamma=1.0)
 
 
+def _learned_rewards_and_logs(tmp_path, field, values):
+    """For each value of the SAC setting ``field``, a 300-step run of seed 6: the rewards its replay buffer holds
+    (what SAC learned from) and its episodes.csv (the task's rewards)."""
+    from fpctl.learn import checkpoint
+
+    s = dict(TINY, learning_starts=300, eval_every=300, checkpoint_every=300, bf16=False)
+    buffers, logs = [], []
+    for k in values:
+        out = tmp_path / f"{field}{k:g}"
+        train(out, seed=6, steps=300, config=SHORT, settings=SACSettings(**s, **{field: k}))
+        model, _ = checkpoint.load(out / "checkpoint", lambda st: ForcePositionEnv(SHORT, curriculum=True))
+        buffers.append(model.replay_buffer.rewards[:300, 0].copy())
+        logs.append((out / "episodes.csv").read_text())
+    return buffers, logs
+
+
 def test_height_penalty_adds_its_term_to_what_sac_learns_from_only(tmp_path):
     """height_penalty = 5 (a departure from the paper's reward): each learned reward is the task's less
     5 w_p |y_err| of the plant's height, dR/dw_p gives another weight's exactly, and the logs keep the task's."""
     from fpctl.env import HeightPenalty
-    from fpctl.learn import checkpoint
 
     actions = np.random.default_rng(4).uniform(-1, 1, size=(100, 2))
     rewards = {}
@@ -798,14 +813,7 @@ def test_height_penalty_adds_its_term_to_what_sac_learns_from_only(tmp_path):
     got = np.array([r + (0.2 - 0.5) * d for r, d in rewards[0.5]])
     np.testing.assert_allclose(got, [r for r, _ in rewards[0.2]], rtol=1e-9, atol=1e-9)
 
-    s = dict(TINY, learning_starts=300, eval_every=300, checkpoint_every=300, bf16=False)
-    logs, buffers = [], []
-    for k in (0.0, 5.0):
-        out = tmp_path / f"pen{k:g}"
-        train(out, seed=6, steps=300, config=SHORT, settings=SACSettings(**s, height_penalty=k))
-        model, _ = checkpoint.load(out / "checkpoint", lambda st: ForcePositionEnv(SHORT, curriculum=True))
-        buffers.append(model.replay_buffer.rewards[:300, 0].copy())
-        logs.append((out / "episodes.csv").read_text())
+    buffers, logs = _learned_rewards_and_logs(tmp_path, "height_penalty", (0.0, 5.0))
     assert np.all(buffers[1] < buffers[0]) and logs[0] == logs[1]
 
 
@@ -814,7 +822,6 @@ def test_force_penalty_adds_its_term_in_contact_to_what_sac_learns_from_only(tmp
     less 0.5 w_F |F_x - F_x*|, in free space the task's; dR/dw_p gives another weight's exactly; the trainer
     learns from it and logs the task's."""
     from fpctl.env import ForcePenalty
-    from fpctl.learn import checkpoint
 
     target = SHORT.task.target_force
     rewards, phases = {}, set()
@@ -832,14 +839,7 @@ def test_force_penalty_adds_its_term_in_contact_to_what_sac_learns_from_only(tmp
     got = np.array([r + (0.2 - 0.5) * d for r, d in rewards[0.5]])
     np.testing.assert_allclose(got, [r for r, _ in rewards[0.2]], rtol=1e-9, atol=1e-9)
 
-    s = dict(TINY, learning_starts=300, eval_every=300, checkpoint_every=300, bf16=False)
-    logs, buffers = [], []
-    for k in (0.0, 0.5):
-        out = tmp_path / f"pen{k:g}"
-        train(out, seed=6, steps=300, config=SHORT, settings=SACSettings(**s, force_penalty=k))
-        model, _ = checkpoint.load(out / "checkpoint", lambda st: ForcePositionEnv(SHORT, curriculum=True))
-        buffers.append(model.replay_buffer.rewards[:300, 0].copy())
-        logs.append((out / "episodes.csv").read_text())
+    buffers, logs = _learned_rewards_and_logs(tmp_path, "force_penalty", (0.0, 0.5))
     assert np.all(buffers[1] <= buffers[0]) and np.any(buffers[1] < buffers[0]) and logs[0] == logs[1]
 
 
